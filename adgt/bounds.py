@@ -99,12 +99,14 @@ def discounted_distances(model: Model, k: int, gamma: float | None = None) -> ND
         q[goal, goal] = 0.0
         best = q.min(axis=1)
         current = q[rows, policy]
-        improve = best < current - 1e-12 * np.maximum(1.0, np.abs(current))
+        # switch on any improvement beyond a few units of round-off: the values are only
+        # candidates (adgt.certify proves or rejects them), but a coarse tolerance would leave
+        # a strictly better path unused (e.g. 11.0000000000055 against 2 + 10 * 0.9)
+        improve = best < current - 1e-15 * np.abs(current)
         if not improve.any():
             return d
         policy = np.where(improve, q.argmin(axis=1), policy)
-    raise RuntimeError(  # pragma: no cover - policy iteration is finite
-        "policy iteration for discounted distances did not converge")
+    return d  # round-off cycling between near-equal policies: d is still a fine candidate
 
 
 def worst_case_distances(model: Model) -> NDArray[np.float64]:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -19,6 +18,7 @@ from typing import Any
 
 from . import __version__
 from .errors import AdgtError, ConvergenceWarning, OptionError
+from .report import to_json
 
 __all__ = ["main"]
 
@@ -73,6 +73,9 @@ def _add_solver_options(p: argparse.ArgumentParser) -> None:
                    help="do not merge states that differ only by a permutation of robots")
     p.add_argument("--workers", type=_nonneg_int, default=1,
                    help="processes for the K sub-games of each ammo layer (default 1: serial)")
+    p.add_argument("--no-polish", action="store_true",
+                   help="skip the best-response polish and strategy iteration (value "
+                        "iteration only)")
 
 
 def load_with_overrides(args: argparse.Namespace):
@@ -99,7 +102,8 @@ def solve_from_args(args: argparse.Namespace):
 
             executor = stack.enter_context(ProcessPoolExecutor(workers))
         return solve(model, method=args.method, solver=args.solver, tol=args.tol,
-                     max_iter=args.max_iter, reduce=not args.distinguishable, executor=executor)
+                     max_iter=args.max_iter, reduce=not args.distinguishable, executor=executor,
+                     polish=False if getattr(args, "no_polish", False) else None)
 
 
 # ---------------------------------------------------------------------- validate
@@ -140,7 +144,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         if check is not None:
             d["exploitability"] = check.exploitability
             d["goal_probability"] = check.goal_probability
-        print(json.dumps(d))
+        print(to_json(d))
     else:
         print(sol.summary())
         if check is not None:
@@ -149,8 +153,9 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             print(f"goal reached:    probability {check.goal_probability:.12g}")
     if not sol.converged:
         lo, up = sol.interval()
-        print(f"adgt: error: the value bracket did not close within --max-iter "
-              f"{args.max_iter}: value in [{lo:.12g}, {up:.12g}]", file=sys.stderr)
+        why = ("the bracket could not be proved" if not sol.stage_stats.get("verified", True)
+               else f"the value bracket did not close within --max-iter {args.max_iter}")
+        print(f"adgt: error: {why}: value in [{lo!r}, {up!r}]", file=sys.stderr)
         return EXIT_UNCERTIFIED
     return EXIT_OK
 
@@ -188,7 +193,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
                 raise
     fits = budget is None or size.memory_bytes <= budget
     if args.json:
-        print(json.dumps({"model": model.name, **size.to_dict(), "memory_budget": budget,
+        print(to_json({"model": model.name, **size.to_dict(), "memory_budget": budget,
                           "fits": fits}))
         return EXIT_OK
     kind = "exact (joint state graph built)" if size.exact else \
@@ -269,8 +274,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
         print(f"wrote {args.out}: {sol.game.num_states} states", file=sys.stderr)
     if not sol.converged:
         lo, up = sol.interval()
-        print(f"adgt: error: the value bracket did not close within --max-iter "
-              f"{args.max_iter}: value in [{lo:.12g}, {up:.12g}]", file=sys.stderr)
+        why = ("the bracket could not be proved" if not sol.stage_stats.get("verified", True)
+               else f"the value bracket did not close within --max-iter {args.max_iter}")
+        print(f"adgt: error: {why}: value in [{lo!r}, {up!r}]", file=sys.stderr)
         return EXIT_UNCERTIFIED
     return EXIT_OK
 
@@ -332,7 +338,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     d["blue_strategy"] = blue.strategy()
     d["red_strategy"] = red.strategy()
     if args.json:
-        print(json.dumps(d))
+        print(to_json(d))
         return EXIT_OK
     s = d["start"]
     cost = ev.value()
@@ -381,14 +387,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         return EXIT_UNCERTIFIED
     if args.runs == 1:
         run = simulate(game, blue, red, seed=args.seed, max_steps=args.max_steps)
-        print(json.dumps(run.to_dict()) if args.json else run.table())
+        print(to_json(run.to_dict()) if args.json else run.table())
     else:
         mc = monte_carlo(game, blue, red, runs=args.runs, seed=args.seed,
                          max_steps=args.max_steps)
         d = mc.to_dict()
         d["expected_cost_per_robot"] = mc.mean / game.model.robots
         d["goal_probability"] = mc.goal_fraction
-        print(json.dumps(d) if args.json else mc.summary())
+        print(to_json(d) if args.json else mc.summary())
     return EXIT_OK
 
 

@@ -458,7 +458,7 @@ def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64]
         Q = rsub + gamma * (Tsub @ J)
         best, arg = _segment_best(Q, sub_ptr, maximise)
         cur = Q[pol - ch_ptr + sub_ptr[:-1]]
-        improve = sign * (best - cur) > tol * np.maximum(1.0, np.abs(cur))
+        improve = sign * (best - cur) > tol * np.maximum(np.abs(cur), 1e-300)
         if not improve.any():
             return it, True
         policy[idx[improve]] = ch[arg[improve]]

@@ -31,13 +31,13 @@ bracket, the paper's bounds, and both players' mixed strategies.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
 from typing import Any
 
 from .model import Model
+from .report import to_json
 from .result import SolveResult
 from .state_space import JointStateGraph
 
@@ -285,7 +285,7 @@ def solution_to_dict(result: SolveResult) -> dict:
 
 def solution_to_json(result: SolveResult, *, indent: int | None = None) -> str:
     """:func:`solution_to_dict` as strict JSON text (no NaN or Infinity)."""
-    return json.dumps(solution_to_dict(result), indent=indent, allow_nan=False)
+    return to_json(solution_to_dict(result), indent=indent)
 
 
 def write_solution_json(result: SolveResult, path: str | os.PathLike[str]) -> Path:

@@ -637,12 +637,22 @@ def _try_supports(Q, ptr, supports: list, games: NDArray[np.int64], x, y) -> NDA
     return solved
 
 
-def _segment_argmin(values: NDArray[np.float64], ptr: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Global index of the minimum of each CSR segment (first one on ties)."""
+def _segment_argmin(values: NDArray[np.float64], ptr: NDArray[np.int64],
+                    tiebreak: NDArray[np.float64] | None = None) -> NDArray[np.int64]:
+    """Global index of the minimum of each CSR segment.
+
+    Ties go to the smallest ``tiebreak`` (e.g. the distance still to go, so that a float tie
+    between waiting and moving, ``2e-9 + 2e9 == 2e9``, is broken towards progress), then to
+    the first one.
+    """
     G = ptr.size - 1
     mins = np.minimum.reduceat(values, ptr[:-1])
     game_of_col = np.repeat(np.arange(G), np.diff(ptr))
     is_min = values <= mins[game_of_col]
+    if tiebreak is not None:
+        second = np.where(is_min, tiebreak, np.inf)
+        best2 = np.minimum.reduceat(second, ptr[:-1])
+        is_min &= second <= best2[game_of_col]
     idx = np.flatnonzero(is_min)
     first = np.unique(game_of_col[idx], return_index=True)[1]
     return idx[first]

@@ -75,6 +75,10 @@ def _num_hint(x: Any) -> str:
 
 #: Largest number of robots a model may declare (the joint state space explodes long before).
 MAX_ROBOTS = 10_000
+#: Largest value a game may reach (sums of weights over robots and steps stay below it).
+MAX_VALUE = 1e300
+#: Smallest positive weight: below it products underflow to subnormal numbers.
+MIN_WEIGHT = 1e-280
 
 
 def _fmt(x: Any) -> str:
@@ -586,6 +590,23 @@ def _build(spec: Any, problems: list[str]) -> Model | None:  # noqa: C901 - one 
         else:
             warnings.warn(msg + "; the discount condition cannot hold", ModelWarning,
                           stacklevel=3)
+
+    # magnitudes: the value and every stage payoff are sums of at most robots * nodes weights
+    # (a path per robot), and the certificates need them far from overflow and underflow
+    n_edges = len(spec["edges"])
+    if isinstance(robots, int) and robots >= 1:
+        limit = MAX_VALUE / (robots * max(n, 2))
+        for e, kk in zip(*np.nonzero(Wt > limit), strict=True):
+            where = f"edges[{e}].weights[{kk}]" if e < n_edges else "wait_cost"
+            problems.append(f"{where}: weight {Wt[e, kk]:g} is too large: sums over {robots} "
+                            f"robot(s) and {n} steps would overflow double precision (at most "
+                            f"{limit:.3g} for this model)")
+            break
+    for e, kk in zip(*np.nonzero((Wt > 0) & (Wt < MIN_WEIGHT)), strict=True):
+        where = f"edges[{e}].weights[{kk}]" if e < n_edges else "wait_cost"
+        problems.append(f"{where}: weight {Wt[e, kk]:g} is below {MIN_WEIGHT:g} (the "
+                        "subnormal range of double precision); scale every weight up")
+        break
 
     # every node must reach the goal
     G = nx.DiGraph()

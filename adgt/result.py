@@ -13,7 +13,7 @@ from .errors import AdgtError, ModelError
 from .model import Model
 from .state_space import JointStateGraph
 
-__all__ = ["SolveResult", "State", "relative_gap", "strategy_arrays"]
+__all__ = ["SolveResult", "State", "relative_gap", "strategy_arrays", "value_floor"]
 
 #: A state as labels: (positions, graph, ammo); positions is a node or a list of nodes.
 State = tuple[Any, Any, int]
@@ -87,7 +87,7 @@ class SolveResult:
         strategies = strategy_arrays(
             game, ((blocks[(a, k)].rows, blocks[(a, k)].x, blocks[(a, k)].y)
                    for a in range(game.num_ammo) for k in range(game.num_graphs)))
-        rel = relative_gap(v_lower, v_upper)
+        rel = relative_gap(v_lower, v_upper, value_floor(game.model))
         return cls(game=game, v_lower=v_lower, v_upper=v_upper, gap=float(rel.max()),
                    **strategies, **kw)
 
@@ -249,11 +249,23 @@ class SolveResult:
                 f"solver={self.solver!r})")
 
 
-def relative_gap(v_lower: NDArray[np.float64], v_upper: NDArray[np.float64]) -> NDArray:
-    """Relative bracket width ``(U - L) / U`` per state; 0 where the width is round-off."""
-    gap = np.maximum(v_upper - v_lower, 0.0)
-    scale = np.maximum(np.abs(v_upper), 1e-300)
-    return np.where(gap <= 1e-13 * np.maximum(1.0, np.abs(v_upper)), 0.0, gap / scale)
+def value_floor(model: Model) -> float:
+    """The absolute floor of the stopping rule: the smallest positive weight (1 if none).
+
+    The rule is ``U - L <= tol * max(U, floor)`` at every state, so a value of 0 (or one far
+    below every cost) converges with an absolute width of ``tol * floor``.
+    """
+    w = model.weights[model.weights > 0]
+    return float(w.min()) if w.size else 1.0
+
+
+def relative_gap(v_lower: NDArray[np.float64], v_upper: NDArray[np.float64],
+                 floor: float = 0.0) -> NDArray:
+    """Bracket width relative to ``max(|U|, floor)`` per state (0 where ``L == U``)."""
+    gap = v_upper - v_lower
+    scale = np.maximum(np.abs(v_upper), max(floor, 1e-300))
+    with np.errstate(invalid="ignore"):
+        return np.where(gap == 0, 0.0, gap / scale)
 
 
 def strategy_arrays(game: JointStateGraph, blocks) -> dict[str, NDArray]:

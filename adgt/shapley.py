@@ -36,6 +36,7 @@ S. D. Patek and D. P. Bertsekas, "Stochastic shortest path games", SIAM J. Contr
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from concurrent.futures import Executor
@@ -45,11 +46,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .bounds import ammo_zero_values, lower_bound, upper_bound, worst_case_distances
-from .errors import ConvergenceWarning, OptionError
+from .certify import (
+    cost_roundings,
+    inflate_lower,
+    inflate_upper,
+    round_down,
+    round_up,
+    verify_bracket,
+)
+from .errors import ConvergenceWarning, OptionError, SolverError
 from .matrix_game import SOLVERS, BlockSolver, _segment_argmin
 from .model import Model
 from .resources import check_resources
-from .result import SolveResult, relative_gap, strategy_arrays
+from .result import SolveResult, relative_gap, strategy_arrays, value_floor
 from .state_space import JointStateGraph
 
 __all__ = ["solve", "METHODS", "bellman_operator", "stage_payoffs", "undominated_columns",
@@ -281,6 +290,16 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
             QU, qptr, block.sup_up[c], where,
             extra_supports=block.sup_lo[c] if isinstance(block.sup_lo[c], list) else None)
         del QU
+        # outward rounding: lowL / upU are floating-point sums of non-negative terms; make
+        # them rigorous bounds of the exact stage values for the exactly normalised x and y
+        # (with 4x the roundings: the slack left at each state then also covers the margin
+        # of the residual-form check of adgt.certify, so the final verification passes)
+        m = xL.shape[1]
+        nq = cost_roundings(game)
+        lowL = round_down(lowL / xL.sum(axis=1), 4 * (nq + 2 * m + 6))
+        starts = qptr[:-1]
+        support = np.add.reduceat((yU > 0).astype(np.int64), starts)
+        upU = round_up(upU / np.add.reduceat(yU, starts), 4 * (nq + 2 * support + 6))
         if p0 <= game.terminal < p1:
             lowL[game.terminal - p0] = 0.0
             upU[game.terminal - p0] = 0.0
@@ -295,13 +314,36 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
     block.iterations += 1
 
 
+def _stalls(history: list[float], target: float, left: int) -> bool:
+    """Whether the bracket's recent rate of closing cannot reach ``target`` in ``left`` sweeps.
+
+    Checked over the last :data:`STALL_WINDOW` sweeps; value iteration then hands over to
+    strategy iteration (:func:`polish_bracket`), e.g. when waiting is nearly free and
+    gamma ~ 1 (the bracket then closes by about C_min per sweep).
+    """
+    n = STALL_WINDOW
+    if len(history) <= n or len(history) % n:
+        return False
+    g_old, g = history[-n - 1], history[-1]
+    if g <= 0 or g_old <= 0:
+        return False
+    if g >= g_old:
+        return True
+    return n * math.log(target / g) / math.log(g / g_old) > left
+
+
+#: Sweeps over which the rate of closing is measured (:func:`_stalls`).
+STALL_WINDOW = 200
+
+
 def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
-                     target: float, max_iter: int, prune: bool, solver: str
-                     ) -> tuple[int, list[float], bool, int]:
+                     target: float, max_iter: int, prune: bool, solver: str, floor: float,
+                     stall_exit: bool = False) -> tuple[int, list[float], bool, int]:
     """Iterate sub-game (blk.k, blk.alpha) until its relative bracket is below ``target``.
 
     Updates ``L[a, k]``, ``U[a, k]`` and ``blk`` in place; returns
-    ``(sweeps, history, converged, kept_columns)``.
+    ``(sweeps, history, converged, kept_columns)``. With ``stall_exit`` it stops early when
+    the bracket closes too slowly to reach the target within ``max_iter`` (:func:`_stalls`).
     """
     a, k = blk.alpha, blk.k
     sweeps, history, converged, kept = 0, [], True, 0
@@ -310,7 +352,7 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
         kept += int(blk.keep.sum())
         pruned_at = float(np.max(U[a, k] - L[a, k]))
     while True:
-        g = float(relative_gap(L[a, k], U[a, k]).max())
+        g = float(relative_gap(L[a, k], U[a, k], floor).max())
         if g <= target:
             break
         width = float(np.max(U[a, k] - L[a, k]))
@@ -327,9 +369,12 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
         before = (L[a, k].copy(), U[a, k].copy())
         _step(game, blk, bs, L, U)
         sweeps += 1
-        history.append(float(relative_gap(L[a, k], U[a, k]).max()))
+        history.append(float(relative_gap(L[a, k], U[a, k], floor).max()))
         if np.array_equal(before[0], L[a, k]) and np.array_equal(before[1], U[a, k]):
             converged = False  # stalled: no certified progress possible
+            break
+        if stall_exit and _stalls(history, target, max_iter - blk.iterations):
+            converged = False
             break
     blk.keep, blk._kept = None, {}  # only needed while the sub-game iterates
     blk.sup_lo = blk.sup_up = None
@@ -337,10 +382,11 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
 
 
 def _subgame_task(game: JointStateGraph, blk: _Block, L, U, target: float, max_iter: int,
-                  prune: bool, solver: str):
+                  prune: bool, solver: str, floor: float, stall_exit: bool = False):
     """One sub-game in a worker process (picklable arguments and results)."""
     bs = BlockSolver(solver)
-    out = _iterate_subgame(game, blk, bs, L, U, target, max_iter, prune, solver)
+    out = _iterate_subgame(game, blk, bs, L, U, target, max_iter, prune, solver, floor,
+                           stall_exit)
     return L[blk.alpha, blk.k], U[blk.alpha, blk.k], blk, out, bs.stats
 
 
@@ -362,7 +408,9 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         and ``"highs"`` solve the stage games as cvxpy problems. Either way a game that fails
         is retried with another backend before a :class:`~adgt.errors.SolverError` is raised.
     tol : float
-        Relative width of the certified bracket at which to stop, ``U - L <= tol * U``.
+        Width of the certified bracket at which to stop: ``U - L <= tol * max(U, floor)`` at
+        every state, with ``floor`` the smallest positive weight of the model
+        (:func:`~adgt.result.value_floor`), so that a value of 0 converges too.
     max_iter : int
         Maximum number of sweeps (per sub-game for ``"layered"``).
     reduce : bool
@@ -381,20 +429,25 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         (e.g. a ``ProcessPoolExecutor`` or ``dask.distributed.Client.get_executor()``). The
         result is identical to the serial one. Default: serial.
     polish : bool, optional
-        Tighten the final bracket to the exact best responses to the returned strategies
-        (:func:`polish_bracket`); its width is then the exploitability of the pair. Default:
-        on when the game has at most :data:`POLISH_MAX_CHOICES` (state, blue action) pairs.
+        Tighten the bracket with exact best responses and strategy iteration
+        (:func:`polish_bracket`); every candidate enters only through the rigorous check.
+        Default: on when the game has at most :data:`POLISH_MAX_CHOICES` (state, blue action)
+        pairs.
 
     Returns
     -------
     SolveResult
-        ``converged`` is False (with a :class:`~adgt.errors.ConvergenceWarning`) when the
-        bracket did not close within ``max_iter``; the bracket reached is still valid.
+        The bracket is proved by a final verification pass (:mod:`adgt.certify`):
+        ``stage_stats["verified"]``. ``converged`` is True only when it is proved and meets
+        ``tol``; otherwise a :class:`~adgt.errors.ConvergenceWarning` is emitted and the
+        bracket reached is still valid.
 
     Raises
     ------
     OptionError
         For an unknown method or solver, or a tolerance outside (0, 1).
+    SolverError
+        When a stage game cannot be solved, or the bounds cross (a defect, never clamped).
     """
     if method not in METHODS:
         raise OptionError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}")
@@ -411,56 +464,67 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         game = JointStateGraph.from_model(model, reduce=reduce)
     t_build = time.perf_counter() - t0
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
-    gamma = model.discount
+    floor = value_floor(model)
     J_up = upper_bound(game)
     J_lo = lower_bound(game)
-    V0 = ammo_zero_values(game)
     Dbar = worst_case_distances(model)[game.positions].sum(axis=1)
     # blue's security action per (k, p): argmin C_k + D_bar(p+)
-    sec = np.stack([_segment_argmin(game.act_cost[:, k] + Dbar[game.act_next], game.act_ptr)
-                    for k in range(K)])
+    # (float ties, e.g. 2e-9 + 2e9 == 2e9, go to the action closer to the goal)
+    sec = np.stack([_segment_argmin(game.act_cost[:, k] + Dbar[game.act_next], game.act_ptr,
+                                    tiebreak=Dbar[game.act_next]) for k in range(K)])
     bs = BlockSolver(solver)
     blocks = {(a, k): _Block(game, k, a, sec[k]) for a in range(A1) for k in range(K)}
+    start_strategies = _strategies(game, blocks)
+    # a verified super-solution for the security strategy: U0 with T_y0 U0 <= U0
+    U0 = np.broadcast_to(J_up if method == "layered" else Dbar, (A1, K, P)).copy()
+    U0[:, :, game.terminal] = 0.0
+    U0, ok = inflate_upper(game, U0, start_strategies["blue_ptr"], start_strategies["blue_act"],
+                           start_strategies["blue_prob"])
+    if not ok.all():
+        raise SolverError("could not prove the starting upper bound (blue security strategy) at "
+                          + _state_name(game, np.argwhere(~ok)[0]))
+    if polish is None:
+        polish = game.num_actions * K * A1 <= POLISH_MAX_CHOICES
+    L0 = np.zeros((A1, K, P))  # T_x 0 >= 0 for red's "never switch": costs are >= 0
     history: list[float] = []
     converged = True
     sweeps = 0
     kept = 0
+    t_verify = 0.0
 
     if method == "layered":
-        L = np.broadcast_to(V0, (A1, K, P)).copy()
-        U = np.broadcast_to(J_up, (A1, K, P)).copy()
-        U = np.maximum(U, L)  # J_up >= V0 mathematically; guard round-off
-        # ammo 0: exact discounted shortest paths
-        for k in range(K):
-            L[0, k] = U[0, k] = V0[k]
-            blk = blocks[(0, k)]
-            blk.set_pure(_segment_argmin(game.act_cost[:, k] + gamma * V0[k][game.act_next],
-                                         game.act_ptr))
-        for a in range(1, A1):
+        L, U = L0.copy(), U0.copy()
+        t1 = time.perf_counter()
+        _install_ammo_zero(game, blocks, L, U)  # verified discounted shortest paths, or [0, U0]
+        t_verify += time.perf_counter() - t1
+        for a in range(A1):
+            if a > 0:
+                L[a] = L[0]  # T_stay L[0] >= L[0] holds at every layer (the same inequality)
             target = tol * (a + 1) / A1
             if executor is None or K == 1:
                 outcomes = [_iterate_subgame(game, blocks[(a, k)], bs, L, U, target, max_iter,
-                                             prune, solver) for k in range(K)]
+                                             prune and a > 0, solver, floor, polish)
+                            for k in range(K)]
             else:
                 # the K sub-games of a layer only read layer a - 1 and themselves
                 futures = [executor.submit(_subgame_task, game, blocks[(a, k)], L, U, target,
-                                           max_iter, prune, solver) for k in range(K)]
+                                           max_iter, prune and a > 0, solver, floor, polish)
+                           for k in range(K)]
                 outcomes = []
                 for k, fut in enumerate(futures):
                     Lk, Uk, blk, out, stats = fut.result()
                     L[a, k], U[a, k], blocks[(a, k)] = Lk, Uk, blk
                     bs.stats.merge(stats)
                     outcomes.append(out)
-            for n_sweeps, hist, ok, n_kept in outcomes:  # in k order: same as serial
+            for n_sweeps, hist, ok_, n_kept in outcomes:  # in k order: same as serial
                 sweeps += n_sweeps
                 history.extend(hist)
-                converged &= ok
+                converged &= ok_
                 kept += n_kept
     else:
-        L = np.zeros((A1, K, P))
-        U = np.broadcast_to(Dbar, (A1, K, P)).copy()
+        L, U = L0.copy(), U0.copy()
         while True:
-            g = float(relative_gap(L, U).max())
+            g = float(relative_gap(L, U, floor).max())
             if g <= tol:
                 break
             if sweeps >= max_iter:
@@ -471,116 +535,263 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
             for blk in blocks.values():  # Jacobi sweep: read the old iterate, write the new
                 _step(game, blk, bs, Lold, Uold, L, U)
             sweeps += 1
-            history.append(float(relative_gap(L, U).max()))
+            history.append(float(relative_gap(L, U, floor).max()))
             if np.array_equal(Lold, L) and np.array_equal(Uold, U):
                 converged = False
                 break
+            if polish and _stalls(history, tol, max_iter - sweeps):
+                converged = False
+                break
+    _check_crossing(game, L, U)
     res = SolveResult.from_blocks(
         game=game, v_lower=L, v_upper=U, blocks=blocks, bound_lower=J_lo,
         bound_upper=np.broadcast_to(J_up, (A1, K, P)).copy(), num_iter=sweeps,
         converged=converged, method=method, solver=solver, tol=tol, max_iter=max_iter,
         wall_time_s=0.0, build_time_s=t_build, history=history,
-        stage_stats={**bs.stats.as_dict(), "kept_columns": kept},
+        stage_stats={**bs.stats.as_dict(), "kept_columns": kept,
+                     "value_iteration_converged": converged},
     )
-    if polish is None:
-        polish = game.num_actions * K * A1 <= POLISH_MAX_CHOICES
     if polish:
-        res = polish_bracket(res)
-    res = replace(res, wall_time_s=time.perf_counter() - t0)
+        res = polish_bracket(res, rounds=3 if converged else STRATEGY_ITERATION_ROUNDS)
+    t1 = time.perf_counter()
+    res = _final_verification(res, L0, U0, start_strategies)
+    t_verify += time.perf_counter() - t1
+    stats = {**res.stage_stats, "verification_seconds": t_verify}
+    res = replace(res, wall_time_s=time.perf_counter() - t0, stage_stats=stats)
     if not res.converged:
         lo, up = res.interval()
         warnings.warn(
-            f"value iteration stopped before the bracket closed (method {method}, "
-            f"{sweeps} sweeps): start-state value in [{lo:.10g}, {up:.10g}]",
-            ConvergenceWarning, stacklevel=2)
+            f"the certified bracket did not close (method {method}, {sweeps} sweeps"
+            f"{'' if stats['verified'] else ', verification failed'}): start-state value in "
+            f"[{lo!r}, {up!r}]", ConvergenceWarning, stacklevel=2)
     return res
 
 
-def _midpoint_strategies(res: SolveResult) -> dict:
-    """Strategies of the stage games at the midpoint of the bracket (exact backend).
+#: Strategy-iteration rounds of :func:`polish_bracket` when value iteration did not close.
+STRATEGY_ITERATION_ROUNDS = 30
 
-    At convergence the midpoint stage games have the equilibrium supports, so their vertex
-    solutions are typically the exact equilibrium strategies (up to round-off).
+
+def _state_name(game: JointStateGraph, idx) -> str:
+    a, k, p = (int(i) for i in idx)
+    nodes = [game.model.nodes[i] for i in game.positions[p]]
+    return f"state (positions {nodes}, graph {game.model.graphs[k]}, ammo {a})"
+
+
+def _check_crossing(game: JointStateGraph, L: NDArray, U: NDArray) -> None:
+    """Raise SolverError where the lower bound exceeds the upper one (never clamped)."""
+    bad = np.argwhere(L > U)
+    if bad.size:
+        a, k, p = bad[0]
+        raise SolverError(f"the certified bounds crossed at {_state_name(game, bad[0])}: "
+                          f"L = {L[a, k, p]!r} > U = {U[a, k, p]!r}; please report this model")
+
+
+def _strategies(game: JointStateGraph, blocks: dict) -> dict:
+    """Result arrays of the blocks' current strategies."""
+    return strategy_arrays(game, ((blocks[(a, k)].rows, blocks[(a, k)].x, blocks[(a, k)].y)
+                                  for a in range(game.num_ammo)
+                                  for k in range(game.num_graphs)))
+
+
+def _install_ammo_zero(game: JointStateGraph, blocks: dict, L: NDArray, U: NDArray) -> None:
+    """Verified ammo-0 bracket from the discounted shortest paths (policy iteration).
+
+    The policy-iteration values V0 are only candidates: they are lowered/raised until
+    :mod:`adgt.certify` proves ``T_stay L >= L`` and ``T_pi0 U <= U`` on layer 0. Where that
+    fails the layer keeps ``[0, U0]`` and is iterated like the others.
     """
+    K = game.num_graphs
+    gamma = game.model.discount
+    V0 = ammo_zero_values(game)
+    old = {k: (blocks[(0, k)].y_col.copy()) for k in range(K)}
+    for k in range(K):
+        blocks[(0, k)].set_pure(_segment_argmin(game.act_cost[:, k] + gamma * V0[k][game.act_next],
+                                                game.act_ptr, tiebreak=V0[k][game.act_next]))
+    strat = _strategies(game, blocks)
+    Lc, Uc = L.copy(), U.copy()
+    Lc[0], Uc[0] = V0, V0
+    Lc[0, :, game.terminal] = Uc[0, :, game.terminal] = 0.0
+    Lc, lok = inflate_lower(game, Lc, strat["red_prob"], layers=range(1))
+    Uc, uok = inflate_upper(game, Uc, strat["blue_ptr"], strat["blue_act"], strat["blue_prob"],
+                            layers=range(1))
+    if lok[0].all() and uok[0].all() and np.all(Lc[0] <= Uc[0]):
+        L[0], U[0] = Lc[0], Uc[0]
+        return
+    for k in range(K):  # keep the security strategy that proves U0
+        blocks[(0, k)].set_pure(old[k])
+
+
+def _stage_strategies(res: SolveResult, V: NDArray[np.float64]) -> dict:
+    """Both players' stage-game strategies at the values V, over all columns (exact backend)."""
     game = res.game
     bs = BlockSolver("exact")
 
     def blocks():
         for a in range(game.num_ammo):
             for k in range(game.num_graphs):
-                _, _, x, y, _ = bs.solve(stage_payoffs(game, res.v, k, a), game.act_ptr, None)
+                _, _, x, y, _ = bs.solve(stage_payoffs(game, V, k, a), game.act_ptr, None)
                 yield game.red_rows(k, a), x, y
 
     return strategy_arrays(game, blocks())
 
 
-_ROUNDOFF = 1e-12  # relative margin on best-response values (linear-solve round-off)
+#: Policy iteration of the polish switches action on any improvement above this (relative):
+#: a few units of round-off, so that near-ties (e.g. waiting at 1e-9 per step) are resolved.
+BEST_RESPONSE_TOL = 1e-15
 
 
-def _best_response_bracket(res: SolveResult):
-    """``(J^min_x, J^max_y)`` of the strategies stored in ``res``, or None if not exact."""
+def _best_responses(res: SolveResult, strategies: dict):
+    """``(J^min_x, J^max_y)`` of the given strategies (exact MDP solutions), or None."""
     from .evaluation import blue_best_response, red_best_response  # evaluation -> policy
     from .policy import equilibrium_policies
 
-    blue, red = equilibrium_policies(res)
+    blue, red = equilibrium_policies(replace(res, **strategies))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        rbr = red_best_response(res.game, blue)
-        bbr = blue_best_response(res.game, red)
-    if not (rbr.converged and bbr.converged):
+        try:
+            rbr = red_best_response(res.game, blue, tol=BEST_RESPONSE_TOL)
+            bbr = blue_best_response(res.game, red, tol=BEST_RESPONSE_TOL)
+        except SolverError:
+            return None
+    return bbr.values, rbr.values
+
+
+def _merge_blue(old: dict, new: dict, take: NDArray[np.bool_]) -> dict:
+    """Blue CSR strategy taking ``new`` at the flat states ``take`` and ``old`` elsewhere."""
+    n_old, n_new = np.diff(old["blue_ptr"]), np.diff(new["blue_ptr"])
+    counts = np.where(take, n_new, n_old)
+    ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    sel_old = np.repeat(~take, n_old)
+    sel_new = np.repeat(take, n_new)
+    state_old = np.repeat(np.arange(take.size), n_old)[sel_old]
+    state_new = np.repeat(np.arange(take.size), n_new)[sel_new]
+    state = np.concatenate([state_old, state_new])
+    order = np.argsort(state, kind="stable")
+    act = np.concatenate([old["blue_act"][sel_old], new["blue_act"][sel_new]])[order]
+    prob = np.concatenate([old["blue_prob"][sel_old], new["blue_prob"][sel_new]])[order]
+    return {"blue_ptr": ptr, "blue_act": act, "blue_prob": prob}
+
+
+def _current(res: SolveResult) -> dict:
+    return {"red_prob": res.red_prob, "blue_ptr": res.blue_ptr, "blue_act": res.blue_act,
+            "blue_prob": res.blue_prob}
+
+
+def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tuple | None:
+    """Combine a candidate (strategies and their best-response values) with the bracket.
+
+    The candidate's values are lowered/raised until proved for its own strategies
+    (:func:`~adgt.certify.inflate_lower`, :func:`~adgt.certify.inflate_upper`); then, state by
+    state, the better of the old and the new bound is kept together with the strategy that
+    proves it, and the combination is verified as a whole. Returns ``(L, U, strategies,
+    whole)`` or None when nothing was proved (``whole``: the candidate won everywhere).
+    """
+    game = res.game
+    lo, up = values
+    lo = np.where(np.isfinite(lo), lo, 0.0)
+    lo[:, :, game.terminal] = 0.0
+    up = up.copy()
+    up[:, :, game.terminal] = 0.0
+    Lc, lok = inflate_lower(game, lo, cand["red_prob"])
+    finite = np.all(np.isfinite(up))
+    Uc, uok = (inflate_upper(game, up, cand["blue_ptr"], cand["blue_act"], cand["blue_prob"])
+               if finite else (up, np.zeros(up.shape, dtype=bool)))
+    useL, useU = lok.all(), uok.all()
+    if not (useL or useU):
         return None
-    # widen by a round-off margin: the values come from sparse linear solves
-    lo, up = bbr.values, rbr.values
-    return (lo - _ROUNDOFF * np.maximum(1.0, np.abs(lo)),
-            up + _ROUNDOFF * np.maximum(1.0, np.abs(up)), (lo, up))
+    takeL = (Lc > L) if useL else np.zeros(L.shape, dtype=bool)
+    takeU = (Uc < U) if useU else np.zeros(U.shape, dtype=bool)
+    if not (takeL.any() or takeU.any()):
+        return None
+    newL = np.where(takeL, Lc, L)
+    newU = np.where(takeU, Uc, U)
+    red = np.where(takeL[..., None], cand["red_prob"], cur["red_prob"])
+    blue = _merge_blue(cur, cand, takeU.ravel())
+    strat = {"red_prob": red, **blue}
+    ver = verify_bracket(game, newL, newU, red, blue["blue_ptr"], blue["blue_act"],
+                         blue["blue_prob"])
+    if not ver.ok or np.any(newL > newU):
+        return None
+    whole = bool(takeL.all() and takeU.all())
+    return newL, newU, strat, whole
 
 
 def polish_bracket(res: SolveResult, *, rounds: int = 3) -> SolveResult:
-    """Tighten a certified bracket with exact best responses to stationary strategies.
+    """Tighten a certified bracket with exact best responses and strategy iteration.
 
     For *any* stationary blue strategy y, red's best-response value :math:`J^{max}_y` bounds
     :math:`V^*` from above, and for any red strategy x blue's best response :math:`J^{min}_x`
-    bounds it from below; both are exact MDP solutions (policy iteration with sparse linear
-    solves, :mod:`adgt.evaluation`). The returned strategies satisfy :math:`T_y U \\le U` and
-    :math:`T_x L \\ge L`, so their best responses lie inside ``[L, U]``: the bracket becomes
-    ``[J^min_x, J^max_y]``, whose width is exactly their exploitability. Then, up to ``rounds``
-    times, the stage-game equilibria at the bracket's midpoint are tried as new strategies
-    (a strategy-iteration step); they are kept when their best responses are inside the
-    current bracket at every state, which shrinks it. A best response whose policy iteration
-    did not converge is not used.
+    bounds it from below; both are MDP solutions (policy iteration with sparse linear
+    solves, :mod:`adgt.evaluation`). Round 0 uses the returned strategies, so the bracket
+    becomes their exploitability. Each further round is a Hoffman-Karp step on both sides:
+    red's stage-game strategies at L and blue's at U, then the other player's exact best
+    response. Every candidate is floating point, so it enters the bracket only after
+    :mod:`adgt.certify` has proved it (lowered/raised by the round-off it needs); a candidate
+    that cannot be proved is rejected and the previous bracket kept.
     """
+    floor = value_floor(res.model)
     L, U = res.v_lower, res.v_upper
-    br = _best_response_bracket(res)
-    polished = False
-    best = res
-    raw = None  # exact best-response values of the strategies kept
-    if br is not None:
-        lo, up, vals = br
-        slack = 4 * _ROUNDOFF * np.maximum(1.0, np.abs(U))
-        if np.all(up <= U + slack) and np.all(lo >= L - slack):
-            L, U = np.maximum(L, lo), np.minimum(U, up)
-            polished, raw = True, vals
-    for _ in range(rounds):
-        gap = float(relative_gap(L, U).max())
-        if gap <= 1e-12:
+    cur = _current(res)
+    polished, raw = False, None
+    for r in range(rounds + 1):
+        gap = float(relative_gap(L, U, floor).max())
+        if r > 0 and gap <= 1e-15:
             break
-        cand = replace(best, v_lower=L, v_upper=U)
-        cand = replace(cand, **_midpoint_strategies(cand))
-        br = _best_response_bracket(cand)
-        if br is None:
+        if r == 0:
+            cand = cur
+        else:
+            red = _stage_strategies(res, L)["red_prob"]
+            blue = _stage_strategies(res, U)
+            cand = {"red_prob": red, "blue_ptr": blue["blue_ptr"], "blue_act": blue["blue_act"],
+                    "blue_prob": blue["blue_prob"]}
+        values = _best_responses(res, cand)
+        if values is None:
             break
-        lo, up, vals = br
-        slack = 4 * _ROUNDOFF * np.maximum(1.0, np.abs(U))
-        if not (np.all(up <= U + slack) and np.all(lo >= L - slack)):
-            break
-        L, U = np.maximum(L, lo), np.minimum(U, up)
-        best, polished, raw = cand, True, vals
-        if float(relative_gap(L, U).max()) > 0.1 * gap:
-            break
+        out = _try_candidate(res, L, U, cur, cand, values)
+        if out is None:
+            if r > 0:
+                break
+            continue
+        L, U, cur, whole = out
+        polished = True
+        raw = values if (r == 0 or whole) else None
+        if r > 0 and float(relative_gap(L, U, floor).max()) > (1 - 1e-3) * gap:
+            break  # no longer closing
     if not polished:
         return res
-    U = np.maximum(U, L)  # round-off of the linear solves
-    gap = float(relative_gap(L, U).max())
-    return replace(best, v_lower=L, v_upper=U, gap=gap,
-                   converged=res.converged or gap <= res.tol, polished=True,
+    gap = float(relative_gap(L, U, floor).max())
+    return replace(res, v_lower=L, v_upper=U, **cur, gap=gap, polished=True,
                    best_response_values=raw)
+
+
+def _final_verification(res: SolveResult, L0, U0, start: dict) -> SolveResult:
+    """Prove the returned bracket from the returned strategies (:func:`verify_bracket`).
+
+    A bracket that fails is raised/lowered by the round-off it needs with the same
+    strategies; if that cannot be proved either, the verified starting bracket (the
+    security strategy's bound and 0) is returned, not converged.
+    """
+    game = res.game
+    floor = value_floor(res.model)
+    L, U = res.v_lower, res.v_upper
+    cur = _current(res)
+    ver = verify_bracket(game, L, U, **cur)
+    if not ver.ok and not ver.structure:
+        if not ver.lower_ok.all():
+            L, _ = inflate_lower(game, L, cur["red_prob"])
+        if not ver.upper_ok.all():
+            U, _ = inflate_upper(game, U, cur["blue_ptr"], cur["blue_act"], cur["blue_prob"])
+        ver = verify_bracket(game, L, U, **cur)
+    stats = dict(res.stage_stats)
+    if ver.ok and np.all(L <= U):
+        gap = float(relative_gap(L, U, floor).max())
+        stats["verified"] = True
+        return replace(res, v_lower=L, v_upper=U, gap=gap, converged=gap <= res.tol,
+                       stage_stats=stats,
+                       best_response_values=res.best_response_values
+                       if (L is res.v_lower and U is res.v_upper) else None)
+    stats["verified"] = False
+    stats["verification_problems"] = ver.structure or ["the bracket could not be proved"]
+    gap = float(relative_gap(L0, U0, floor).max())
+    return replace(res, v_lower=L0, v_upper=U0, **start, gap=gap, converged=False,
+                   stage_stats=stats, polished=False, best_response_values=None)

@@ -68,6 +68,7 @@ import numpy as np
 import yaml
 
 from .errors import AdgtError, ConvergenceWarning, ModelError, ModelWarning, OptionError
+from .report import to_json
 
 __all__ = [
     "Study",
@@ -940,7 +941,7 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike, *,
 
         def record(rows: list[dict]) -> None:
             nonlocal computed
-            journal.write("".join(json.dumps(r, allow_nan=False) + "\n" for r in rows))
+            journal.write("".join(to_json(r) + "\n" for r in rows))
             journal.flush()
             os.fsync(journal.fileno())
             _write_csv(rows, table, header=False)

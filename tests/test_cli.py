@@ -53,7 +53,8 @@ def test_solve_text_summary(capsys):
 
 
 def test_unconverged_exits_1(capsys):
-    assert main(["solve", TWO, "--max-iter", "1", "--method", "full", "--ammo", "3"]) == 1
+    assert main(["solve", TWO, "--max-iter", "1", "--method", "full", "--ammo", "3",
+                 "--no-polish"]) == 1
     err = capsys.readouterr().err
     assert "did not close" in err and "[" in err
 

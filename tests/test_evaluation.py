@@ -385,7 +385,7 @@ def test_cli_evaluate_infinite_and_errors(capsys):
     assert exc.value.code == 2
     assert "invalid choice" in capsys.readouterr().err
     assert main(["evaluate", TWO, "--blue", "equilibrium", "--ammo", "3", "--method", "full",
-                 "--max-iter", "1"]) == 1
+                 "--max-iter", "1", "--no-polish"]) == 1
     assert "did not close" in capsys.readouterr().err
 
 

@@ -143,7 +143,7 @@ def test_strategies_are_probability_vectors():
 def test_not_converged_reports_bracket_and_warns(two_branches):
     model = two_branches.with_(discount=1, ammo=3)
     with pytest.warns(adgt.ConvergenceWarning, match="bracket"):
-        sol = adgt.solve(model, method="full", max_iter=1)
+        sol = adgt.solve(model, method="full", max_iter=1, polish=False)
     assert not sol.converged
     lo, up = sol.interval()
     assert lo <= 7.5 <= up
@@ -190,7 +190,10 @@ def test_parallel_subgames_match_serial_bit_for_bit():
     assert np.array_equal(serial.blue_act, par.blue_act)
     assert np.array_equal(serial.blue_prob, par.blue_prob)
     assert serial.num_iter == par.num_iter and serial.history == par.history
-    assert serial.stage_stats == par.stage_stats
+    def counts(stats):  # timings differ between runs
+        return {k: v for k, v in stats.items() if not k.endswith("seconds")}
+
+    assert counts(serial.stage_stats) == counts(par.stage_stats)
 
 
 def test_many_indistinguishable_robots_use_count_keys():

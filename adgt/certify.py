@@ -1,0 +1,361 @@
+"""Rigorous certificates of a value bracket: outward rounding and the final verification.
+
+What is proved. For a stationary red strategy x and blue strategy y (one mixed strategy per
+state), let :math:`T_x` and :math:`T_y` be the Shapley operator with red's, resp. blue's, choice
+fixed:
+
+.. math:: (T_x L)(s) = \\min_j \\sum_r x_r\\,\\mathcal Q_{rj}(L), \\qquad
+          (T_y U)(s) = \\max_r \\sum_j y_j\\,\\mathcal Q_{rj}(U),
+
+with :math:`\\mathcal Q_{rj}(V) = C_k(p, p^+_j) + \\gamma V(p^+_j, r, \\alpha - [r \\ne k])`. If
+:math:`T_x L \\ge L` and :math:`T_y U \\le U` at every state and :math:`L = U = 0` at the goal,
+then :math:`L \\le J^{min}_x \\le V^* \\le J^{max}_y \\le U` (non-negative costs; for
+:math:`\\gamma = 1` every stage off the goal costs at least :math:`C_{min} > 0`, so a finite U
+also proves that y reaches the goal against every red strategy). ``docs/theory.md`` gives the
+argument.
+
+How it is checked in floating point. Every quantity is an IEEE-754 double computed with
+round-to-nearest; the exact game uses the exact rational values of the model's doubles (weights
+and :math:`\\gamma`). The checks are written in *residual form*
+
+.. math:: \\mathcal Q_{rj}(V) - V(s) = C_j - (1 - \\gamma) V(n) + (V(n) - V(s)),
+          \\quad n = (p^+_j, r, \\alpha_r),
+
+so that no large value is added to a small one and then compared with another large value: the
+computed sum :math:`\\hat S` of :math:`\\sum_r x_r R_{rj}` (or :math:`\\sum_j y_j R_{rj}`) differs
+from the exact one by at most :math:`2 n u \\sum |{\\rm terms}|` (n the number of roundings on
+the longest path, :math:`u = 2^{-53}`; Higham, *Accuracy and Stability of Numerical Algorithms*,
+Sec. 3.1), plus a few subnormal units where a product may underflow. A state passes when the
+computed sum clears that bound. The sign of :math:`\\sum_r x_r R_{rj}` is that of the exactly
+normalised strategy :math:`x / \\sum x`, so the strategies need not sum to one exactly.
+
+Outward rounding of a value (:func:`round_down`, :func:`round_up`): a non-negative result of at
+most n roundings of non-negative operands is within a factor :math:`(1 \\pm u)^n` of the exact
+value; it is scaled by :math:`1 \\mp (2n + 2)u` and moved one more unit outwards with
+``np.nextafter``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .state_space import JointStateGraph
+
+__all__ = [
+    "UNIT_ROUNDOFF",
+    "Verification",
+    "round_down",
+    "round_up",
+    "cost_roundings",
+    "verify_lower",
+    "verify_upper",
+    "verify_bracket",
+    "inflate_lower",
+    "inflate_upper",
+]
+
+#: Unit roundoff u of IEEE-754 double precision (round to nearest).
+UNIT_ROUNDOFF = 2.0**-53
+_TINY = 2.0**-1074  # smallest subnormal
+_SMALL = 2.0**-960  # below this, relative error bounds are not used
+
+
+def round_down(v: NDArray[np.float64] | float, n: int) -> NDArray[np.float64]:
+    """A double below the exact value of a non-negative result computed with ``n`` roundings."""
+    v = np.asarray(v, dtype=np.float64)
+    out = np.nextafter(v * (1.0 - (2 * n + 2) * UNIT_ROUNDOFF), -np.inf)
+    return np.where(v < _SMALL, 0.0, np.maximum(out, 0.0))
+
+
+def round_up(v: NDArray[np.float64] | float, n: int) -> NDArray[np.float64]:
+    """A double above the exact value of a non-negative result computed with ``n`` roundings.
+
+    Exact zeros stay zero only where ``exact_zero`` is known by the caller; here a computed 0
+    is moved to a few subnormal units (an underflowed product may hide below it).
+    """
+    v = np.asarray(v, dtype=np.float64)
+    out = np.nextafter(v * (1.0 + (2 * n + 2) * UNIT_ROUNDOFF), np.inf)
+    return np.where(v < _SMALL, np.maximum(v, 0.0) + 2.0**-958, out)
+
+
+def cost_roundings(game: JointStateGraph) -> int:
+    """Roundings in a stage payoff ``fl(C + fl(gamma V))``: M - 1 in the cost sum, then 2."""
+    return max(game.model.robots - 1, 0) + 2
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Outcome of :func:`verify_bracket`.
+
+    Attributes
+    ----------
+    lower_ok, upper_ok : ndarray of bool, shape (ammo + 1, K, P)
+        Where :math:`T_x L \\ge L`, resp. :math:`T_y U \\le U`, was proved.
+    lower_deficit, upper_excess : ndarray, shape (ammo + 1, K, P)
+        How far the failing states missed (0 where proved), in value units.
+    structure : list of str
+        Problems with the strategies themselves (not distributions, foreign actions), if any.
+    """
+
+    lower_ok: NDArray[np.bool_]
+    upper_ok: NDArray[np.bool_]
+    lower_deficit: NDArray[np.float64]
+    upper_excess: NDArray[np.float64]
+    structure: list[str]
+
+    @property
+    def ok(self) -> bool:
+        """Whether the whole bracket is proved."""
+        return not self.structure and bool(self.lower_ok.all() and self.upper_ok.all())
+
+
+def _chunks(game: JointStateGraph, budget: int = 1 << 20):
+    ptr = game.act_ptr
+    P = game.num_positions
+    p0 = 0
+    while p0 < P:
+        p1 = int(np.searchsorted(ptr, ptr[p0] + budget, side="right")) - 1
+        p1 = min(max(p1, p0 + 1), P)
+        yield p0, p1
+        p0 = p1
+
+
+def _one_minus_gamma(gamma: float) -> tuple[float, int]:
+    """``fl(1 - gamma)`` and its roundings (exact for gamma in [0.5, 1], Sterbenz)."""
+    return 1.0 - gamma, 0 if 0.5 <= gamma <= 1.0 else 1
+
+
+def _residual_terms(C: NDArray, Vn: NDArray, Vs: NDArray, omg: float):
+    """``R = C - (1 - gamma) Vn + (Vn - Vs)`` and ``B = C + (1 - gamma) Vn + |Vn - Vs|``."""
+    t2 = omg * Vn
+    t3 = Vn - Vs
+    return (C - t2) + t3, C + t2 + np.abs(t3)
+
+
+def _margin(E: NDArray, nonzero: NDArray[np.bool_], n: int) -> NDArray:
+    """Rigorous bound of the rounding error of a residual sum with absolute-value sum ``E``."""
+    bound = np.nextafter(E * ((2 * n + 4) * UNIT_ROUNDOFF), np.inf)
+    return np.where(nonzero, bound + (n + 4) * 16 * _TINY, 0.0)
+
+
+def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArray[np.float64],
+                 *, layers: range | None = None, with_need: bool = False) -> tuple:
+    """Prove :math:`T_x L \\ge L` state by state, over every blue action.
+
+    Returns ``(ok, deficit)`` of shape (ammo + 1, K, P); the goal position is always ok
+    (its value must be 0, checked by :func:`verify_bracket`). With ``with_need`` also the
+    relative lowering :math:`\\max_j {\\rm deficit}_j / C_j` that would absorb the deficits
+    (``inf`` where a failing action costs nothing).
+    """
+    K = game.num_graphs
+    gamma = game.model.discount
+    omg, r_omg = _one_minus_gamma(gamma)
+    ok = np.ones(L.shape, dtype=bool)
+    deficit = np.zeros(L.shape)
+    need = np.zeros(L.shape)
+    ptr, nxt, cost = game.act_ptr, game.act_next, game.act_cost
+    layers = range(game.num_ammo) if layers is None else layers
+    for a in layers:
+        for k in range(K):
+            rows = game.red_rows(k, a)
+            m = len(rows)
+            n = cost_roundings(game) + r_omg + 4 + m
+            X = red_prob[a, k][:, list(rows)]  # (P, m)
+            for p0, p1 in _chunks(game):
+                c0, c1 = int(ptr[p0]), int(ptr[p1])
+                pos = np.repeat(np.arange(p0, p1), np.diff(ptr[p0:p1 + 1]))
+                C = cost[c0:c1, k]
+                Vs = L[a, k, pos]
+                S = np.zeros(c1 - c0)
+                E = np.zeros(c1 - c0)
+                nz = np.zeros(c1 - c0, dtype=bool)
+                for i, r in enumerate(rows):
+                    Vn = L[a if r == k else a - 1, r, nxt[c0:c1]]
+                    R, B = _residual_terms(C, Vn, Vs, omg)
+                    xr = X[pos, i]
+                    S += xr * R
+                    E += xr * B
+                    nz |= (xr > 0) & (B > 0)
+                margin = _margin(E, nz, n)
+                bad = margin > S
+                if bad.any():
+                    miss = np.where(bad, margin - S, 0.0)
+                    seg = ptr[p0:p1] - c0
+                    worst = np.maximum.reduceat(miss, seg)
+                    ok[a, k, p0:p1] &= worst <= 0
+                    deficit[a, k, p0:p1] = np.maximum(deficit[a, k, p0:p1], worst)
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        per = np.where(bad, np.where(C > 0, miss / C, np.inf), 0.0)
+                    need[a, k, p0:p1] = np.maximum(need[a, k, p0:p1],
+                                                   np.maximum.reduceat(per, seg))
+    ok[:, :, game.terminal] = True
+    deficit[:, :, game.terminal] = 0.0
+    need[:, :, game.terminal] = 0.0
+    return (ok, deficit, need) if with_need else (ok, deficit)
+
+
+def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArray[np.int64],
+                 blue_act: NDArray[np.int64], blue_prob: NDArray[np.float64], *,
+                 layers: range | None = None, with_need: bool = False) -> tuple:
+    """Prove :math:`T_y U \\le U` state by state, against every red move.
+
+    Blue's strategy is in CSR form over flat states ``(alpha * K + k) * P + p`` (as in
+    :class:`~adgt.result.SolveResult`). Returns ``(ok, excess)`` of shape (ammo + 1, K, P),
+    with ``with_need`` also the relative raise :math:`{\\rm excess}_r / \\sum_j y_j C_j`.
+    """
+    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
+    gamma = game.model.discount
+    omg, r_omg = _one_minus_gamma(gamma)
+    ok = np.ones(U.shape, dtype=bool)
+    excess = np.zeros(U.shape)
+    need = np.zeros(U.shape)
+    layers = range(A1) if layers is None else layers
+    state = np.repeat(np.arange(A1 * K * P), np.diff(blue_ptr))
+    for a in layers:
+        for k in range(K):
+            b = a * K + k
+            lo, hi = int(blue_ptr[b * P]), int(blue_ptr[(b + 1) * P])
+            if lo == hi:
+                continue
+            pos = state[lo:hi] - b * P
+            act, q = blue_act[lo:hi], blue_prob[lo:hi]
+            seg = blue_ptr[b * P:(b + 1) * P] - lo
+            has = np.diff(blue_ptr[b * P:(b + 1) * P + 1]) > 0
+            support = np.diff(blue_ptr[b * P:(b + 1) * P + 1])
+            C = game.act_cost[act, k]
+            Vs = U[a, k, pos]
+            worst = np.full(P, -np.inf)
+            paid = np.add.reduceat(q * C, np.minimum(seg, hi - lo - 1))  # sum_j y_j C_j
+            for r in game.red_rows(k, a):
+                Vn = U[a if r == k else a - 1, r, game.act_next[act]]
+                R, B = _residual_terms(C, Vn, Vs, omg)
+                segp = np.minimum(seg, hi - lo - 1)
+                S = np.add.reduceat(q * R, segp)
+                E = np.add.reduceat(q * B, segp)
+                nz = np.logical_or.reduceat((q > 0) & (B > 0), segp)
+                n = cost_roundings(game) + r_omg + 4 + support
+                miss = np.where(has, S + _margin(E, nz, n), -np.inf)
+                worst = np.maximum(worst, miss)
+            ok[a, k] &= worst <= 0
+            excess[a, k] = np.maximum(excess[a, k], np.where(worst > 0, worst, 0.0))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                need[a, k] = np.where(worst > 0, np.where(paid > 0, worst / paid, np.inf), 0.0)
+    ok[:, :, game.terminal] = True
+    excess[:, :, game.terminal] = 0.0
+    need[:, :, game.terminal] = 0.0
+    return (ok, excess, need) if with_need else (ok, excess)
+
+
+def _structure(game: JointStateGraph, L, U, red_prob, blue_ptr, blue_act, blue_prob
+               ) -> list[str]:
+    """Checks that the strategies are strategies and the goal has value 0."""
+    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
+    problems = []
+    if np.any(L[:, :, game.terminal] != 0) or np.any(U[:, :, game.terminal] != 0):
+        problems.append("the goal state's bracket is not [0, 0]")
+    if not (np.all(np.isfinite(L)) and np.all(L >= 0)):
+        problems.append("the lower bound is not finite and non-negative")
+    if np.any(np.isnan(U)):
+        problems.append("the upper bound has NaN entries")
+    if not np.all(red_prob >= 0):
+        problems.append("red's strategy has negative entries")
+    allowed = np.zeros((A1, K, K), dtype=bool)
+    for a in range(A1):
+        for k in range(K):
+            allowed[a, k, list(game.red_rows(k, a))] = True
+    if np.any(red_prob[~np.broadcast_to(allowed[:, :, None, :], red_prob.shape)] != 0):
+        problems.append("red's strategy uses a move that is not allowed")
+    if np.any(red_prob.sum(axis=-1) <= 0):
+        problems.append("red's strategy is empty at some state")
+    if blue_ptr.size != A1 * K * P + 1 or np.any(np.diff(blue_ptr) < 1):
+        problems.append("blue's strategy is empty at some state")
+        return problems
+    if not np.all(blue_prob >= 0) or np.any(np.add.reduceat(blue_prob, blue_ptr[:-1]) <= 0):
+        problems.append("blue's strategy is not a distribution at some state")
+    pos = np.repeat(np.arange(A1 * K * P), np.diff(blue_ptr)) % P
+    if np.any((blue_act < game.act_ptr[pos]) | (blue_act >= game.act_ptr[pos + 1])):
+        problems.append("blue's strategy uses an action of another position")
+    return problems
+
+
+def verify_bracket(game: JointStateGraph, L: NDArray[np.float64], U: NDArray[np.float64],
+                   red_prob: NDArray[np.float64], blue_ptr: NDArray[np.int64],
+                   blue_act: NDArray[np.int64], blue_prob: NDArray[np.float64]) -> Verification:
+    """Prove :math:`L \\le V^* \\le U` from the strategies that certify it (see module notes).
+
+    The cost is one pass over every (state, blue action, red move), like one sweep of value
+    iteration without the matrix games.
+    """
+    structure = _structure(game, L, U, red_prob, blue_ptr, blue_act, blue_prob)
+    lok, ldef = verify_lower(game, L, red_prob)
+    uok, uexc = verify_upper(game, U, blue_ptr, blue_act, blue_prob)
+    return Verification(lok, uok, ldef, uexc, structure)
+
+
+def inflate_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArray[np.float64],
+                  *, layers: range | None = None, tries: int = 6
+                  ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """A verified sub-solution :math:`(1 - \\varepsilon) L - c \\le L` for red's strategy x.
+
+    Lowering L by :math:`\\varepsilon L + c` turns every residual
+    :math:`R_{rj} = \\mathcal Q_{rj}(L) - L(s)` into :math:`(1 - \\varepsilon) R_{rj} +
+    \\varepsilon C_j + (1 - \\gamma) c`, which absorbs the round-off deficits of a candidate
+    computed in floating point (e.g. an exact best-response value). Returns the lowered values
+    and where they are proved; a caller must not use a bracket that is not proved everywhere.
+    """
+    layers = range(game.num_ammo) if layers is None else layers
+    ok, deficit, need = verify_lower(game, L, red_prob, layers=layers, with_need=True)
+    cur = L
+    for t in range(tries):
+        if ok.all():
+            break
+        eps, c = _amounts(game, deficit, need, 4.0**t)
+        cand = np.maximum(np.nextafter(np.nextafter(L * (1.0 - min(eps, 0.5)), -np.inf) - c,
+                                       -np.inf), 0.0)
+        cand[:, :, game.terminal] = 0.0
+        ok, d2, n2 = verify_lower(game, cand, red_prob, layers=layers, with_need=True)
+        cur = cand
+        deficit, need = np.maximum(deficit, d2), np.maximum(need, n2)
+    return cur, ok
+
+
+def inflate_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_act, blue_prob,
+                  *, layers: range | None = None, tries: int = 6
+                  ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """A verified super-solution :math:`(1 + \\varepsilon) U + c \\ge U` for blue's strategy y.
+
+    Raising U by :math:`\\varepsilon U + c` turns every residual into
+    :math:`(1 + \\varepsilon) R_r - \\varepsilon \\sum_j y_j C_j - (1 - \\gamma) c`. Returns the
+    raised values and where they are proved.
+    """
+    layers = range(game.num_ammo) if layers is None else layers
+    ok, excess, need = verify_upper(game, U, blue_ptr, blue_act, blue_prob, layers=layers,
+                                    with_need=True)
+    cur = U
+    for t in range(tries):
+        if ok.all():
+            break
+        eps, c = _amounts(game, excess, need, 4.0**t)
+        cand = np.nextafter(np.nextafter(U * (1.0 + eps), np.inf) + c, np.inf)
+        cand[:, :, game.terminal] = 0.0
+        ok, e2, n2 = verify_upper(game, cand, blue_ptr, blue_act, blue_prob, layers=layers,
+                                  with_need=True)
+        cur = cand
+        excess, need = np.maximum(excess, e2), np.maximum(need, n2)
+    return cur, ok
+
+
+def _amounts(game: JointStateGraph, miss: NDArray, need: NDArray, scale: float
+             ) -> tuple[float, float]:
+    """The relative and absolute widening (eps, c) for the deficits ``miss``."""
+    gamma = game.model.discount
+    finite = np.isfinite(need)
+    eps = 2.0 * scale * float(need[finite].max(initial=0.0))
+    free = ~finite & (miss > 0)
+    c = 0.0
+    if free.any() and gamma < 1.0:
+        c = 2.0 * scale * float(miss[free].max()) / (1.0 - gamma)
+    return eps, c
