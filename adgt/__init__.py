@@ -40,6 +40,7 @@ from .policy import (
 )
 from .result import SolveResult
 from .scenario import dump_model, dumps_model, load_model, loads_model
+from .sensitivity import Sensitivity, sensitivity
 from .shapley import METHODS, solve
 from .simulate import MonteCarloSummary, Trajectory, monte_carlo, simulate
 from .state_space import JointStateGraph
@@ -64,6 +65,7 @@ __all__ = [
     "OptionError",
     "RedPolicy",
     "ResourceError",
+    "Sensitivity",
     "SolveResult",
     "SolverError",
     "Study",
@@ -86,6 +88,7 @@ __all__ = [
     "red_security_policy",
     "run_study",
     "security_policy",
+    "sensitivity",
     "simulate",
     "solve",
     "solve_matrix_game",

@@ -79,6 +79,7 @@ __all__ = [
     "BLUE_POLICIES",
     "RED_POLICIES",
     "GOAL_PROBABILITY_TOL",
+    "markov_chain",
 ]
 
 #: Blue strategies known by name (CLI ``--blue``).
@@ -251,6 +252,18 @@ def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
                       shape=(S, S))
     c = np.bincount(s, weights=blue.prob * blue.cost, minlength=S)
     return T, c
+
+
+def markov_chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy
+                 ) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
+    """The Markov chain induced by a pair of stationary strategies.
+
+    Returns the transition matrix :math:`T`, shape (S, S), and the expected stage cost
+    :math:`c`, shape (S,), over the flat states (the module docstring gives the formulas);
+    the terminal states keep their self-loop, with cost 0.
+    """
+    _check_game(game, blue, red)
+    return _chain(game, blue, red)
 
 
 def _segment_any(x: NDArray[np.bool_], cptr: NDArray[np.int64]) -> NDArray[np.bool_]:

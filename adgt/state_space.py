@@ -295,18 +295,57 @@ class JointStateGraph:
         game several assignments reach the same multiset; the cheapest one in graph ``k`` is
         returned (ties broken by the lowest robot-by-robot successor order).
         """
+        targets, _ = self.assignments(p)
+        j = action - int(self.act_ptr[p])
+        return [(int(a), int(b)) for a, b in zip(self.positions[p], targets[j, k], strict=True)]
+
+    def assignments(self, p: int) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """The cheapest robot assignment of every action at joint position ``p`` in every graph.
+
+        Returns
+        -------
+        targets : ndarray, shape (A_p, K, M)
+            ``targets[j, k, m]``: the node robot m (at ``positions[p, m]``) moves to under the
+            p's j-th action in graph k; ties broken by the lowest robot-by-robot successor
+            order.
+        tied : ndarray of bool, shape (A_p, K)
+            Whether another assignment of the same cost uses a different multiset of edges
+            (then the stage cost :math:`C_k(p, p^+)`, a minimum of sums of weights, has a kink
+            in the weights).
+        """
         model = self.model
         p_nodes = self.positions[p]
-        target = np.sort(self.positions[self.act_next[action]])
-        W = model.W[k]
+        M, K = p_nodes.size, model.num_graphs
         succ = [model.out_neighbors(int(v)) if v != model.goal else np.array([model.goal])
                 for v in p_nodes]
         grids = np.meshgrid(*succ, indexing="ij")
-        nxt = np.stack([g.ravel() for g in grids], axis=1)
-        ok = np.all((np.sort(nxt, axis=1) if self.reduced else nxt)
-                    == (target if self.reduced else self.positions[self.act_next[action]]),
-                    axis=1)
-        cand = nxt[ok]
-        cost = W[p_nodes[None, :], cand].sum(axis=1)
-        best = cand[int(np.argmin(cost))]
-        return [(int(a), int(b)) for a, b in zip(p_nodes, best, strict=True)]
+        cand = np.stack([g.ravel() for g in grids], axis=1)  # (C, M), robot-by-robot order
+        acts = np.arange(self.act_ptr[p], self.act_ptr[p + 1])
+        if self.reduced:
+            keys = self.position_keys(np.sort(cand, axis=1))
+            want = self.position_keys(np.sort(self.positions[self.act_next[acts]], axis=1))
+        else:
+            keys = self.position_keys(cand)
+            want = self.position_keys(self.positions[self.act_next[acts]])
+        order = np.argsort(want)
+        pos = np.searchsorted(want[order], keys)
+        pos = np.minimum(pos, want.size - 1)
+        j_of = order[pos]  # (C,): the action index (within p) each candidate realises
+        W = model.W  # (K, n, n)
+        cost = W[:, p_nodes[None, :], cand].sum(axis=2).T  # (C, K)
+        targets = np.empty((acts.size, K, M), dtype=np.int64)
+        tied = np.zeros((acts.size, K), dtype=bool)
+        n = model.num_nodes
+        edge_key = np.sort(p_nodes[None, :] * n + cand, axis=1)  # multiset of edges used
+        for j in range(acts.size):
+            rows = np.flatnonzero(j_of == j)
+            c = cost[rows]  # (r, K)
+            best = np.argmin(c, axis=0)  # first minimum: lowest successor order
+            targets[j] = cand[rows[best]]
+            if rows.size > 1:
+                cmin = c[best, np.arange(K)]
+                for kk in range(K):
+                    at_min = rows[c[:, kk] <= cmin[kk] * (1 + 1e-12)]
+                    if at_min.size > 1 and np.any(edge_key[at_min] != edge_key[at_min[0]]):
+                        tied[j, kk] = True
+        return targets, tied
