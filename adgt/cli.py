@@ -465,6 +465,37 @@ def _cmd_study(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------------- sensitivity
+def _add_sensitivity(sub) -> None:
+    p = sub.add_parser("sensitivity", help="exact gradient of the value with respect to every "
+                       "weight, the discount and the ammo")
+    _add_model_options(p)
+    _add_solver_options(p)
+    p.add_argument("--top", type=_nonneg_int, default=None,
+                   help="show the N largest |dV/dW| (table default 10; --json default all)")
+    p.add_argument("--directional", action="store_true",
+                   help="where the value may have a kink, re-solve the game at W +- h for "
+                        "each such weight to report the one-sided derivatives")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _cmd_sensitivity(args: argparse.Namespace) -> int:
+    from .sensitivity import sensitivity
+
+    sol = solve_from_args(args)
+    if not sol.converged:
+        lo, up = sol.interval()
+        print(f"adgt: error: the value bracket did not close within --max-iter "
+              f"{args.max_iter}: value in [{lo:.12g}, {up:.12g}]", file=sys.stderr)
+        return EXIT_UNCERTIFIED
+    sens = sensitivity(sol, directional=None if args.directional else False)
+    if args.json:
+        print(json.dumps(sens.to_dict(top=args.top), allow_nan=False))
+    else:
+        print(sens.table(10 if args.top is None else args.top))
+    return EXIT_OK
+
+
 # ---------------------------------------------------------------------- draw
 def _add_draw(sub) -> None:
     from .plots import LAYOUTS, WHATS
@@ -514,6 +545,7 @@ _COMMANDS: dict[str, tuple[Callable, Callable]] = {
     "export": (_add_export, _cmd_export),
     "random": (_add_random, _cmd_random),
     "study": (_add_study, _cmd_study),
+    "sensitivity": (_add_sensitivity, _cmd_sensitivity),
     "draw": (_add_draw, _cmd_draw),
 }
 

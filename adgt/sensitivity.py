@@ -129,7 +129,8 @@ class Sensitivity:
             u, v = self.edges[e]
             d: dict[str, Any] = {"from": model.nodes[u], "to": model.nodes[v],
                                  "graph": model.graphs[k], "weight": float(self.weights[e, k]),
-                                 "dvalue": float(self.gradient[e, k])}
+                                 "dvalue": float(self.gradient[e, k]),
+                                 "differentiable": bool(self.differentiable[e, k])}
             if self.directional is not None:
                 lo, hi = self.directional[e, k]
                 d["dvalue_minus"], d["dvalue_plus"] = float(lo), float(hi)
