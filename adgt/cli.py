@@ -505,8 +505,9 @@ def _add_draw(sub) -> None:
     _add_model_options(p)
     _add_solver_options(p)
     p.add_argument("--what", choices=WHATS, default="model",
-                   help="model (default), policy (equilibrium at the start state) or "
-                        "trajectory (one sampled play of the equilibrium)")
+                   help="model (default), policy (equilibrium at the start state), "
+                        "trajectory (one sampled play of the equilibrium) or sensitivity "
+                        "(tornado of the value's gradients, gradient as edge widths)")
     p.add_argument("--out", required=True, help="output file: .png, .svg or .pdf")
     p.add_argument("--layout", choices=LAYOUTS, default="layered", help="node layout")
     p.add_argument("--seed", type=int, default=0,

@@ -1,6 +1,6 @@
 """Pictures of games, equilibria and trajectories (matplotlib, no display needed).
 
-Three figures, each a :class:`matplotlib.figure.Figure` you can save with ``fig.savefig``:
+Four figures, each a :class:`matplotlib.figure.Figure` you can save with ``fig.savefig``:
 
 * :func:`draw_model`: the K graphs side by side with their edge weights (colour and width grow
   with the weight, on one scale for all graphs), the goal in gold, the start in blue, and red's
@@ -8,6 +8,8 @@ Three figures, each a :class:`matplotlib.figure.Figure` you can save with ``fig.
 * :func:`draw_policy`: an equilibrium at one state: blue's mixed moves as arrows on the current
   graph (width and label = expected number of robots taking the edge), red's mixed choice of
   the next graph as bars, and blue's joint moves as a list.
+* :func:`draw_sensitivity`: a tornado of the largest value gradients and the gradient as edge
+  widths on each graph (:func:`adgt.sensitivity`).
 * :func:`draw_trajectory`: the robots' positions at a few steps of a play, with the current
   graph, red's remaining ammo and the cost so far, and arrows for the last two moves (solid:
   the step just taken, dotted: the one before), as the paper's Figure bigGameSolution.
@@ -51,6 +53,7 @@ __all__ = [
     "draw",
     "draw_model",
     "draw_policy",
+    "draw_sensitivity",
     "draw_trajectory",
     "node_layout",
     "save_figure",
@@ -664,6 +667,94 @@ def draw_policy(sol: SolveResult, state=None, *, layout: str = "layered", seed: 
     return fig
 
 
+# ---------------------------------------------------------------------------- sensitivity
+def draw_sensitivity(sens: Any, *, top: int = 12, layout: str = "layered",
+                     seed: int = 0) -> Figure:
+    """Draw a sensitivity analysis: a tornado of the largest gradients and the gradient as
+    edge widths on each graph.
+
+    Parameters
+    ----------
+    sens : Sensitivity
+        From :func:`adgt.sensitivity`.
+    top : int
+        Number of (edge, graph) bars in the tornado.
+    layout, seed
+        Node layout (see :func:`node_layout`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Left: :math:`\\partial V/\\partial W^k_{uv}` of the ``top`` weights (hatched: a
+        possible kink; with one-sided derivatives, their range as a black bar). Right: one
+        panel per graph, weights faded, blue arrows as wide as the gradient (label: its
+        value; waiting written under the node).
+
+    Examples
+    --------
+    >>> import adgt
+    >>> from adgt.plots import draw_sensitivity
+    >>> sens = adgt.sensitivity(adgt.solve(adgt.load_model("models/two-branches.yaml")))
+    >>> fig = draw_sensitivity(sens)
+    """
+    plt = _plt()
+    model = sens.game.model
+    K = model.num_graphs
+    rows = sens.top(top)
+    order = [divmod(int(i), K) for i in sens.order()[:top]]
+    pos, bends = _layout(model, layout, seed)
+    w, h = _panel_size(pos, model)
+    fig = plt.figure(figsize=(4.8 + w * K, max(4.2, h, 0.32 * len(rows) + 1.5)),
+                     layout="constrained")
+    gs = fig.add_gridspec(1, K + 1, width_ratios=[1.3] + [w / 4.0] * K)
+    ax = fig.add_subplot(gs[0, 0])
+    vals = sens.gradient[tuple(np.array(order).T)] if order else np.zeros(0)
+    names = [f"{r['from']}->{r['to']} ({r['graph']})" if r["from"] != r["to"]
+             else f"{r['from']} waits ({r['graph']})" for r in rows]
+    bars = ax.barh(range(len(rows)), vals, color=_BLUE, alpha=0.8)
+    for b, (e, k) in zip(bars, order, strict=True):
+        if not sens.differentiable[e, k]:
+            b.set_hatch("//")
+            b.set_alpha(0.45)
+        if sens.directional is not None:
+            lo, hi = sens.directional[e, k]
+            y = b.get_y() + b.get_height() / 2
+            ax.plot([min(lo, hi), max(lo, hi)], [y, y], color="black", lw=2)
+    ax.set_yticks(range(len(rows)), names, fontsize=8)
+    ax.invert_yaxis()
+    ax.axvline(0, color="#888888", lw=0.8)
+    ax.set_xlabel("dV/dW (expected discounted traversals)", fontsize=8)
+    ax.set_title(f"largest gradients{'' if sens.unique else ' (hatched: possible kink)'}",
+                 fontsize=10)
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+    scale = _scale(model)
+    gmax = float(np.abs(sens.gradient).max()) or 1.0
+    for k in range(K):
+        axk = fig.add_subplot(gs[0, k + 1])
+        boxes = _draw_graph(axk, model, k, pos, scale=scale, faded=True, show_waits=False,
+                            fills=_start_fills(model), bends=bends)
+        mass = {(int(u), int(v)): float(g) for (u, v), g in
+                zip(sens.edges.tolist(), sens.gradient[:, k], strict=True) if g > 1e-9}
+        moves = [e for e in mass if e[0] != e[1]]
+        if moves:
+            _arrows(axk, pos, boxes, moves, colors=[_BLUE] * len(moves),
+                    widths=[0.8 + 5.0 * mass[e] / gmax for e in moves],
+                    labels={e: f"{mass[e]:.3g}" for e in moves}, curved=_curved(model),
+                    fontsize=8.5, label_color=_BLUE, label_at=0.45, zorder=3.5, bends=bends,
+                    label_side=-1.0)
+        for (u, v), g in mass.items():
+            if u == v:
+                x, y = pos[u]
+                axk.annotate(f"wait {g:.3g}", (x, y), xytext=(0, -16),
+                             textcoords="offset points", ha="center", va="top", fontsize=8,
+                             color=_BLUE, fontweight="bold", zorder=6)
+        axk.set_title(f"dV/dW on {model.graphs[k]}", fontsize=10)
+    _suptitle(fig, f"{model.name}: sensitivity of the value {sens.value:.6g} "
+              f"(dV/dgamma {sens.d_discount:.4g})")
+    return fig
+
+
 # ---------------------------------------------------------------------------- trajectories
 @dataclass(frozen=True)
 class TrajectoryStep:
@@ -853,7 +944,7 @@ def draw_trajectory(model: Model, trajectory: Any, *, times: Sequence[int] | Non
 
 # ---------------------------------------------------------------------------- one entry point
 #: What :func:`draw` can draw (``adgt draw --what``).
-WHATS = ("model", "policy", "trajectory")
+WHATS = ("model", "policy", "trajectory", "sensitivity")
 #: File formats :func:`save_figure` writes, by extension.
 FORMATS = ("png", "svg", "pdf")
 
@@ -873,8 +964,9 @@ def draw(what: str, model: Model, sol: SolveResult | None = None, *, seed: int =
 
     Parameters
     ----------
-    what : {"model", "policy", "trajectory"}
+    what : {"model", "policy", "trajectory", "sensitivity"}
         ``"model"``: :func:`draw_model`; ``"policy"``: :func:`draw_policy` at the start state;
+        ``"sensitivity"``: :func:`draw_sensitivity` of :func:`adgt.sensitivity`;
         ``"trajectory"``: one play of the equilibrium strategies sampled with ``seed``
         (:func:`adgt.simulate.simulate`), drawn by :func:`draw_trajectory`.
     model : Model
@@ -905,6 +997,10 @@ def draw(what: str, model: Model, sol: SolveResult | None = None, *, seed: int =
         raise OptionError(f"what: drawing the {what} needs a solution (sol=adgt.solve(model))")
     if what == "policy":
         return draw_policy(sol, layout=layout, seed=seed)
+    if what == "sensitivity":
+        from .sensitivity import sensitivity
+
+        return draw_sensitivity(sensitivity(sol, directional=False), layout=layout, seed=seed)
     from .policy import equilibrium_policies
     from .simulate import simulate
 
