@@ -21,6 +21,7 @@ Study file keys::
                                     #   start_graph
     per_ammo: true                  # one row per ammo level of each solve
     metrics: [value, security, naive]
+    sensitivity: true               # add the largest value gradients (adgt.sensitivity)
     solve: {method: layered, solver: clarabel, tol: 1.0e-7, max_iter: 10000}
     figures: [cost_by_nodes, ammo]  # drawn by adgt.study_plots after the run;
                                     # or {cost_by_nodes: {nodes: [5, 6, 7]}}
@@ -97,7 +98,7 @@ FIGURES = ("cost_by_nodes", "ammo")
 TRIVIAL_REL = 1e-6
 
 _STUDY_KEYS = ("name", "description", "models", "generator", "seeds", "grid", "per_ammo",
-               "metrics", "solve", "figures", "quick")
+               "metrics", "solve", "figures", "quick", "sensitivity")
 _OVERRIDE_KEYS = ("ammo", "robots", "discount", "weight_scale", "start_graph")
 _GENERATOR_ONLY = ("num_nodes", "edge_probability", "num_graphs", "weights")
 _GENERATOR_KEYS = (*_GENERATOR_ONLY, "ammo", "robots", "discount")
@@ -111,12 +112,15 @@ COLUMNS = (
     "start_graph", "nodes", "edges", "num_states", "status", "error", "value", "value_lower",
     "value_upper", "value_per_robot", "J_lower", "J_upper", "trivial", "normalised",
     "security_cost", "security_normalised", "naive_cost", "naive_normalised", "converged",
-    "iterations", "seconds",
+    "iterations", "seconds", "gradient_unique", "d_discount", "top_gradients",
 )
+#: Number of (edge, graph) gradients in ``top_gradients`` (with ``sensitivity: true``).
+SENSITIVITY_TOP = 3
 _INT_COLUMNS = {"case", "num_nodes_max", "num_graphs", "seed", "ammo_max", "ammo", "robots",
                 "nodes", "edges", "num_states", "iterations"}
-_BOOL_COLUMNS = {"trivial", "converged"}
-_STR_COLUMNS = {"case_id", "study", "source", "model", "start_graph", "status", "error"}
+_BOOL_COLUMNS = {"trivial", "converged", "gradient_unique"}
+_STR_COLUMNS = {"case_id", "study", "source", "model", "start_graph", "status", "error",
+                "top_gradients"}
 
 
 # ====================================================================== the study
@@ -140,6 +144,10 @@ class Study:
         Names in :data:`FIGURES`, or one-key mappings ``{name: options}``.
     spec : dict
         The resolved specification (after ``quick``), as written to ``study.json``.
+    sensitivity : bool
+        Add the value's largest gradients to the full-ammo row of each case
+        (:func:`adgt.sensitivity`: columns ``gradient_unique``, ``d_discount`` and
+        ``top_gradients``, the :data:`SENSITIVITY_TOP` largest as ``u->v@graph=dV/dW``).
     """
 
     name: str
@@ -150,6 +158,7 @@ class Study:
     solve: dict
     figures: tuple[str | dict, ...]
     spec: dict = field(repr=False)
+    sensitivity: bool = False
 
     @property
     def num_cases(self) -> int:
@@ -355,6 +364,10 @@ def _build_study(spec: Any, base_dir: Path, quick: bool,  # noqa: C901 - a linea
         problems.append(f"metrics: must be a list of {', '.join(METRICS)} including 'value', "
                         f"got {metrics!r}")
         metrics = ["value"]
+    sens = spec.get("sensitivity", False)
+    if not isinstance(sens, bool):
+        problems.append(f"sensitivity: must be true or false, got {sens!r}")
+        sens = False
     solve_opts = spec.get("solve") or {}
     if not isinstance(solve_opts, Mapping) or any(k not in _SOLVE_KEYS for k in solve_opts):
         problems.append(f"solve: must be a mapping with keys among {', '.join(_SOLVE_KEYS)}, "
@@ -402,7 +415,7 @@ def _build_study(spec: Any, base_dir: Path, quick: bool,  # noqa: C901 - a linea
                                   else None, params, seed, problems)
                 if case is not None:
                     case.update(index=len(cases), per_ammo=per_ammo, metrics=list(metrics),
-                                solve=dict(solve_opts))
+                                solve=dict(solve_opts), sensitivity=sens)
                     cases.append(case)
     ids = [c["case_id"] for c in cases]
     if len(set(ids)) != len(ids):
@@ -413,7 +426,7 @@ def _build_study(spec: Any, base_dir: Path, quick: bool,  # noqa: C901 - a linea
     resolved["quick"] = bool(quick and q)
     return Study(name=name, description=description, cases=tuple(cases), per_ammo=per_ammo,
                  metrics=tuple(metrics), solve=dict(solve_opts), figures=tuple(figures),
-                 spec=json.loads(json.dumps(resolved, default=str)))
+                 spec=json.loads(json.dumps(resolved, default=str)), sensitivity=sens)
 
 
 def _make_case(study: str, source: str, base_spec: dict, gen: dict | None, params: dict,
@@ -515,6 +528,7 @@ def run_case(case: Mapping[str, Any]) -> list[dict]:
             for metric in case.get("metrics", ["value"]):
                 if metric != "value":
                     costs[metric] = _strategy_costs(game, metric, levels, k0, p0)
+            grads = _top_gradients(sol) if case.get("sensitivity") and sol.converged else {}
         M = model.robots
         rows = []
         for i, a in enumerate(levels):
@@ -532,6 +546,8 @@ def run_case(case: Mapping[str, Any]) -> list[dict]:
                 c = costs[metric][i] if metric in costs else math.nan
                 row[f"{metric}_cost"] = c
                 row[f"{metric}_normalised"] = _normalise(c, jl, ju)
+            if a == a0:
+                row.update(grads)
             rows.append(row)
     except Exception as exc:  # noqa: BLE001 - a failed case is data, the study goes on
         msg = " ".join(str(exc).split()) or "(no message)"
@@ -539,6 +555,17 @@ def run_case(case: Mapping[str, Any]) -> list[dict]:
                  "error": f"{type(exc).__name__}: {msg}"[:500]}]
     seconds = time.perf_counter() - t0
     return [_complete_row(dict(r, seconds=seconds)) for r in rows]
+
+
+def _top_gradients(sol: Any) -> dict:
+    """The sensitivity columns of a case's full-ammo row."""
+    from .sensitivity import sensitivity
+
+    sens = sensitivity(sol, directional=False)
+    top = "; ".join(f"{d['from']}->{d['to']}@{d['graph']}={d['dvalue']:.6g}"
+                    for d in sens.top(SENSITIVITY_TOP))
+    return {"gradient_unique": sens.unique, "d_discount": sens.d_discount,
+            "top_gradients": top}
 
 
 def _strategy_costs(game, metric: str, levels: Iterable[int], k: int, p: int) -> list[float]:

@@ -191,3 +191,21 @@ def test_cli_json_is_strict_and_top_limits(capsys) -> None:
     assert main(["sensitivity", "models/two-branches.yaml"]) == 0
     assert "largest gradients" in capsys.readouterr().out
     assert main(["sensitivity", "models/nope.yaml"]) == 2
+
+
+def test_study_sensitivity_adds_the_top_gradients(tmp_path) -> None:
+    from adgt.studies import Study, read_table, run_study
+
+    spec = {"name": "sens", "models": ["two-branches.yaml"], "per_ammo": True,
+            "sensitivity": True}
+    res = run_study(Study.from_dict(spec, base_dir="models"), tmp_path, workers=0,
+                    progress=False)
+    rows = {r["ammo"]: r for r in read_table(tmp_path / "results.csv")}
+    assert rows == {r["ammo"]: r for r in res.rows}
+    full = rows[1]
+    assert full["gradient_unique"] is True
+    assert full["d_discount"] == pytest.approx(5.0, rel=1e-6)
+    assert full["top_gradients"].split("; ")[:2] == ["1->2@g1=0.5", "1->3@g1=0.5"]
+    assert rows[0]["top_gradients"] is None
+    with pytest.raises(ModelError, match="sensitivity: must be true or false"):
+        Study.from_dict({**spec, "sensitivity": 3}, base_dir="models")
