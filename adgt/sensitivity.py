@@ -164,7 +164,10 @@ class Sensitivity:
         lines = [f"model:    {model.name}", f"value:    {self.value:.10g}",
                  "unique:   " + ("yes (the gradient is exact)" if self.unique else
                                  f"no ({int((~self.differentiable).sum())} weight(s) with a "
-                                 "possible kink: one-sided derivatives D-/D+ by re-solving)"),
+                                 "possible kink: " + (
+                                     "one-sided derivatives D-/D+ by re-solving)"
+                                     if self.directional is not None else
+                                     "marked *; --directional re-solves them)")),
                  f"dV/dgamma: {self.d_discount:.6g} (gamma = {model.discount:.10g})"]
         width = max([len(_edge_label(r)) for r in rows] + [4])
         gw = max([len(str(r["graph"])) for r in rows] + [5])
@@ -174,11 +177,16 @@ class Sensitivity:
         lines += [f"largest gradients (top {len(rows)} of {self.gradient.size}):", head]
         for r in rows:
             d = "—" if r["dvalue"] is None else f"{r['dvalue']:.6g}"
+            if self.directional is None and not r["differentiable"]:
+                d += "*"
             line = (f"  {_edge_label(r):<{width}}  {str(r['graph']):<{gw}}  "
                     f"{r['weight']:>8.4g}  {d:>10}")
             if self.directional is not None:
                 line += f"  {r['dvalue_minus']:>10.6g}  {r['dvalue_plus']:>10.6g}"
             lines.append(line)
+        if self.directional is None and not all(r["differentiable"] for r in rows):
+            lines.append("  * possible kink: the equilibrium's gradient, one of the one-sided "
+                         "derivatives (--directional: both)")
         lines.append("value by ammo (increment = worth of one more unit):")
         for a, v in enumerate(self.ammo_values):
             inc = "" if a == 0 else f"  (+{v - self.ammo_values[a - 1]:.6g})"

@@ -209,3 +209,20 @@ def test_study_sensitivity_adds_the_top_gradients(tmp_path) -> None:
     assert rows[0]["top_gradients"] is None
     with pytest.raises(ModelError, match="sensitivity: must be true or false"):
         Study.from_dict({**spec, "sensitivity": 3}, base_dir="models")
+
+
+def test_sensitivity_pictures(tmp_path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from adgt.plots import draw_sensitivity
+
+    sol = adgt.solve(adgt.load_model("models/bridge-and-road.yaml"))
+    fig = draw_sensitivity(adgt.sensitivity(sol, directional=False), top=5)
+    assert len(fig.axes) == 1 + sol.model.num_graphs
+    tornado = fig.axes[0]
+    assert len(tornado.patches) == 5 and tornado.patches[0].get_width() == pytest.approx(1.125)
+    out = tmp_path / "s.png"
+    assert main(["draw", "models/two-branches.yaml", "--what", "sensitivity",
+                 "--out", str(out)]) == 0
+    assert out.stat().st_size > 1000
