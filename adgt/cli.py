@@ -50,8 +50,9 @@ def _nonneg_int(text: str) -> int:
     return v
 
 
-def _add_model_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("model", help="path of a YAML model file")
+def _add_model_options(p: argparse.ArgumentParser, what: str = "path of a YAML model file"
+                       ) -> None:
+    p.add_argument("model", help=what)
     p.add_argument("--ammo", type=_nonneg_int, help="override red.ammo")
     p.add_argument("--robots", type=_nonneg_int, help="override robots")
     p.add_argument("--discount", type=_discount, help="override discount ('auto' or (0, 1])")
@@ -505,6 +506,53 @@ def _cmd_draw(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# ---------------------------------------------------------------------- report
+def _add_report(sub) -> None:
+    p = sub.add_parser("report", help="write the equilibrium explorer: one self-contained "
+                       "HTML page (state picker, strategies, plays, value against ammo)")
+    _add_model_options(p, "path of a YAML model file, or of a saved solution (.json, from "
+                       "adgt export --format json)")
+    _add_solver_options(p)
+    p.add_argument("--out", required=True, metavar="FILE", help="output HTML file")
+    p.add_argument("--seeds", type=_nonneg_int, nargs="+", default=[0, 1, 2, 3, 4],
+                   help="seeds of the sampled equilibrium plays embedded (default 0 1 2 3 4)")
+    p.add_argument("--max-steps", type=int, default=200, help="cap on the steps of each play")
+    p.add_argument("--all-states", action="store_true",
+                   help="embed every state, not only those reachable under the equilibrium")
+    p.add_argument("--no-compare", action="store_true",
+                   help="skip the security / naive comparison (exact best responses)")
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .explorer import page_data, page_html
+
+    if args.model.lower().endswith(".json"):  # a saved solution of adgt export --format json
+        from .export import read_solution_json
+
+        for opt in ("ammo", "robots", "discount"):
+            if getattr(args, opt) is not None:
+                raise OptionError(f"--{opt}: cannot override a saved solution ({args.model}); "
+                                  "pass the YAML model to solve it again")
+        sol = read_solution_json(args.model)
+    else:
+        sol = solve_from_args(args)
+    if args.max_steps < 1:
+        raise OptionError(f"--max-steps: must be an integer >= 1, got {args.max_steps}")
+    data = page_data(sol, seeds=args.seeds, max_steps=args.max_steps,
+                     all_states=args.all_states, compare=not args.no_compare)
+    text = page_html(data)
+    _write_text(args.out, text)
+    c = data["counts"]
+    print(f"{args.out}: explorer of model '{sol.model.name}', {c['embedded']} of {c['total']} "
+          f"states embedded, {len(text.encode()) / 1024:.0f} KiB")
+    if not sol.converged:
+        lo, up = sol.interval()
+        print(f"adgt: error: the value bracket did not close: value in [{lo:.12g}, {up:.12g}] "
+              "(the page says so)", file=sys.stderr)
+        return EXIT_UNCERTIFIED
+    return EXIT_OK
+
+
 _COMMANDS: dict[str, tuple[Callable, Callable]] = {
     "validate": (_add_validate, _cmd_validate),
     "solve": (_add_solve, _cmd_solve),
@@ -515,6 +563,7 @@ _COMMANDS: dict[str, tuple[Callable, Callable]] = {
     "random": (_add_random, _cmd_random),
     "study": (_add_study, _cmd_study),
     "draw": (_add_draw, _cmd_draw),
+    "report": (_add_report, _cmd_report),
 }
 
 

@@ -26,7 +26,8 @@ default, which has the same value as the game of distinguishable robots.
 Full solution (JSON)
 --------------------
 :func:`solution_to_dict` lists every state ``(positions, graph, ammo)`` with its certified
-bracket, the paper's bounds, and both players' mixed strategies.
+bracket, the paper's bounds, and both players' mixed strategies; :func:`solution_from_dict`
+reads it back into a :class:`~adgt.result.SolveResult` (e.g. for ``adgt report``).
 """
 
 from __future__ import annotations
@@ -37,8 +38,11 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from .errors import ModelError
 from .model import Model
-from .result import SolveResult
+from .result import SolveResult, relative_gap
 from .state_space import JointStateGraph
 
 __all__ = [
@@ -49,6 +53,8 @@ __all__ = [
     "solution_to_dict",
     "solution_to_json",
     "write_solution_json",
+    "solution_from_dict",
+    "read_solution_json",
 ]
 
 #: Formats of ``adgt export --format``.
@@ -294,3 +300,90 @@ def write_solution_json(result: SolveResult, path: str | os.PathLike[str]) -> Pa
     path.write_text(solution_to_json(result, indent=1), encoding="utf-8")
     return path
 
+
+
+def solution_from_dict(data: dict) -> SolveResult:
+    """Rebuild a :class:`~adgt.result.SolveResult` from :func:`solution_to_dict`.
+
+    The joint state graph is rebuilt from the embedded model; brackets, bounds and both
+    strategies are read at every state (strategy entries below 1e-12 were not saved, so the
+    strategies are those of the file). ``max_iter`` is not saved and is set to the number of
+    sweeps performed; a non-finite bound (saved as ``null``) is read as ``inf``.
+
+    Raises
+    ------
+    ModelError
+        If ``data`` is not an adgt solution (``format``/``version``), its model is invalid, or a
+        state or move does not belong to the model's game.
+    """
+    from .policy import state_index
+    from .state_space import JointStateGraph
+
+    if not isinstance(data, dict) or data.get("format") != "adgt-solution":
+        raise ModelError("format: not an adgt solution (expected 'adgt-solution', written by "
+                         "adgt export --format json)")
+    if data.get("version") != 1:
+        raise ModelError(f"version: unsupported solution version {data.get('version')!r} "
+                         "(expected 1)")
+    try:
+        solver, states = data["solver"], data["states"]
+        model = Model.from_dict(data["model"])
+        game = JointStateGraph.from_model(model, reduce=bool(solver.get("reduced", True)))
+        A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
+        if len(states) != game.num_states:
+            raise ModelError(f"states: {len(states)} states, but the model's game has "
+                             f"{game.num_states}")
+        v_lo, v_up, b_lo, b_up = (np.zeros((A1, K, P)) for _ in range(4))
+        red = np.zeros((A1, K, P, K))
+        entries: list[list[tuple[int, float]]] = [[] for _ in range(game.num_states)]
+        next_of = [dict(zip(game.act_next[game.act_ptr[p]:game.act_ptr[p + 1]].tolist(),
+                            range(int(game.act_ptr[p]), int(game.act_ptr[p + 1])), strict=True))
+                   for p in range(P)]
+        for st in states:
+            a, k, p = state_index(game, (list(st["positions"]), st["graph"], st["ammo"]))
+            v_lo[a, k, p], v_up[a, k, p] = st["value_interval"]
+            b_lo[a, k, p], b_up[a, k, p] = (np.inf if b is None else b for b in st["bounds"])
+            for e in st["red"]:
+                red[a, k, p, model.graph_index(e["graph"])] = e["probability"]
+            s = (a * K + k) * P + p
+            for e in st["blue"]:
+                q = state_index(game, (list(e["next"]), st["graph"], st["ammo"]))[2]
+                if q not in next_of[p]:
+                    raise ModelError(f"states: move to {e['next']} is not an action at "
+                                     f"positions {st['positions']}")
+                entries[s].append((next_of[p][q], float(e["probability"])))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelError(f"solution: malformed adgt solution ({type(exc).__name__}: {exc})"
+                         ) from None
+    for e in entries:  # the solver's order (by action), which the samplers depend on
+        e.sort()
+    counts = np.array([len(e) for e in entries])
+    ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    flat = [x for e in entries for x in e]
+    return SolveResult(
+        game=game, v_lower=v_lo, v_upper=v_up, bound_lower=b_lo, bound_upper=b_up,
+        red_prob=red, blue_ptr=ptr, blue_act=np.array([j for j, _ in flat], dtype=np.int64),
+        blue_prob=np.array([q for _, q in flat]), num_iter=int(solver["iterations"]),
+        converged=bool(data["converged"]), gap=float(relative_gap(v_lo, v_up).max()),
+        method=str(solver["method"]), solver=str(solver["backend"]),
+        tol=float(solver["tolerance"]), max_iter=int(solver["iterations"]),
+        wall_time_s=float(solver["seconds"]))
+
+
+def read_solution_json(path: str | os.PathLike[str]) -> SolveResult:
+    """Read a solution written by :func:`write_solution_json` (``adgt export --format json``).
+
+    Raises
+    ------
+    ModelError
+        If the file cannot be read, is not JSON, or is not an adgt solution.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path}: not JSON ({exc.msg}, line {exc.lineno})") from None
+    return solution_from_dict(data)

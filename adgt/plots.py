@@ -544,14 +544,10 @@ def draw_model(model: Model, ax: Axes | Sequence[Axes] | None = None, *,
 # ---------------------------------------------------------------------------- draw_policy
 def _blue_edge_mass(sol: SolveResult, state) -> tuple[Counter, list[tuple[float, str]]]:
     """Expected number of robots on each move (u, v), and the joint moves as text lines."""
-    strat = sol.strategies(state)
-    model = sol.model
-    mass: Counter = Counter()
+    mass = Counter(sol.edge_robots(state))
     lines = []
-    for entry in strat["blue"]:
+    for entry in sol.strategies(state)["blue"]:
         q = float(entry["probability"])
-        for u, v in entry["moves"]:
-            mass[(model.node_index(u), model.node_index(v))] += q
         moves = ", ".join(f"{u}->{v}" if u != v else f"{u} waits" for u, v in entry["moves"])
         lines.append((q, moves))
     return mass, lines

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -179,6 +181,22 @@ class SolveResult:
                for g, q in enumerate(self.red_strategy(a, k, p)) if q >= _SHOW]
         return {"blue": blue, "red": red}
 
+    def edge_robots(self, state: State | None = None) -> dict[tuple[int, int], float]:
+        """Expected number of robots taking each move under blue's strategy at a state.
+
+        Keys are ``(u, v)`` node indices (``u == v``: waiting), summed over blue's joint moves
+        of :meth:`strategies` weighted by their probabilities; for one robot, the probability
+        of each move. These are the arrows of ``adgt draw --what policy``.
+        """
+        model = self.model
+        mass: dict[tuple[int, int], float] = {}
+        for entry in self.strategies(state)["blue"]:
+            q = float(entry["probability"])
+            for u, v in entry["moves"]:
+                e = (model.node_index(u), model.node_index(v))
+                mass[e] = mass.get(e, 0.0) + q
+        return mass
+
     # ------------------------------------------------------------------ reports
     def to_dict(self, state: State | None = None) -> dict:
         """JSON-safe summary at a state (default: the start state), as ``adgt solve --json``."""
@@ -242,6 +260,16 @@ class SolveResult:
                      f"{s['states']} states, {s['joint_actions']} joint actions, "
                      f"{s['seconds']:.3f} s")
         return "\n".join(lines)
+
+    def to_html(self, path: str | os.PathLike[str], **options: Any) -> Path:
+        """Write the equilibrium explorer, one self-contained HTML page, to ``path``.
+
+        A thin wrapper of :func:`adgt.explorer.write_html` (``options`` are passed on, e.g.
+        ``seeds``, ``all_states``); returns the path written.
+        """
+        from .explorer import write_html  # the explorer builds on this module
+
+        return write_html(self, path, **options)
 
     def __repr__(self) -> str:
         return (f"SolveResult(model={self.model.name!r}, converged={self.converged}, "

@@ -1,0 +1,202 @@
+"""The equilibrium explorer's data (adgt.explorer) against the SolveResult it comes from."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import adgt
+from adgt import explorer
+from adgt.cli import main
+from adgt.errors import OptionError
+from adgt.evaluation import evaluate, named_policies
+from adgt.export import solution_from_dict, solution_to_dict
+from adgt.policy import equilibrium_policies, state_labels
+from adgt.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = re.compile(r'<script id="adgt-data" type="application/json">(.*?)</script>', re.S)
+
+
+@pytest.fixture(scope="module")
+def coordination() -> adgt.SolveResult:
+    return adgt.solve(adgt.load_model(ROOT / "models" / "coordination.yaml"))
+
+
+@pytest.fixture(scope="module")
+def two_branches_sol() -> adgt.SolveResult:
+    return adgt.solve(adgt.load_model(ROOT / "models" / "two-branches.yaml"))
+
+
+def embedded(data: dict) -> dict[tuple[int, int, int], dict]:
+    """The page's states by (alpha, k, p) of the game (positions back to game indices)."""
+    return {tuple(map(int, key.split(","))): rec for key, rec in data["states"].items()}
+
+
+def game_state(sol, data, key) -> tuple[int, int, int]:
+    a, k, i = key
+    return a, k, sol.game.position_index(data["positions"][i])
+
+
+def test_states_match_the_solution_at_sampled_states(coordination) -> None:
+    sol = coordination
+    model = sol.model
+    data = explorer.page_data(sol, seeds=[0], all_states=True, compare=False)
+    states = embedded(data)
+    assert len(states) == sol.game.num_states == data["counts"]["total"]
+    rng = np.random.default_rng(0)
+    keys = list(states)
+    for n in rng.choice(len(keys), size=min(40, len(keys)), replace=False):
+        key = keys[int(n)]
+        a, k, p = game_state(sol, data, key)
+        rec = states[key]
+        labels = state_labels(sol.game, a, k, p)
+        assert (rec["lo"], rec["up"]) == sol.interval(labels)
+        assert (rec["jl"], rec["ju"]) == sol.bounds(labels)
+        strat = sol.strategies(labels)
+        assert [q for q, _, _ in rec["blue"]] == [e["probability"] for e in strat["blue"]]
+        for (_, moves, nxt), e in zip(rec["blue"], strat["blue"], strict=True):
+            got = [[model.nodes[moves[i]], model.nodes[moves[i + 1]]]
+                   for i in range(0, len(moves), 2)]
+            assert got == e["moves"]
+            # the successor position is where the moves lead
+            assert sorted(data["positions"][nxt]) == sorted(moves[1::2])
+        assert [[model.graphs[g], q] for g, q in rec["red"]] == \
+            [[e["graph"], e["probability"]] for e in strat["red"]]
+        # expected robots per edge: out of each node leave as many robots as stand on it
+        out = np.zeros(model.num_nodes)
+        for u, _, m in rec["mass"]:
+            out[u] += m
+        here = np.bincount(sol.game.positions[p], minlength=model.num_nodes)
+        assert out == pytest.approx(here, abs=1e-6)
+        assert {(u, v): m for u, v, m in rec["mass"]} == sol.edge_robots(labels)
+
+
+def test_reachable_states_of_the_hand_solved_game(two_branches_sol) -> None:
+    sol = two_branches_sol
+    data = explorer.page_data(sol, seeds=[0, 1], compare=False)
+    got = {state_labels(sol.game, *game_state(sol, data, key)) for key in embedded(data)}
+    # blue mixes 1->2 / 1->3, red stays (g1, ammo 1) or switches to g2 (ammo 0)
+    assert got == {((1,), "g1", 1), ((2,), "g1", 1), ((3,), "g1", 1), ((2,), "g2", 0),
+                   ((3,), "g2", 0), ((4,), "g1", 1), ((4,), "g2", 0)}
+    assert data["counts"] == {"embedded": 7, "total": 16, "left_out": 9, "all_states": False}
+
+
+def test_sampled_plays_stay_in_the_reachable_states(coordination) -> None:
+    sol = coordination
+    reach = set(explorer.reachable_states(sol))
+    blue, red = equilibrium_policies(sol)
+    for seed in range(50):
+        run = simulate(sol.game, blue, red, seed=seed)
+        for pos, g, a in zip(run.positions, run.graphs, run.ammo, strict=True):
+            assert sol.state_index((list(pos), g, a)) in reach
+
+
+def test_plays_are_those_of_adgt_simulate(coordination) -> None:
+    sol = coordination
+    data = explorer.page_data(sol, seeds=[3, 7], compare=False)
+    blue, red = equilibrium_policies(sol)
+    model = sol.model
+    for play, seed in zip(data["plays"][:2], [3, 7], strict=True):
+        run = simulate(sol.game, blue, red, seed=seed, max_steps=200)
+        assert play["seed"] == seed
+        assert [[model.nodes[i] for i in pos] for pos in play["positions"]] == \
+            [list(p) for p in run.positions]
+        assert [model.graphs[k] for k in play["graphs"]] == run.graphs
+        assert play["ammo"] == run.ammo and play["cost"] == run.cost
+        # every state of a play is embedded
+        for pos, k, a in zip(play["positions"], play["graphs"], play["ammo"], strict=True):
+            p = sol.game.position_index(pos)
+            i = data["positions"].index(sol.game.positions[p].tolist())
+            assert f"{a},{k},{i}" in data["states"]
+
+
+def test_most_likely_play_of_the_hand_solved_game(two_branches_sol) -> None:
+    sol = two_branches_sol
+    play = explorer.most_likely_play(sol)
+    labels = [state_labels(sol.game, *s) for s in play["states"]]
+    # blue's tie 1->2 / 1->3 (0.5 each) goes to the first listed; red stays (0.75)
+    first = sol.strategies()["blue"][0]["moves"][0][1]
+    assert labels[0] == ((1,), "g1", 1)
+    assert labels[1] == ((first,), "g1", 1)
+    assert labels[-1][0] == (4,) and play["end"] == "goal"
+    w = {2: 1 + 8, 3: 4 + 2}[first]  # the edge weights on g1
+    assert play["cost"][-1] == pytest.approx(w)
+
+
+def test_value_against_ammo_and_comparison(two_branches_sol) -> None:
+    sol = two_branches_sol
+    data = explorer.page_data(sol, seeds=[0])
+    assert [c["ammo"] for c in data["ammo_curve"]] == [0, 1]
+    a1 = sol.model.with_(ammo=0)
+    assert 0.5 * (data["ammo_curve"][0]["lo"] + data["ammo_curve"][0]["up"]) == \
+        pytest.approx(adgt.solve(a1).value(), rel=1e-9)
+    assert 0.5 * (data["ammo_curve"][1]["lo"] + data["ammo_curve"][1]["up"]) == \
+        pytest.approx(7.5, rel=1e-8)
+    rows = {r["blue"]: r for r in data["comparison"]}
+    assert rows["equilibrium"]["best-response"] == pytest.approx(7.5, rel=1e-8)
+    assert rows["security"]["best-response"] == pytest.approx(9.0, rel=1e-8)
+    bp, rp = named_policies(sol.game, "naive", "best-response", solution=sol)
+    assert rows["naive"]["best-response"] == evaluate(sol.game, bp, rp).value()
+
+
+def test_page_is_self_contained_and_states_version_and_hash(tmp_path, two_branches_sol) -> None:
+    sol = two_branches_sol
+    spec = sol.model.to_dict()
+    spec["description"] = "tricky </script><script>alert(1)</script> text"
+    tricky = adgt.solve(adgt.Model.from_dict(spec))
+    path = tricky.to_html(tmp_path / "game.html")
+    text = path.read_text()
+    assert text.count("<script") == 2 and text.count("</script>") == 2
+    data = json.loads(DATA.search(text).group(1))
+    assert data["model"]["description"] == spec["description"]
+    assert data["adgt_version"] == adgt.__version__
+    assert data["model_hash"] == explorer.model_hash(tricky.model)
+    assert explorer.model_hash(sol.model) != data["model_hash"]
+    assert explorer.model_hash(adgt.load_model(ROOT / "models" / "two-branches.yaml")) == \
+        explorer.model_hash(sol.model)
+    urls = set(re.findall(r"https?://[^\s\"'<>)]+", text))
+    assert urls == {"http://www.w3.org/2000/svg"}  # the SVG namespace, never fetched
+    assert "<link" not in text and "src=" not in text
+
+
+def test_saved_solution_gives_the_same_page(coordination) -> None:
+    sol = coordination
+    back = solution_from_dict(json.loads(json.dumps(solution_to_dict(sol))))
+    a = explorer.page_data(sol, seeds=[0, 1, 2], compare=False)
+    b = explorer.page_data(back, seeds=[0, 1, 2], compare=False)
+    assert a["states"] == b["states"] and a["plays"] == b["plays"]
+    assert a["ammo_curve"] == b["ammo_curve"] and a["model_hash"] == b["model_hash"]
+
+
+def test_all_states_has_a_limit(monkeypatch, two_branches_sol) -> None:
+    monkeypatch.setattr(explorer, "MAX_ALL_STATES", 10)
+    with pytest.raises(OptionError, match="all_states: the game has 16 states"):
+        explorer.page_data(two_branches_sol, all_states=True)
+
+
+def test_cli_report_from_model_and_from_saved_solution(tmp_path, capsys) -> None:
+    model = str(ROOT / "models" / "two-branches.yaml")
+    out = tmp_path / "a.html"
+    assert main(["report", model, "--out", str(out), "--seeds", "0", "1"]) == 0
+    assert "7 of 16 states embedded" in capsys.readouterr().out
+    saved = tmp_path / "sol.json"
+    assert main(["export", model, "--format", "json", "--out", str(saved)]) == 0
+    out2 = tmp_path / "b.html"
+    assert main(["report", str(saved), "--out", str(out2), "--seeds", "0", "1"]) == 0
+    a = json.loads(DATA.search(out.read_text()).group(1))
+    b = json.loads(DATA.search(out2.read_text()).group(1))
+    assert a["states"] == b["states"] and a["plays"] == b["plays"]
+    capsys.readouterr()
+    assert main(["report", str(saved), "--ammo", "0", "--out", str(out2)]) == 2
+    assert "--ammo: cannot override a saved solution" in capsys.readouterr().err
+    assert main(["report", model, "--out", str(tmp_path / "no" / "x.html")]) == 2
+    assert "--out: cannot write" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "something"}')
+    assert main(["report", str(bad), "--out", str(out2)]) == 2
+    assert "format: not an adgt solution" in capsys.readouterr().err
