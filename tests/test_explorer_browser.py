@@ -1,0 +1,188 @@
+"""The explorer page in a real browser: headless Chromium driven by Selenium.
+
+Needs Debian's ``chromium`` and ``chromium-driver`` (``apt-get install -y chromium
+chromium-driver``) and the ``selenium`` package (in the ``test`` extra); without them the tests
+are skipped with that message, or fail when ``ADGT_REQUIRE_BROWSER=1`` (``.ci/run`` sets it once
+the browser is installed). Chromium runs offline: no network, a fresh profile.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import pytest
+
+import adgt
+from adgt.policy import equilibrium_policies, state_labels
+from adgt.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+INSTALL = ("install headless Chromium with: apt-get install -y chromium chromium-driver, and "
+           "pip install selenium (or pip install -e '.[test]')")
+#: Flags of an offline, throw-away browser (the profile directory is added per run).
+CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                  "--no-first-run", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--window-size=1400,1000")
+
+
+def _executable(names: tuple[str, ...], env: str) -> str | None:
+    if os.environ.get(env):
+        return os.environ[env] if os.access(os.environ[env], os.X_OK) else None
+    return next((p for p in map(shutil.which, names) if p), None)
+
+
+def _missing(why: str) -> None:
+    """Skip, or fail where the browser is required (``ADGT_REQUIRE_BROWSER=1``, set by CI)."""
+    if os.environ.get("ADGT_REQUIRE_BROWSER") == "1":
+        pytest.fail(f"{why}; {INSTALL}")
+    pytest.skip(f"{why}; {INSTALL}")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+    except ImportError:
+        _missing("selenium is not installed")
+    binary = _executable(("chromium", "chromium-browser"), "ADGT_CHROMIUM")
+    driver_path = _executable(("chromedriver",), "ADGT_CHROMEDRIVER")
+    if binary is None or driver_path is None:
+        _missing("chromium or chromedriver not found")
+    profile = tempfile.mkdtemp(prefix="adgt-chromium-")
+    options = webdriver.ChromeOptions()
+    options.binary_location = binary
+    for flag in (*CHROMIUM_FLAGS, f"--user-data-dir={profile}"):
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    driver = webdriver.Chrome(options=options, service=Service(driver_path))
+    try:
+        yield driver
+    finally:
+        driver.quit()
+        shutil.rmtree(profile, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def ten_nodes() -> adgt.SolveResult:
+    return adgt.solve(adgt.load_model(ROOT / "models" / "ten-nodes.yaml"))
+
+
+def _console_errors(driver) -> list[str]:
+    return [e["message"] for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+
+
+def _open(driver, path: Path) -> None:
+    driver.get(path.resolve().as_uri())
+    assert driver.find_element("tag name", "body").get_attribute("data-ready") == "1"
+
+
+def _shown_blue(driver) -> list[tuple[float, str, str]]:
+    return [(float(li.get_attribute("data-prob")), li.get_attribute("data-moves"), li.text)
+            for li in driver.find_elements("css selector", "#blue-list li")]
+
+
+def _shown_red(driver) -> list[tuple[str, float]]:
+    return [(r.get_attribute("data-graph"), float(r.get_attribute("data-prob")))
+            for r in driver.find_elements("css selector", "#red-list .bar")]
+
+
+def _expected_blue(sol, state) -> list[tuple[float, str]]:
+    return [(e["probability"], ", ".join(f"{u}->{v}" for u, v in e["moves"]))
+            for e in sol.strategies(state)["blue"]]
+
+
+def _status(driver) -> str:
+    return driver.find_element("id", "state-status").text
+
+
+def test_start_state_is_shown_as_adgt_solve_prints_it(browser, ten_nodes, tmp_path) -> None:
+    sol = ten_nodes
+    path = sol.to_html(tmp_path / "ten.html")
+    _open(browser, path)
+    summary = sol.summary().splitlines()
+    i = summary.index("blue strategy:")
+    j = summary.index("red strategy (next graph):")
+    blue_lines = [s.strip() for s in summary[i + 1:j]]
+    red_lines = [s.strip() for s in summary[j + 1:] if s.startswith("  ")]
+    shown = _shown_blue(browser)
+    assert [text for _, _, text in shown] == blue_lines
+    assert [(q, mv) for q, mv, _ in shown] == _expected_blue(sol, None)
+    red_text = [" ".join(r.find_element("class name", "q").text.split() +
+                         [r.get_attribute("data-graph")])
+                for r in browser.find_elements("css selector", "#red-list .bar")]
+    assert [" ".join(s.split()) for s in red_lines] == red_text
+    assert browser.find_element("id", "value").text.split()[1] == f"{sol.value():.10g}"
+    assert "(the start state)" in _status(browser)
+    assert _console_errors(browser) == []
+
+
+def test_pick_a_state_step_a_play_and_click(browser, ten_nodes, tmp_path) -> None:
+    from selenium.webdriver.support.ui import Select
+
+    sol = ten_nodes
+    game, model = sol.game, sol.model
+    path = sol.to_html(tmp_path / "ten.html", seeds=[1, 2])
+    _open(browser, path)
+
+    # pick a reachable state with a mixed blue strategy, through the selects
+    from adgt.explorer import reachable_states
+
+    state = next(s for s in reachable_states(sol)[1:]
+                 if len(sol.strategies(state_labels(game, *s))["blue"]) > 1)
+    positions, graph, ammo = state_labels(game, *state)
+    for m, node in enumerate(positions):
+        Select(browser.find_element("id", f"robot-{m}")).select_by_visible_text(str(node))
+    Select(browser.find_element("id", "graph-pick")).select_by_visible_text(str(graph))
+    Select(browser.find_element("id", "ammo-pick")).select_by_visible_text(str(ammo))
+    labels = (list(positions), graph, ammo)
+    assert [(q, mv) for q, mv, _ in _shown_blue(browser)] == _expected_blue(sol, labels)
+    assert _shown_red(browser) == [(e["graph"], e["probability"])
+                                   for e in sol.strategies(labels)["red"]]
+    lo, up = sol.interval(labels)
+    assert browser.find_element("id", "value").text.split()[1] == f"{0.5 * (lo + up):.10g}"
+    mass = {el.get_attribute("data-edge"): float(el.get_attribute("data-mass"))
+            for el in browser.find_elements("css selector", "#graph text.mass")}
+    want = {f"{model.nodes[u]}->{model.nodes[v]}": m
+            for (u, v), m in sol.edge_robots(labels).items()
+            if u != model.goal or v != model.goal}
+    assert mass == want
+
+    # a state the page left out says so
+    Select(browser.find_element("id", "ammo-pick")).select_by_visible_text("0")
+    if sol.state_index((list(positions), graph, 0)) not in set(reachable_states(sol)):
+        assert "not embedded" in _status(browser)
+
+    # click the most likely next state
+    browser.find_element("id", "to-start").click()
+    first = browser.find_elements("css selector", "#next-list li")[0]
+    key = first.get_attribute("data-key")
+    first.click()
+    assert browser.find_element("id", "state-status").get_attribute("data-key") == key
+
+    # clicking a node moves the selected robot
+    browser.find_element("id", "to-start").click()
+    browser.find_element("id", "robot-0").click()
+    browser.find_element("css selector", '#graph g.node[data-node="2"]').click()
+    assert Select(browser.find_element("id", "robot-0")).first_selected_option.text == "2"
+
+    # step the sampled play of seed 1 forwards and backwards, as adgt simulate --seed 1
+    blue, red = equilibrium_policies(sol)
+    run = simulate(game, blue, red, seed=1, max_steps=200)
+    Select(browser.find_element("id", "play-pick")).select_by_index(0)
+    browser.find_element("id", "play-first").click()
+    assert run.num_steps >= 3
+    for button, t in [("fwd", 1), ("fwd", 2), ("fwd", 3), ("back", 2)]:
+        browser.find_element("id", f"play-{button}").click()
+        where = browser.find_element("id", "play-where")
+        assert where.get_attribute("data-t") == str(t)
+        row = run.rows()[t]
+        assert f"cost so far {row['cost']:.10g}" in where.text
+        status = _status(browser)
+        shown = status.split("]")[0].split("[")[1].split(", ")
+        assert sorted(shown) == sorted(str(x) for x in row["positions"])
+        assert f"graph {row['graph']}, ammo {row['ammo']}" in status
+    assert _console_errors(browser) == []
