@@ -66,9 +66,17 @@ const L = M.layout;
 const xs = L.map(function (p) { return p[0]; }), ys = L.map(function (p) { return p[1]; });
 const minX = Math.min.apply(null, xs), maxX = Math.max.apply(null, xs);
 const minY = Math.min.apply(null, ys), maxY = Math.max.apply(null, ys);
-const SC = 120, PAD = 60, RAD = 17;
-function px(i) { return [PAD + (L[i][0] - minX) * SC, PAD + (maxY - L[i][1]) * SC]; }
-const W = PAD * 2 + (maxX - minX) * SC, H = PAD * 2 + (maxY - minY) * SC;
+const RAD = 17;  // node height / 2; long labels get wider ellipses
+const RX = M.nodes.map(function (n) { return Math.max(RAD, 4.2 * n.length + 8); });
+const maxRX = Math.max.apply(null, RX);
+const SC = Math.max(120, 2 * maxRX + 70), SCY = 120, PADX = 20 + maxRX, PADY = 50;
+function px(i) { return [PADX + (L[i][0] - minX) * SC, PADY + (maxY - L[i][1]) * SCY]; }
+const W = PADX * 2 + (maxX - minX) * SC, H = PADY * 2 + (maxY - minY) * SCY;
+function ellipseRim(rx, ex, ey, ry) {  // centre-to-rim distance of an ellipse along (ex, ey)
+  const n = Math.hypot(ex, ey) || 1, c = ex / n, s = ey / n, b = ry || 18;
+  return 1 / Math.sqrt((c / rx) * (c / rx) + (s / b) * (s / b));
+}
+function rim(i, ex, ey) { return ellipseRim(RX[i], ex, ey, RAD); }
 const twin = new Set(M.edges.map(function (e) { return e[0] + ">" + e[1]; }));
 let wlo = Infinity, whi = -Infinity;
 M.edges.forEach(function (e) {
@@ -87,12 +95,12 @@ function geom(u, v) {  // a quadratic curve from u to v (bent when the reverse e
   const span = Math.abs(L[v][0] - L[u][0]);
   let bend = twin.has(v + ">" + u) ? 0.18 : (span > 1.5 ? 0.12 : 0);
   const mx = (a[0] + b[0]) / 2 - dy / d * bend * d, my = (a[1] + b[1]) / 2 + dx / d * bend * d;
-  // trim both ends to the node circles
-  function trim(p, q) {
-    const ex = q[0] - p[0], ey = q[1] - p[1], n = Math.hypot(ex, ey) || 1;
-    return [p[0] + ex / n * (RAD + 2), p[1] + ey / n * (RAD + 2)];
+  // trim both ends to the node ellipses
+  function trim(p, q, i) {
+    const ex = q[0] - p[0], ey = q[1] - p[1], n = Math.hypot(ex, ey) || 1, r = rim(i, ex, ey);
+    return [p[0] + ex / n * (r + 2), p[1] + ey / n * (r + 2)];
   }
-  const s = trim(a, [mx, my]), t = trim(b, [mx, my]);
+  const s = trim(a, [mx, my], u), t = trim(b, [mx, my], v);
   return {d: "M" + s[0] + "," + s[1] + " Q" + mx + "," + my + " " + t[0] + "," + t[1],
           lx: 0.25 * s[0] + 0.5 * mx + 0.25 * t[0], ly: 0.25 * s[1] + 0.5 * my + 0.25 * t[1],
           nx: -dy / d, ny: dx / d};
@@ -148,7 +156,7 @@ function drawGraph(st, rec) {
   for (let i = 0; i < N; i++) {
     const p = px(i);
     const gr = sv("g", {class: "node", "data-node": label(i), style: "cursor:pointer"});
-    gr.appendChild(sv("circle", {cx: p[0], cy: p[1], r: RAD,
+    gr.appendChild(sv("ellipse", {cx: p[0], cy: p[1], rx: RX[i], ry: RAD,
       fill: i === M.goal ? GOLD : (count[i] ? "#cfe0ff" : "#fff"), stroke: "#333",
       "stroke-width": 1.3}));
     gr.appendChild(sv("text", {x: p[0], y: p[1] + 4.5, "text-anchor": "middle",
@@ -157,9 +165,9 @@ function drawGraph(st, rec) {
       gr.appendChild(sv("text", {x: p[0], y: p[1] + RAD + 13, "text-anchor": "middle",
         "font-size": 11, fill: "#777"}, "wait " + waits[i]));
     if (count[i]) {
-      gr.appendChild(sv("circle", {cx: p[0] + RAD * 0.8, cy: p[1] - RAD * 0.8, r: 8,
+      gr.appendChild(sv("circle", {cx: p[0] + RX[i] * 0.8, cy: p[1] - RAD * 0.8, r: 8,
         fill: BLUE}));
-      gr.appendChild(sv("text", {x: p[0] + RAD * 0.8, y: p[1] - RAD * 0.8 + 4,
+      gr.appendChild(sv("text", {x: p[0] + RX[i] * 0.8, y: p[1] - RAD * 0.8 + 4,
         "text-anchor": "middle", "font-size": 11, fill: "#fff"}, String(count[i])));
     }
     gr.addEventListener("click", function () { clickNode(i); });
@@ -181,13 +189,14 @@ function drawTabs(st) {
 }
 (function drawRed() {
   const svg = document.getElementById("redgraph");
-  const r = 70, cx = 110, cy = 95, pts = [];
+  const rx = M.graphs.map(function (g) { return Math.max(18, 3.8 * g.length + 8); });
+  const big = Math.max.apply(null, rx), r = 50 + big, cx = r + big + 6, cy = r + 24, pts = [];
   for (let k = 0; k < K; k++) {
     const t = -Math.PI / 2 + 2 * Math.PI * k / K;
     pts.push(K === 1 ? [cx, cy] : [cx + r * Math.cos(t), cy + r * Math.sin(t)]);
   }
-  svg.setAttribute("viewBox", "0 0 220 190");
-  svg.setAttribute("width", "220");
+  svg.setAttribute("viewBox", "0 0 " + 2 * cx + " " + 2 * cy);
+  svg.setAttribute("width", String(2 * cx));
   const defs = sv("defs");
   const mk = sv("marker", {id: "ar-r", viewBox: "0 0 10 10", refX: "9", refY: "5",
     markerUnits: "userSpaceOnUse", markerWidth: "9", markerHeight: "9", orient: "auto"});
@@ -198,14 +207,16 @@ function drawTabs(st) {
     row.forEach(function (k2) {
       if (k2 === k) return;
       const a = pts[k], b = pts[k2], dx = b[0] - a[0], dy = b[1] - a[1], d = Math.hypot(dx, dy);
-      const nx = -dy / d * 5, ny = dx / d * 5, s = 22 / d;
-      svg.appendChild(sv("line", {x1: a[0] + dx * s + nx, y1: a[1] + dy * s + ny,
-        x2: b[0] - dx * s + nx, y2: b[1] - dy * s + ny, stroke: RED, "stroke-width": 1.4,
+      const nx = -dy / d * 5, ny = dx / d * 5;
+      const s0 = (ellipseRim(rx[k], dx, dy) + 3) / d, s1 = (ellipseRim(rx[k2], dx, dy) + 3) / d;
+      svg.appendChild(sv("line", {x1: a[0] + dx * s0 + nx, y1: a[1] + dy * s0 + ny,
+        x2: b[0] - dx * s1 + nx, y2: b[1] - dy * s1 + ny, stroke: RED, "stroke-width": 1.4,
         "marker-end": "url(#ar-r)"}));
     });
   });
   pts.forEach(function (p, k) {
-    svg.appendChild(sv("circle", {cx: p[0], cy: p[1], r: 18, fill: "#fdecea", stroke: RED}));
+    svg.appendChild(sv("ellipse", {cx: p[0], cy: p[1], rx: rx[k], ry: 18, fill: "#fdecea",
+      stroke: RED}));
     svg.appendChild(sv("text", {x: p[0], y: p[1] + 4, "text-anchor": "middle",
       "font-size": 12}, M.graphs[k]));
   });
@@ -412,8 +423,23 @@ function renderPlay() {
     "(the most likely play cycles from here)" : "(stopped before the goal)"]));
 }
 
+// a link can open a state or a step of a play: game.html#state=5,0,0 or #play=1&t=3
+function openHash() {
+  const h = new URLSearchParams(location.hash.slice(1));
+  if (h.has("play") && D.plays[Number(h.get("play"))]) {
+    document.getElementById("play-pick").value = h.get("play");
+    startPlay(Number(h.get("play")));
+    playT = Math.max(0, Math.min(play.graphs.length - 1, Number(h.get("t")) || 0));
+    showPlayState();
+  } else if (h.has("state") && D.states[h.get("state")]) {
+    goTo(h.get("state"));
+  } else {
+    goTo(D.start);
+  }
+}
 buildPicker();
 buildStepper();
-goTo(D.start);
+openHash();
+window.addEventListener("hashchange", openHash);
 document.body.dataset.ready = "1";
 })();
