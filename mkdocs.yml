@@ -4,6 +4,7 @@ docs_dir: docs
 strict: true
 exclude_docs: |
   make_figures.py
+  make_screenshots.py
 nav:
   - Home: index.md
   - Tutorial: tutorial.md

@@ -508,6 +508,8 @@ def _cmd_draw(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- report
 def _add_report(sub) -> None:
+    from .explorer import MAX_STATES
+
     p = sub.add_parser("report", help="write the equilibrium explorer: one self-contained "
                        "HTML page (state picker, strategies, plays, value against ammo)")
     _add_model_options(p, "path of a YAML model file, or of a saved solution (.json, from "
@@ -519,6 +521,9 @@ def _add_report(sub) -> None:
     p.add_argument("--max-steps", type=int, default=200, help="cap on the steps of each play")
     p.add_argument("--all-states", action="store_true",
                    help="embed every state, not only those reachable under the equilibrium")
+    p.add_argument("--max-states", type=int, default=None,
+                   help=f"cap on the states embedded (default {MAX_STATES}, about 6 MB): "
+                   "the nearest to the start")
     p.add_argument("--no-compare", action="store_true",
                    help="skip the security / naive comparison (exact best responses)")
 
@@ -539,7 +544,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
     if args.max_steps < 1:
         raise OptionError(f"--max-steps: must be an integer >= 1, got {args.max_steps}")
     data = page_data(sol, seeds=args.seeds, max_steps=args.max_steps,
-                     all_states=args.all_states, compare=not args.no_compare)
+                     all_states=args.all_states, compare=not args.no_compare,
+                     max_states=args.max_states)
     text = page_html(data)
     _write_text(args.out, text)
     c = data["counts"]

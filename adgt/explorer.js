@@ -57,8 +57,10 @@ function posText(nodes) { return "[" + nodes.map(label).join(", ") + "]"; }
     D.solver.relative_gap.toExponential(2) + ")"));
   h.appendChild(el("p", {id: "counts"}, c.all_states ?
     "All " + c.total + " states embedded." :
-    c.embedded + " of " + c.total + " states embedded (those reachable from the start " +
-    "under the equilibrium); " + c.left_out + " left out."));
+    c.embedded + " of " + c.total + " states embedded (" + (c.reachable > c.max_states ?
+    "the " + c.max_states + " nearest to the start of the " + c.reachable + " reachable" :
+    "those reachable from the start") + " under the equilibrium); " + c.left_out +
+    " left out."));
 })();
 
 // ------------------------------------------------------------------ graph drawing

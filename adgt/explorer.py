@@ -23,9 +23,12 @@ Python, from the :class:`~adgt.result.SolveResult`; the page only looks values u
 
 Size. By default the page embeds only the states reachable from the start state when both
 players follow the equilibrium (moves of probability at least 1e-9, plus every state of the
-embedded plays) and says how many states were left out; ``all_states=True`` embeds every
-state, up to :data:`MAX_ALL_STATES`. The page states the adgt version and the SHA-256 of the
-model (:func:`model_hash`).
+embedded plays), at most ``max_states`` of them (:data:`MAX_STATES`; the nearest to the start,
+in breadth-first order), and says how many states were left out; ``all_states=True`` embeds
+every state of a game with at most ``max_states`` states. A state takes 200-300 bytes of the
+page, so the default limit keeps a page under about 6 MB (measured sizes:
+``docs/performance.md``). The page states the adgt version and the SHA-256 of the model
+(:func:`model_hash`).
 """
 
 from __future__ import annotations
@@ -46,11 +49,11 @@ from . import __version__
 from .errors import OptionError
 from .result import SolveResult
 
-__all__ = ["MAX_ALL_STATES", "model_hash", "reachable_states", "most_likely_play",
+__all__ = ["MAX_STATES", "model_hash", "reachable_states", "most_likely_play",
            "page_data", "page_html", "write_html"]
 
-#: Largest game whose every state ``all_states=True`` embeds (about 150 bytes per state).
-MAX_ALL_STATES = 200_000
+#: Default cap on the states a page embeds (200-300 bytes each: about 6 MB at most).
+MAX_STATES = 20_000
 _SHOW = 1e-9  # the threshold of SolveResult.strategies
 _DEFAULT_SEEDS = (0, 1, 2, 3, 4)
 
@@ -151,7 +154,8 @@ def _comparison(sol: SolveResult) -> list[dict]:
 
 
 def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
-              max_steps: int = 200, all_states: bool = False, compare: bool = True) -> dict:
+              max_steps: int = 200, all_states: bool = False, compare: bool = True,
+              max_states: int | None = None) -> dict:
     """Everything the explorer page shows, as JSON-safe data.
 
     Parameters
@@ -164,6 +168,10 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
         Cap on the length of each play.
     all_states : bool
         Embed every state instead of those reachable under the equilibrium.
+    max_states : int, optional
+        Cap on the embedded states (default :data:`MAX_STATES`): the reachable states nearest
+        to the start are kept (the plays' states always are); with ``all_states`` a bigger game
+        is refused.
     compare : bool
         Compute the security / naive comparison (exact best responses; the slow part on big
         games).
@@ -180,8 +188,8 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
     Raises
     ------
     OptionError
-        For ``all_states`` on a game with more than :data:`MAX_ALL_STATES` states, or a bad
-        ``max_steps``.
+        For ``all_states`` on a game with more than ``max_states`` states, or a bad
+        ``max_steps`` or ``max_states``.
     """
     from .plots import node_layout
     from .policy import equilibrium_policies, state_labels
@@ -191,9 +199,13 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
         raise OptionError(f"max_steps: must be an integer >= 1, got {max_steps!r}")
     game, model = sol.game, sol.model
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
-    if all_states and game.num_states > MAX_ALL_STATES:
+    cap = MAX_STATES if max_states is None else max_states
+    if not (isinstance(cap, int) and cap >= 1):
+        raise OptionError(f"max_states: must be an integer >= 1, got {max_states!r}")
+    if all_states and game.num_states > cap:
         raise OptionError(f"all_states: the game has {game.num_states} states, more than the "
-                          f"page's limit of {MAX_ALL_STATES}; embed the reachable states only")
+                          f"page's limit of {cap} (max_states); embed the reachable states "
+                          "only")
 
     blue_pol, red_pol = equilibrium_policies(sol)
     plays = []
@@ -214,7 +226,8 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
     if all_states:
         chosen = [(a, k, p) for a in range(A1) for k in range(K) for p in range(P)]
     else:
-        chosen = reachable_states(sol)
+        reach = reachable_states(sol)
+        chosen = reach[:cap]
         have = set(chosen)
         for play in plays:  # a sampled play may take a move below the threshold
             for pos, k, a in zip(play["positions"], play["graphs"], play["ammo"], strict=True):
@@ -275,7 +288,9 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
         "states": states,
         "counts": {"embedded": len(states), "total": int(game.num_states),
                    "left_out": int(game.num_states) - len(states),
-                   "all_states": bool(all_states)},
+                   "all_states": bool(all_states),
+                   "reachable": None if all_states else len(reach),
+                   "max_states": cap},
         "ammo_curve": curve,
         "comparison": _comparison(sol) if compare else [],
         "plays": plays,

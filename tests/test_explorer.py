@@ -83,7 +83,8 @@ def test_reachable_states_of_the_hand_solved_game(two_branches_sol) -> None:
     # blue mixes 1->2 / 1->3, red stays (g1, ammo 1) or switches to g2 (ammo 0)
     assert got == {((1,), "g1", 1), ((2,), "g1", 1), ((3,), "g1", 1), ((2,), "g2", 0),
                    ((3,), "g2", 0), ((4,), "g1", 1), ((4,), "g2", 0)}
-    assert data["counts"] == {"embedded": 7, "total": 16, "left_out": 9, "all_states": False}
+    assert data["counts"] == {"embedded": 7, "total": 16, "left_out": 9, "all_states": False,
+                              "reachable": 7, "max_states": explorer.MAX_STATES}
 
 
 def test_sampled_plays_stay_in_the_reachable_states(coordination) -> None:
@@ -173,10 +174,20 @@ def test_saved_solution_gives_the_same_page(coordination) -> None:
     assert a["ammo_curve"] == b["ammo_curve"] and a["model_hash"] == b["model_hash"]
 
 
-def test_all_states_has_a_limit(monkeypatch, two_branches_sol) -> None:
-    monkeypatch.setattr(explorer, "MAX_ALL_STATES", 10)
-    with pytest.raises(OptionError, match="all_states: the game has 16 states"):
-        explorer.page_data(two_branches_sol, all_states=True)
+def test_the_page_has_a_size_limit(monkeypatch, coordination) -> None:
+    sol = coordination
+    with pytest.raises(OptionError, match="all_states: the game has .* states, more than the "
+                       "page's limit of 10"):
+        explorer.page_data(sol, all_states=True, max_states=10)
+    reach = explorer.reachable_states(sol)
+    assert len(reach) > 2
+    data = explorer.page_data(sol, seeds=[], max_states=2, compare=False)
+    got = {game_state(sol, data, key) for key in embedded(data)}
+    # the nearest to the start, and the states of the one play (the most likely)
+    assert got == set(reach[:2]) | set(explorer.most_likely_play(sol)["states"])
+    assert data["counts"]["reachable"] == len(reach)
+    monkeypatch.setattr(explorer, "MAX_STATES", 3)
+    assert explorer.page_data(sol, seeds=[], compare=False)["counts"]["max_states"] == 3
 
 
 def test_cli_report_from_model_and_from_saved_solution(tmp_path, capsys) -> None:
