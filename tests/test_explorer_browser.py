@@ -151,10 +151,13 @@ def test_pick_a_state_step_a_play_and_click(browser, ten_nodes, tmp_path) -> Non
             if u != model.goal or v != model.goal}
     assert mass == want
 
-    # a state the page left out says so
+    # a state the page left out says so: the start positions with no ammo left
+    browser.find_element("id", "to-start").click()
     Select(browser.find_element("id", "ammo-pick")).select_by_visible_text("0")
-    if sol.state_index((list(positions), graph, 0)) not in set(reachable_states(sol)):
-        assert "not embedded" in _status(browser)
+    a0, k0, p0 = game.start_state
+    assert (0, k0, p0) not in set(reachable_states(sol))
+    assert "not embedded" in _status(browser)
+    assert browser.find_elements("css selector", "#blue-list li") == []
 
     # click the most likely next state
     browser.find_element("id", "to-start").click()
