@@ -114,6 +114,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     print(f"{args.model}: valid model '{model.name}': {model.num_nodes} nodes, "
           f"{len(model.edges)} edges (loops included), {model.num_graphs} graphs, "
           f"{model.robots} robot(s), ammo {model.ammo}, discount {model.discount:.10g}")
+    for note in model.load_notes():
+        print(f"  {note}")
     return EXIT_OK
 
 
@@ -189,7 +191,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
     fits = budget is None or size.memory_bytes <= budget
     if args.json:
         print(json.dumps({"model": model.name, **size.to_dict(), "memory_budget": budget,
-                          "fits": fits}))
+                          "fits": fits, "dropped_goal_edges": len(model.dropped_goal_edges),
+                          "pruned_nodes": list(model.pruned_nodes)}))
         return EXIT_OK
     kind = "exact (joint state graph built)" if size.exact else \
         "upper bounds from reachable nodes and out-degrees (--exact to count)"
@@ -208,6 +211,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
         f"memory estimate:  {fb(size.memory_bytes)} "
         f"(budget {'none' if budget is None else fb(budget)}"
         f"{'' if fits else '; adgt solve would refuse this game'})",
+        *[f"note:             {note}" for note in model.load_notes()],
     ]))
     return EXIT_OK
 

@@ -16,8 +16,8 @@ paper's):
    start becomes node ``1`` and the goal node ``N`` (the paper's convention).
 4. K = ``num_graphs`` graphs: on each non-loop edge, :math:`(W^1_{ij}, \\dots, W^K_{ij})` is a
    uniformly random permutation of ``weights`` ({2, 4, 8}); with fewer graphs than weights it is
-   the first K entries of such a permutation. Edges leaving the goal are dropped (the goal is
-   absorbing, so they never matter). Every non-goal node has a self-loop of weight 1
+   the first K entries of such a permutation. Edges leaving the goal are left out (moving off
+   the goal is dominated, so they never matter; ``verbatim=True`` writes them). Every non-goal node has a self-loop of weight 1
    (waiting) and the goal a self-loop of weight 0.
 5. Red's action graph is complete, red has ``ammo`` (6) ammo, the ``robots`` (1) blue robots all
    start at node 1 on graph ``g1``; ``discount`` is ``"auto"`` (:math:`1 - 10^{-9}`).
@@ -31,6 +31,12 @@ algorithm NumPy does not promise to keep. The draws are, in order: the
 :math:`N_{max} \\times N_{max}` edge matrix (row-major; redrawn while empty), then one row of
 ``len(weights)`` doubles per surviving non-loop edge, edges in row-major order of their
 final labels.
+
+``verbatim=True`` writes the drawn graph as it is: the edges leaving the goal and the nodes
+that cannot reach it (labels ``N+1..N_max`` in drawing order, with their edges) are written
+too, with ``prune_unreachable: true``. Their weights are drawn *after* those of the other
+edges, so loading the verbatim specification (which drops the goal's out-edges and prunes the
+nodes, see ``docs/models.md``) gives exactly the model of ``verbatim=False``.
 """
 
 from __future__ import annotations
@@ -98,11 +104,12 @@ def random_spec(num_nodes: int, *, seed: int | np.random.Generator | None = None
                 edge_probability: float = 0.5,
                 weights: Sequence[float] = PAPER_WEIGHTS, num_graphs: int = 3,
                 ammo: int = 6, robots: int = 1, discount: float | str = "auto",
-                name: str | None = None) -> dict:
+                name: str | None = None, verbatim: bool = False) -> dict:
     """The YAML specification of a random instance.
 
     Takes the parameters of :func:`random_model` (which validates the result into a
-    :class:`~adgt.model.Model`).
+    :class:`~adgt.model.Model`), and ``verbatim``: also write the edges leaving the goal and
+    the nodes that cannot reach it (see the module notes); the loaded model is the same.
 
     Returns
     -------
@@ -133,20 +140,32 @@ def random_spec(num_nodes: int, *, seed: int | np.random.Generator | None = None
     middle = [int(i) for i in keep if i not in (start, goal)]
     order = [start, *middle, goal]  # old index of new label 1..N
     label = {old: new + 1 for new, old in enumerate(order)}
-    # the goal is absorbing: its out-edges are never used, and Model refuses them
+    # moving off the goal is dominated (the model drops such edges): not written by default
     edge_list = sorted((label[i], label[j]) for i in order for j in order
                        if adj[i, j] and i != goal)
+    extra: list[tuple[int, int]] = []
+    if verbatim:
+        for i in range(n0):
+            if i not in label:
+                label[i] = len(label) + 1
+        extra = sorted((label[i], label[j]) for i in range(n0) for j in range(n0)
+                       if adj[i, j] and (i == goal or i not in order or j not in order))
     keys = rng.random((len(edge_list), len(ws)))
     perm = np.argsort(keys, axis=1, kind="stable")[:, :num_graphs]
+    if extra:  # drawn after the others: the loaded model is that of verbatim=False
+        keys = rng.random((len(extra), len(ws)))
+        perm = np.concatenate([perm, np.argsort(keys, axis=1, kind="stable")[:, :num_graphs]])
     warr = np.asarray(ws, dtype=object)
-    edges = [{"from": u, "to": v, "weights": [warr[c] for c in row]}
-             for (u, v), row in zip(edge_list, perm.tolist(), strict=True)]
+    edges = sorted(({"from": u, "to": v, "weights": [warr[c] for c in row]}
+                    for (u, v), row in zip(edge_list + extra, perm.tolist(), strict=True)),
+                   key=lambda e: (e["from"], e["to"]))
     if name is None:
         name = f"random-n{n0}" + (f"-seed{seed}" if isinstance(seed, numbers.Integral) else "")
-    return {
+    spec = {
         "name": name,
         "description": (f"Modified Erdos-Renyi instance (N_max = {n0}, p = {edge_probability}, "
-                        f"weights {list(ws)}): {len(order)} nodes, {len(edges)} edges"),
+                        f"weights {list(ws)}): {len(order)} nodes, {len(edge_list)} edges"
+                        + (f" ({len(extra)} more written verbatim)" if verbatim else "")),
         "goal": len(order),
         "graphs": [f"g{k + 1}" for k in range(num_graphs)],
         "edges": edges,
@@ -156,6 +175,9 @@ def random_spec(num_nodes: int, *, seed: int | np.random.Generator | None = None
         "start": {"positions": [1], "graph": "g1"},
         "discount": discount,
     }
+    if verbatim:
+        spec["prune_unreachable"] = True
+    return spec
 
 
 def random_model(num_nodes: int, *, seed: int | np.random.Generator | None = None,

@@ -34,7 +34,7 @@ Node = int | str
 AUTO_DISCOUNT = 1.0 - 1e-9
 
 _TOP_KEYS = ("name", "description", "goal", "graphs", "edges", "wait_cost", "red", "robots",
-             "start", "discount")
+             "start", "discount", "prune_unreachable")
 _REQUIRED = ("name", "goal", "graphs", "edges", "red")
 _EDGE_KEYS = ("from", "to", "weights")
 _RED_KEYS = ("ammo", "moves")
@@ -135,6 +135,12 @@ class Model:
         Index of the start graph.
     discount : float
         The discount factor :math:`\\gamma \\in (0, 1]`.
+    dropped_goal_edges : tuple of int
+        Indices into the specification's ``edges`` of the edges leaving the goal: accepted and
+        dropped, since moving off the goal is a dominated action (``docs/theory.md``).
+    pruned_nodes : tuple of Node
+        Labels of the nodes that could not reach the goal, removed with their edges because the
+        specification set ``prune_unreachable: true`` (empty otherwise).
     """
 
     name: str
@@ -151,6 +157,8 @@ class Model:
     discount: float
     description: str = ""
     spec: dict = field(default_factory=dict, repr=False)
+    dropped_goal_edges: tuple[int, ...] = ()
+    pruned_nodes: tuple[Node, ...] = ()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -272,6 +280,26 @@ class Model:
                 return i
         raise ModelError(f"graph {_fmt(name)}: not a graph of model '{self.name}' "
                          f"(graphs: {', '.join(map(str, self.graphs))})")
+
+    def load_notes(self) -> list[str]:
+        """What validation removed from the specification, one sentence each (may be empty).
+
+        Edges leaving the goal (dominated, see ``docs/theory.md``) and nodes pruned by
+        ``prune_unreachable``.
+        """
+        notes = []
+        if self.dropped_goal_edges:
+            shown = ", ".join(f"edges[{i}]" for i in self.dropped_goal_edges[:5])
+            more = ", ..." if len(self.dropped_goal_edges) > 5 else ""
+            notes.append(f"dropped {len(self.dropped_goal_edges)} edge(s) leaving the goal "
+                         f"{_fmt(self.nodes[self.goal])} ({shown}{more}): moving off the goal "
+                         "is dominated by staying")
+        if self.pruned_nodes:
+            shown = ", ".join(_fmt(x) for x in self.pruned_nodes[:8])
+            more = ", ..." if len(self.pruned_nodes) > 8 else ""
+            notes.append(f"pruned {len(self.pruned_nodes)} node(s) that cannot reach the goal: "
+                         f"{shown}{more}")
+        return notes
 
     def to_dict(self) -> dict:
         """The model as a YAML-ready specification (round-trips through :meth:`from_dict`)."""
@@ -548,24 +576,57 @@ def _build(spec: Any, problems: list[str]) -> Model | None:  # noqa: C901 - one 
     if problems or gi is None or K is None:
         return None
 
-    # goal loop and wait loops
+    # edges leaving the goal: accepted, and dropped as dominated (docs/theory.md)
+    dropped = [seen[e] for e in edge_rows if e[0] == gi and e[1] != gi]
+    kept = [j for j, e in enumerate(edge_rows) if not (e[0] == gi and e[1] != gi)]
+    edge_rows = [edge_rows[j] for j in kept]
+    weight_rows = [weight_rows[j] for j in kept]
+    if (gi, gi) in seen and any(w != 0 for w in weight_rows[edge_rows.index((gi, gi))]):
+        problems.append(f"edges[{seen[(gi, gi)]}].weights: the goal's self-loop must weigh 0 "
+                        "in every graph")
+
+    # every node must reach the goal, or be pruned when the model asks for it
+    prune = spec.get("prune_unreachable", False)
+    if not isinstance(prune, bool):
+        problems.append(f"prune_unreachable: must be true or false, got {_fmt(prune)}")
+        prune = False
     n = len(nodes)
-    for a, b in list(edge_rows):
-        if a == gi and b != gi:
-            i = seen[(a, b)]
-            problems.append(f"edges[{i}]: edge leaves the goal {_fmt(nodes[gi])}; "
-                            "the goal is absorbing, remove this edge")
-    if (gi, gi) in seen:
-        i = seen[(gi, gi)]
-        if any(w != 0 for w in weight_rows[edge_rows.index((gi, gi))]):
-            problems.append(f"edges[{i}].weights: the goal's self-loop must weigh 0 "
-                            "in every graph")
-    else:
+    G = nx.DiGraph()
+    G.add_nodes_from(range(n))
+    G.add_edges_from(edge_rows)
+    can_reach = nx.ancestors(G, gi) | {gi}
+    stuck = [i for i in range(n) if i not in can_reach]
+    pruned: list = []
+    if stuck and not prune:
+        shown = ", ".join(_fmt(nodes[s]) for s in stuck[:8]) + (", ..." if len(stuck) > 8 else "")
+        problems.append(f"edges: node(s) {shown} cannot reach the goal {_fmt(nodes[gi])} "
+                        "(set prune_unreachable: true to drop them)")
+    elif stuck:
+        for j, i in enumerate(start_positions if len(set(start_positions)) > 1
+                              else start_positions[:1]):
+            if i not in can_reach:
+                problems.append(f"start.positions[{j}]: node {_fmt(nodes[i])} cannot reach the "
+                                f"goal {_fmt(nodes[gi])} (pruned by prune_unreachable)")
+        new_index = {old: new for new, old in enumerate(i for i in range(n) if i in can_reach)}
+        pruned = [nodes[i] for i in stuck]
+        nodes = [nodes[i] for i in range(n) if i in can_reach]
+        kept = [j for j, (a, b) in enumerate(edge_rows) if a in can_reach and b in can_reach]
+        edge_rows = [(new_index[edge_rows[j][0]], new_index[edge_rows[j][1]]) for j in kept]
+        weight_rows = [weight_rows[j] for j in kept]
+        gi = new_index[gi]
+        start_positions = [new_index.get(i, 0) for i in start_positions]
+        n = len(nodes)
+    if problems:
+        return None
+
+    # goal loop and wait loops
+    explicit = set(edge_rows)
+    if (gi, gi) not in explicit:
         edge_rows.append((gi, gi))
         weight_rows.append([0.0] * K)
     if wait_cost is not None:
         for a in range(n):
-            if a != gi and (a, a) not in seen:
+            if a != gi and (a, a) not in explicit:
                 edge_rows.append((a, a))
                 weight_rows.append([float(wait_cost)] * K)
 
@@ -577,7 +638,7 @@ def _build(spec: Any, problems: list[str]) -> Model | None:  # noqa: C901 - one 
     zero = off & (Wt.min(axis=1) == 0)
     if zero.any():
         labels = [f"{_fmt(nodes[E[e, 0]])} -> {_fmt(nodes[E[e, 1]])}" for e in np.flatnonzero(zero)]
-        where = "wait_cost" if all(E[e, 0] == E[e, 1] and (E[e, 0], E[e, 1]) not in seen
+        where = "wait_cost" if all(E[e, 0] == E[e, 1] and (E[e, 0], E[e, 1]) not in explicit
                                    for e in np.flatnonzero(zero)) else "edges"
         msg = (f"{where}: zero weight on edge(s) off the goal ({', '.join(labels[:5])}"
                f"{', ...' if len(labels) > 5 else ''}); the theory needs C_min > 0")
@@ -586,16 +647,6 @@ def _build(spec: Any, problems: list[str]) -> Model | None:  # noqa: C901 - one 
         else:
             warnings.warn(msg + "; the discount condition cannot hold", ModelWarning,
                           stacklevel=3)
-
-    # every node must reach the goal
-    G = nx.DiGraph()
-    G.add_nodes_from(range(n))
-    G.add_edges_from(map(tuple, E.tolist()))
-    can_reach = nx.ancestors(G, gi) | {gi}
-    stuck = [nodes[i] for i in range(n) if i not in can_reach]
-    if stuck:
-        shown = ", ".join(_fmt(s) for s in stuck[:8]) + (", ..." if len(stuck) > 8 else "")
-        problems.append(f"edges: node(s) {shown} cannot reach the goal {_fmt(nodes[gi])}")
     if problems:
         return None
 
@@ -615,9 +666,12 @@ def _build(spec: Any, problems: list[str]) -> Model | None:  # noqa: C901 - one 
     }
     if wait_cost is not None:
         clean["wait_cost"] = wait_cost
+    if prune:
+        clean["prune_unreachable"] = True
     return Model(
         name=name, nodes=tuple(nodes), goal=gi, graphs=tuple(gnames), edges=E, weights=Wt,
         red_moves=tuple(red_moves), ammo=int(ammo), robots=int(robots),
         start_positions=tuple(start_positions), start_graph=start_graph, discount=discount,
-        description=description, spec=clean,
+        description=description, spec=clean, dropped_goal_edges=tuple(dropped),
+        pruned_nodes=tuple(pruned),
     )

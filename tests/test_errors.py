@@ -154,9 +154,12 @@ CASES = {
     "unknown position": Case(spec(start__positions=[7]), "start.positions[0]: unknown node 7"),
     "unknown start graph": Case(spec(start__graph="g9"), "start.graph: unknown graph 'g9' "
                                                          "(graphs: g1, g2)"),
-    "edge leaves goal": Case(spec(edges=[*E, {"from": 4, "to": 1, "weights": [1, 1]}]),
-                             "edges[4]: edge leaves the goal 4; the goal is absorbing, remove "
-                             "this edge"),
+    "prune not bool": Case(spec(prune_unreachable=1),
+                           "prune_unreachable: must be true or false, got 1"),
+    "pruned start": Case(spec(prune_unreachable=True, start__positions=[5],
+                              edges=[*E, {"from": 5, "to": 6, "weights": [1, 1]}]),
+                         "start.positions[0]: node 5 cannot reach the goal 4 (pruned by "
+                         "prune_unreachable)"),
     "goal loop weight": Case(spec(edges=[*E, {"from": 4, "to": 4, "weights": [0, 1]}]),
                              "edges[4].weights: the goal's self-loop must weigh 0 in every graph"),
     "zero weight at gamma 1": Case(spec(discount=1, edges=[*E[:3], {"from": 3, "to": 4,
@@ -167,7 +170,8 @@ CASES = {
                                  "wait_cost: zero weight on edge(s) off the goal (1 -> 1, 2 -> 2, "
                                  "3 -> 3); the theory needs C_min > 0 when discount = 1"),
     "unreachable goal": Case(spec(edges=[*E, {"from": 5, "to": 6, "weights": [1, 1]}]),
-                             "edges: node(s) 5, 6 cannot reach the goal 4"),
+                             "edges: node(s) 5, 6 cannot reach the goal 4 (set prune_unreachable: "
+                             "true to drop them)"),
 }
 
 

@@ -16,11 +16,17 @@ from conftest import lp_value, tiny_random_model
 import adgt
 
 
-def reference_value(model: adgt.Model, iters: int = 400) -> float:
-    W = model.W
+def reference_value(model: adgt.Model, iters: int = 400, W: np.ndarray | None = None) -> float:
+    """Plain Shapley iteration on the distinguishable game of ``model``.
+
+    ``W`` (K, N, N) replaces the model's weights; its edges leaving the goal are then real
+    moves: a robot at the goal may leave it while another robot is still on its way.
+    """
+    leave_goal = W is not None
+    W = model.W if W is None else W
     K, N, M, goal = model.num_graphs, model.num_nodes, model.robots, model.goal
-    succ = [[j for j in range(N) if np.isfinite(W[0, i, j])] if i != goal else [goal]
-            for i in range(N)]
+    succ = [[j for j in range(N) if np.isfinite(W[0, i, j])] if i != goal or leave_goal
+            else [goal] for i in range(N)]
     positions = list(itertools.product(range(N), repeat=M))
     V = {(p, k, a): 0.0 for p in positions for k in range(K) for a in range(model.ammo + 1)}
     gamma = model.discount

@@ -85,12 +85,12 @@ def test_unreachable_goal():
     assert any("edges: node(s) 6 cannot reach the goal 4" in line for line in lines)
 
 
-def test_goal_loop_must_weigh_zero_and_goal_is_absorbing():
+def test_goal_loop_must_weigh_zero_edges_leaving_the_goal_are_accepted():
     s = spec(edges=BASE["edges"] + [{"from": 4, "to": 4, "weights": [0, 1]},
                                       {"from": 4, "to": 1, "weights": [1, 1]}])
     lines = problems(s)
     assert any("the goal's self-loop must weigh 0" in line for line in lines)
-    assert any("edge leaves the goal 4" in line for line in lines)
+    assert not any("leaves the goal" in line for line in lines)
 
 
 def test_zero_weight_refused_at_discount_1_warned_below():
