@@ -437,6 +437,62 @@ def _cmd_random(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _add_import(sub) -> None:
+    from .convert import GRAPH_FORMATS
+
+    p = sub.add_parser("import", help="convert a graph file (GraphML, GML, edge list) into a "
+                       "YAML model, through networkx's readers")
+    p.add_argument("file", help="the graph file")
+    p.add_argument("--format", choices=GRAPH_FORMATS, required=True,
+                   help="graphml, gml, or edgelist (lines 'FROM TO W1 .. WK')")
+    p.add_argument("--weights", required=True, metavar="A,B,C",
+                   help="edge attributes (edge-list columns), one per graph, comma-separated")
+    p.add_argument("--goal", required=True, help="the goal node")
+    p.add_argument("--start", required=True, metavar="NODE[,NODE...]",
+                   help="start node of every robot, or one per robot, comma-separated")
+    p.add_argument("--graphs", metavar="NAMES", help="graph names, comma-separated "
+                   "(default: the attribute names)")
+    p.add_argument("--ammo", type=_nonneg_int, default=0, help="red's ammo (default 0)")
+    p.add_argument("--robots", type=_nonneg_int, default=1, help="blue robots (default 1)")
+    p.add_argument("--wait-cost", type=float, default=None,
+                   help="add waiting self-loops of this weight")
+    p.add_argument("--discount", type=_discount, default="auto", help="'auto' or (0, 1]")
+    p.add_argument("--name", default=None, help="model name (default: the file's stem)")
+    p.add_argument("--undirected", action="store_true",
+                   help="edgelist: each line is an edge in both directions")
+    p.add_argument("--prune-unreachable", action="store_true",
+                   help="remove the nodes that cannot reach the goal instead of refusing")
+    p.add_argument("--out", default=None, help="write the YAML here instead of stdout")
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    from .convert import import_spec
+    from .model import Model
+    from .scenario import dumps_model
+
+    def names(text: str) -> list[str]:
+        return [x.strip() for x in text.split(",") if x.strip()]
+
+    start = names(args.start)
+    spec = import_spec(args.file, args.format, weights=names(args.weights), goal=args.goal,
+                       start=start if len(start) > 1 else args.start.strip(),
+                       directed=not args.undirected, name=args.name,
+                       graphs=names(args.graphs) if args.graphs else None, ammo=args.ammo,
+                       robots=args.robots, wait_cost=args.wait_cost, discount=args.discount,
+                       prune_unreachable=args.prune_unreachable)
+    model = Model.from_dict(spec)
+    text = dumps_model(model)
+    if args.out:
+        _write_text(args.out, text)
+        print(f"{args.out}: {model.num_nodes} nodes, {len(model.edges)} edges (loops "
+              f"included), {model.num_graphs} graphs", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    for note in model.load_notes():
+        print(f"adgt: note: {note}", file=sys.stderr)
+    return EXIT_OK
+
+
 def _add_study(sub) -> None:
     p = sub.add_parser("study", help="run or resume a study (grid x seeds of games) in "
                        "parallel: tidy table, summary and figures")
@@ -517,6 +573,7 @@ _COMMANDS: dict[str, tuple[Callable, Callable]] = {
     "info": (_add_info, _cmd_info),
     "export": (_add_export, _cmd_export),
     "random": (_add_random, _cmd_random),
+    "import": (_add_import, _cmd_import),
     "study": (_add_study, _cmd_study),
     "draw": (_add_draw, _cmd_draw),
 }

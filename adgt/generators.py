@@ -17,8 +17,8 @@ paper's):
 4. K = ``num_graphs`` graphs: on each non-loop edge, :math:`(W^1_{ij}, \\dots, W^K_{ij})` is a
    uniformly random permutation of ``weights`` ({2, 4, 8}); with fewer graphs than weights it is
    the first K entries of such a permutation. Edges leaving the goal are left out (moving off
-   the goal is dominated, so they never matter; ``verbatim=True`` writes them). Every non-goal node has a self-loop of weight 1
-   (waiting) and the goal a self-loop of weight 0.
+   the goal is dominated, so they never matter; ``verbatim=True`` writes them). Every
+   non-goal node has a self-loop of weight 1 (waiting) and the goal a self-loop of weight 0.
 5. Red's action graph is complete, red has ``ammo`` (6) ammo, the ``robots`` (1) blue robots all
    start at node 1 on graph ``g1``; ``discount`` is ``"auto"`` (:math:`1 - 10^{-9}`).
 

@@ -34,7 +34,7 @@ Node = int | str
 AUTO_DISCOUNT = 1.0 - 1e-9
 
 _TOP_KEYS = ("name", "description", "goal", "graphs", "edges", "wait_cost", "red", "robots",
-             "start", "discount", "prune_unreachable")
+             "start", "discount", "prune_unreachable", "nodes")
 _REQUIRED = ("name", "goal", "graphs", "edges", "red")
 _EDGE_KEYS = ("from", "to", "weights")
 _RED_KEYS = ("ammo", "moves")
@@ -175,6 +175,30 @@ class Model:
         if problems or model is None:
             raise ModelError(problems or ["model: invalid"], source=source)
         return model
+
+    @classmethod
+    def from_networkx(cls, G: Any, *, weights: str | Sequence[str], goal: Node, start: Any,
+                      **options: Any) -> Model:
+        """A model from a networkx ``DiGraph`` (or ``Graph``: both directions).
+
+        ``weights`` names one edge attribute per graph; the other options are those of
+        :func:`adgt.convert.from_networkx`. Validated like a YAML model (same messages).
+        """
+        from .convert import from_networkx  # lazy: convert imports model
+
+        return from_networkx(G, weights=weights, goal=goal, start=start, **options)
+
+    @classmethod
+    def from_arrays(cls, W: Any, *, goal: Node | None = None, start: Any = None,
+                    **options: Any) -> Model:
+        """A model from the weight matrices :math:`W^1..W^K`, shape (K, N, N).
+
+        ``inf`` or ``nan`` is no edge; ``labels`` (default ``1..N``), ``graphs`` and the other
+        options are those of :func:`adgt.convert.from_arrays`. Validated like a YAML model.
+        """
+        from .convert import from_arrays
+
+        return from_arrays(W, goal=goal, start=start, **options)
 
     def with_(self, **overrides: Any) -> Model:
         """Return a copy with some YAML keys overridden, validated like a new model.
@@ -409,6 +433,21 @@ def _build(spec: Any, problems: list[str]) -> Model | None:  # noqa: C901 - one 
         problems.append(f"goal: node labels are integers or strings, got {_fmt(goal)}")
         goal = None
 
+    listed = spec.get("nodes")
+    if listed is not None:
+        if not isinstance(listed, list) or not listed:
+            problems.append(f"nodes: must be a non-empty list of node labels, got {_fmt(listed)}")
+            listed = None
+        else:
+            for j, lab in enumerate(listed):
+                if not _is_label(lab):
+                    problems.append(f"nodes[{j}]: node labels are integers or strings, "
+                                    f"got {_fmt(lab)}")
+                elif lookup(lab) is not None:
+                    problems.append(f"nodes[{j}]: duplicate node {_fmt(lab)}")
+                else:
+                    add_node(lab)
+
     edges = spec.get("edges")
     edge_rows: list[tuple[int, int]] = []
     weight_rows: list[list[float]] = []
@@ -453,6 +492,12 @@ def _build(spec: Any, problems: list[str]) -> Model | None:  # noqa: C901 - one 
                     elif x < 0:
                         problems.append(f"{where}.weights[{j}]: negative weight {x} "
                                         "(edge costs must be >= 0)")
+                        bad = True
+            if listed is not None:
+                for key, lab in (("from", u), ("to", v)):
+                    if lookup(lab) is None:
+                        problems.append(f"{where}.{key}: unknown node {_fmt(lab)} (not listed "
+                                        "in nodes)")
                         bad = True
             if bad:
                 continue
@@ -668,6 +713,11 @@ def _build(spec: Any, problems: list[str]) -> Model | None:  # noqa: C901 - one 
         clean["wait_cost"] = wait_cost
     if prune:
         clean["prune_unreachable"] = True
+    if listed is not None:
+        clean["nodes"] = list(listed)
+    order = ("name", "description", "goal", "graphs", "nodes", "edges", "wait_cost", "red",
+             "robots", "start", "discount", "prune_unreachable")
+    clean = {k: clean[k] for k in order if k in clean}
     return Model(
         name=name, nodes=tuple(nodes), goal=gi, graphs=tuple(gnames), edges=E, weights=Wt,
         red_moves=tuple(red_moves), ammo=int(ammo), robots=int(robots),

@@ -154,6 +154,13 @@ CASES = {
     "unknown position": Case(spec(start__positions=[7]), "start.positions[0]: unknown node 7"),
     "unknown start graph": Case(spec(start__graph="g9"), "start.graph: unknown graph 'g9' "
                                                          "(graphs: g1, g2)"),
+    "nodes not list": Case(spec(nodes=3), "nodes: must be a non-empty list of node labels, got 3"),
+    "duplicate listed node": Case(spec(nodes=[1, 1]), "nodes[1]: duplicate node 1"),
+    "bad listed node": Case(spec(nodes=[1.5]), "nodes[0]: node labels are integers or strings, "
+                                               "got 1.5"),
+    "unlisted node": Case(spec(nodes=[1, 2, 3, 4], edges=[*E, {"from": 3, "to": 9,
+                                                              "weights": [1, 1]}]),
+                          "edges[4].to: unknown node 9 (not listed in nodes)"),
     "prune not bool": Case(spec(prune_unreachable=1),
                            "prune_unreachable: must be true or false, got 1"),
     "pruned start": Case(spec(prune_unreachable=True, start__positions=[5],
