@@ -399,9 +399,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------- random / study
 def _add_random(sub) -> None:
     p = sub.add_parser("random", help="write a random instance (the paper's modified "
-                       "Erdos-Renyi generator) as a YAML model")
-    p.add_argument("--nodes", type=_nonneg_int, required=True,
-                   help="N_max, the number of nodes before pruning (>= 2)")
+                       "Erdos-Renyi generator, or a road grid) as a YAML model")
+    p.add_argument("--kind", choices=("er", "grid"), default="er",
+                   help="er: the paper's generator (default); grid: a road network of "
+                   "--rows x --cols nodes with K weight classes")
+    p.add_argument("--nodes", type=_nonneg_int, default=None,
+                   help="er: N_max, the number of nodes before pruning (>= 2; required)")
+    p.add_argument("--rows", type=_nonneg_int, default=None, help="grid: rows (required)")
+    p.add_argument("--cols", type=_nonneg_int, default=None, help="grid: columns (required)")
+    p.add_argument("--verbatim", action="store_true",
+                   help="er: also write the edges leaving the goal and the nodes that cannot "
+                   "reach it (with prune_unreachable: true); the model is the same")
     p.add_argument("--seed", type=_nonneg_int, default=None, help="random seed (integer)")
     p.add_argument("--edge-probability", type=float, default=0.5,
                    help="probability of each ordered pair being an edge (default 0.5)")
@@ -409,22 +417,37 @@ def _add_random(sub) -> None:
                    help="weights permuted over the graphs on each edge (default 2 4 8)")
     p.add_argument("--graphs", type=_nonneg_int, default=None,
                    help="number of graphs K (default: one per weight)")
-    p.add_argument("--ammo", type=_nonneg_int, default=6, help="red's ammo (default 6)")
+    p.add_argument("--ammo", type=_nonneg_int, default=None,
+                   help="red's ammo (default 6 for er, 2 for grid)")
     p.add_argument("--robots", type=_nonneg_int, default=1, help="blue robots (default 1)")
     p.add_argument("--discount", type=_discount, default="auto", help="'auto' or (0, 1]")
-    p.add_argument("--name", default=None, help="model name (default random-n<N>-seed<S>)")
+    p.add_argument("--name", default=None, help="model name (default random-n<N>-seed<S> or "
+                   "grid-<R>x<C>-seed<S>)")
     p.add_argument("--out", default=None, help="write the YAML here instead of stdout")
 
 
 def _cmd_random(args: argparse.Namespace) -> int:
-    from .generators import random_model
+    from .generators import grid_model, random_model
     from .scenario import dumps_model
 
     weights = [int(w) if float(w).is_integer() else w for w in args.weights]
-    model = random_model(args.nodes, seed=args.seed, edge_probability=args.edge_probability,
-                         weights=weights, num_graphs=args.graphs or len(weights),
-                         ammo=args.ammo, robots=args.robots, discount=args.discount,
-                         name=args.name)
+    common = dict(seed=args.seed, weights=weights, num_graphs=args.graphs or len(weights),
+                  robots=args.robots, discount=args.discount, name=args.name)
+    if args.kind == "grid":
+        for opt in ("rows", "cols"):
+            if getattr(args, opt) is None:
+                raise OptionError(f"--{opt}: required with --kind grid")
+        for opt in ("nodes", "verbatim"):
+            if getattr(args, opt):
+                raise OptionError(f"--{opt}: only for --kind er")
+        model = grid_model(args.rows, args.cols, ammo=2 if args.ammo is None else args.ammo,
+                           **common)
+    else:
+        if args.nodes is None:
+            raise OptionError("--nodes: required with --kind er")
+        model = random_model(args.nodes, edge_probability=args.edge_probability,
+                             ammo=6 if args.ammo is None else args.ammo,
+                             verbatim=args.verbatim, **common)
     text = dumps_model(model)
     if args.out:
         from pathlib import Path

@@ -52,7 +52,8 @@ from numpy.typing import NDArray
 from .errors import OptionError
 from .model import Model
 
-__all__ = ["random_model", "random_spec", "PAPER_WEIGHTS", "MAX_REDRAWS"]
+__all__ = ["random_model", "random_spec", "grid_spec", "grid_model", "PAPER_WEIGHTS",
+           "MAX_REDRAWS"]
 
 #: The paper's edge weights: each non-loop edge gets a random permutation of these.
 PAPER_WEIGHTS: tuple[float, ...] = (2, 4, 8)
@@ -184,7 +185,7 @@ def random_model(num_nodes: int, *, seed: int | np.random.Generator | None = Non
                  edge_probability: float = 0.5,
                  weights: Sequence[float] = PAPER_WEIGHTS, num_graphs: int = 3,
                  ammo: int = 6, robots: int = 1, discount: float | str = "auto",
-                 name: str | None = None) -> Model:
+                 name: str | None = None, verbatim: bool = False) -> Model:
     """A random game instance from the paper's modified Erdős–Rényi model.
 
     Parameters
@@ -205,6 +206,8 @@ def random_model(num_nodes: int, *, seed: int | np.random.Generator | None = Non
         The discount factor.
     name : str, optional
         Model name; default ``random-n<num_nodes>-seed<seed>``.
+    verbatim : bool
+        Write the draw as it is (goal out-edges, unreachable nodes); the model is the same.
 
     Returns
     -------
@@ -231,5 +234,94 @@ def random_model(num_nodes: int, *, seed: int | np.random.Generator | None = Non
     """
     spec = random_spec(num_nodes, seed=seed, edge_probability=edge_probability,
                        weights=weights, num_graphs=num_graphs, ammo=ammo, robots=robots,
-                       discount=discount, name=name)
+                       discount=discount, name=name, verbatim=verbatim)
     return Model.from_dict(spec)
+
+
+def _check_int(name: str, value, lo: int) -> int:
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < lo:
+        raise OptionError(f"{name}: must be an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
+def grid_spec(rows: int, cols: int, *, seed: int | np.random.Generator | None = None,
+              weights: Sequence[float] = PAPER_WEIGHTS, num_graphs: int = 3, ammo: int = 2,
+              robots: int = 1, wait_cost: float = 1, discount: float | str = "auto",
+              name: str | None = None) -> dict:
+    """The YAML specification of a road network: a ``rows`` x ``cols`` grid of two-way roads.
+
+    Nodes are ``1..rows*cols`` in row-major order; the start is node 1 (a corner) and the goal
+    node ``rows*cols`` (the opposite corner; roads out of it are not written, moving off the
+    goal being dominated). Every road (both directions alike) belongs to one
+    of K weight classes, drawn uniformly and independently with one
+    :meth:`numpy.random.Generator.random` double per road (roads in row-major order of their
+    lower end, the road to the right before the road down). A road of class c weighs
+    ``weights[(c + k) % K]`` in graph k (the first K weights, cyclically shifted): each
+    graph makes a different class of roads cheap, and red's graph switches (the complete
+    action graph) re-route blue. Every node but the goal can wait at ``wait_cost``.
+
+    Parameters
+    ----------
+    rows, cols : int
+        Grid size, ``rows * cols >= 2``.
+    seed : int, numpy.random.Generator or None
+        Source of randomness.
+    weights : sequence of float
+        At least ``num_graphs`` weights > 0; the first K are used.
+    num_graphs : int
+        K, the number of weight classes and graphs.
+    ammo, robots, wait_cost, discount, name
+        As in the YAML schema (default name ``grid-<rows>x<cols>-seed<seed>``).
+
+    Returns
+    -------
+    dict
+        A specification for :meth:`Model.from_dict <adgt.model.Model.from_dict>`.
+
+    Examples
+    --------
+    >>> spec = grid_spec(2, 3, seed=0, num_graphs=2)
+    >>> len(spec["edges"]), spec["goal"]
+    (12, 6)
+    """
+    rows, cols = _check_int("rows", rows, 1), _check_int("cols", cols, 1)
+    if rows * cols < 2:
+        raise OptionError(f"rows, cols: the grid needs at least 2 nodes, got {rows}x{cols}")
+    ws = _check(2, 0.5, weights, num_graphs)[:num_graphs]
+    rng = np.random.default_rng(seed)
+    roads = []
+    for r in range(rows):
+        for c in range(cols):
+            u = r * cols + c + 1
+            if c + 1 < cols:
+                roads.append((u, u + 1))
+            if r + 1 < rows:
+                roads.append((u, u + cols))
+    classes = np.minimum((rng.random(len(roads)) * num_graphs).astype(np.int64), num_graphs - 1)
+    edges = []
+    for (u, v), cls in zip(roads, classes.tolist(), strict=True):
+        w = [ws[(cls + k) % num_graphs] for k in range(num_graphs)]
+        edges.append({"from": u, "to": v, "weights": w})
+        if v != rows * cols:  # moving off the goal is dominated: not written
+            edges.append({"from": v, "to": u, "weights": list(w)})
+    if name is None:
+        name = f"grid-{rows}x{cols}" + (f"-seed{seed}" if isinstance(seed, numbers.Integral)
+                                        else "")
+    return {
+        "name": name,
+        "description": (f"Road grid {rows}x{cols}: {len(roads)} two-way roads in "
+                        f"{num_graphs} weight classes {list(ws)}"),
+        "goal": rows * cols,
+        "graphs": [f"g{k + 1}" for k in range(num_graphs)],
+        "edges": edges,
+        "wait_cost": wait_cost,
+        "red": {"ammo": ammo, "moves": "complete"},
+        "robots": robots,
+        "start": {"positions": [1], "graph": "g1"},
+        "discount": discount,
+    }
+
+
+def grid_model(rows: int, cols: int, **options) -> Model:
+    """The road-network model of :func:`grid_spec` (same parameters), validated."""
+    return Model.from_dict(grid_spec(rows, cols, **options))

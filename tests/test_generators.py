@@ -165,3 +165,71 @@ def test_cli_random_writes_a_valid_model(tmp_path, capsys):
     assert m.to_dict() == random_model(6, seed=1, robots=2, ammo=2).to_dict()
     assert main(["random", "--nodes", "1"]) == 2
     assert "num_nodes" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- road grid
+def test_grid_structure_and_classes():
+    from adgt.generators import grid_model, grid_spec
+
+    spec = grid_spec(3, 4, seed=7, num_graphs=3)
+    assert spec == grid_spec(3, 4, seed=7, num_graphs=3)  # a function of the seed
+    m = grid_model(3, 4, seed=7)
+    assert m.num_nodes == 12 and m.nodes[m.goal] == 12 and m.nodes[m.start_positions[0]] == 1
+    G = nx.grid_2d_graph(3, 4)
+    label = {(r, c): r * 4 + c + 1 for r, c in G.nodes}
+    W = m.W
+    classes = set()
+    for a, b in G.edges:
+        for u, v in ((label[a], label[b]), (label[b], label[a])):
+            i, j = m.node_index(u), m.node_index(v)
+            if u == 12:
+                assert np.isinf(W[:, i, j]).all()  # off the goal: not written
+                continue
+            w = tuple(W[:, i, j])
+            # the cyclic shifts of (2, 4, 8): each graph makes one class cheap
+            assert w in {(2, 4, 8), (4, 8, 2), (8, 2, 4)}
+            classes.add(w)
+    assert len(classes) == 3
+    assert len(m.edges) == 2 * G.number_of_edges() - 2 + 12  # minus the goal's, plus loops
+
+
+def test_grid_without_ammo_is_a_shortest_path():
+    from adgt.generators import grid_model
+
+    m = grid_model(3, 3, seed=2, num_graphs=2, ammo=0, discount=1.0)
+    G = nx.DiGraph()
+    for (i, j), w in zip(m.edges.tolist(), m.weights[:, 0].tolist(), strict=True):
+        G.add_edge(i, j, weight=w)
+    ref = nx.shortest_path_length(G, m.start_positions[0], m.goal, weight="weight")
+    assert adgt_value(m) == pytest.approx(ref, rel=1e-9)
+
+
+def adgt_value(m) -> float:
+    import adgt
+
+    return adgt.solve(m, tol=1e-10).value()
+
+
+def test_grid_cli(tmp_path, capsys):
+    out = tmp_path / "g.yaml"
+    assert main(["random", "--kind", "grid", "--rows", "2", "--cols", "3", "--seed", "1",
+                 "--graphs", "2", "--out", str(out)]) == 0
+    m = load_model(out)
+    assert m.num_nodes == 6 and m.graphs == ("g1", "g2") and m.ammo == 2
+    assert main(["random", "--kind", "grid", "--rows", "2"]) == 2
+    assert "--cols: required with --kind grid" in capsys.readouterr().err
+    assert main(["random"]) == 2
+    assert "--nodes: required with --kind er" in capsys.readouterr().err
+    with pytest.raises(OptionError, match="rows, cols: the grid needs at least 2 nodes"):
+        from adgt.generators import grid_spec
+
+        grid_spec(1, 1)
+
+
+def test_verbatim_cli_loads_the_same_model(tmp_path):
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    assert main(["random", "--nodes", "7", "--seed", "3", "--out", str(a)]) == 0
+    assert main(["random", "--nodes", "7", "--seed", "3", "--verbatim", "--out", str(b)]) == 0
+    ma, mb = load_model(a), load_model(b)
+    assert ma.nodes == mb.nodes
+    np.testing.assert_array_equal(ma.W, mb.W)
