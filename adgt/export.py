@@ -8,12 +8,16 @@ concurrent stochastic game, so an independent model checker can recompute the va
 
 * state variables ``p`` (joint position index, listed in a comment), ``k`` (current graph) and
   ``al`` (red's remaining ammo); ``label "goal"`` is the joint position with every robot at the
-  goal;
+  goal. A variable whose range would be a single value (``al`` without ammo, ``k`` with one
+  graph, ``p`` with one joint position) is written as a ``const int`` instead, since PRISM
+  refuses a range ``[0..0]``;
 * player ``blue`` owns module ``blue`` and its actions ``b<j>`` ("move to joint position j");
   player ``red`` owns module ``red`` and its actions ``r<g>`` ("next graph is g"), available
   when ``g`` is the current graph or red has ammo and may switch to it;
-* reward structure ``"cost"``: the stage cost :math:`C_k(p, p^+)` on every joint action
-  ``[b<j>,r<g>]`` taken at a state with current graph k;
+* reward structure ``"cost"``: the stage cost :math:`C_k(p, p^+)` of blue's action ``b<j>``
+  in the current graph k, whatever red does: one item per (blue action, graph),
+  ``[b<j>] k=c : (p=i1 ? w1 : (p=i2 | p=i3) ? w2 : 0)`` (positions of equal cost grouped), so
+  the number of items is linear in blue's actions times the graphs;
 * a discount :math:`\\gamma < 1` is written as stopping: with probability :math:`1 - \\gamma`
   the robots jump to the goal, so the expected total cost to reach ``"goal"`` is the
   discounted cost of the game (exactly);
@@ -145,8 +149,14 @@ def to_prism(model: Model, *, reduce: bool = True,
     out.append("// graphs k: " + ", ".join(f"{g}={_comment(name)}" for g, name in
                                           enumerate(model.graphs)))
     out += ["", "player blue blue endplayer", "player red red endplayer", ""]
+    # a range [lo..hi] needs lo < hi: a single-valued variable is a constant
+    sizes = (("p", P, game.start), ("k", K, model.start_graph), ("al", ammo + 1, ammo))
+    fixed = {name: value for name, size, value in sizes if size == 1}
+    out += [f"const int {name} = {value};" for name, value in fixed.items()]
     if discounted:
-        out += [f"const double gamma = {_num(gamma)};", ""]
+        out += [f"const double gamma = {_num(gamma)};"]
+    if fixed or discounted:
+        out.append("")
     out += [f'label "goal" = p={T};', ""]
 
     # blue: one command per target joint position
@@ -154,17 +164,22 @@ def to_prism(model: Model, *, reduce: bool = True,
     for p in range(P):
         for a in range(game.act_ptr[p], game.act_ptr[p + 1]):
             sources.setdefault(int(game.act_next[a]), []).append(p)
-    out += ["module blue", "", f"\tp : [0..{max(P - 1, 0)}] init {game.start};", ""]
+    out += ["module blue", ""]
+    if "p" not in fixed:
+        out += [f"\tp : [0..{P - 1}] init {game.start};", ""]
     for j in sorted(sources):
         guard = _or("p", sources[j])
         stop = discounted and j != T
-        upd = f"gamma : (p'={j}) + (1-gamma) : (p'={T})" if stop else f"(p'={j})"
+        upd = "true" if "p" in fixed else \
+            f"gamma : (p'={j}) + (1-gamma) : (p'={T})" if stop else f"(p'={j})"
         out.append(f"\t[b{j}] {guard} -> {upd};")
     out += ["", "endmodule", ""]
 
     # red: one command per next graph
-    out += ["module red", "", f"\tk : [0..{K - 1}] init {model.start_graph};",
-            f"\tal : [0..{ammo}] init {ammo};", ""]
+    out += ["module red", ""]
+    decl = [f"\tk : [0..{K - 1}] init {model.start_graph};", f"\tal : [0..{ammo}] init {ammo};"]
+    decl = [d for d, name in zip(decl, ("k", "al"), strict=True) if name not in fixed]
+    out += [*decl, ""] if decl else []
     for g in range(K):
         switch_from = [k for k in range(K) if k != g and g in model.red_moves[k]]
         if switch_from and ammo > 0:
@@ -176,18 +191,21 @@ def to_prism(model: Model, *, reduce: bool = True,
         out.append(f"\t[r{g}] {guard} -> {upd};")
     out += ["", "endmodule", ""]
 
-    # rewards: stage cost of blue's move in the current graph, for every red action
+    # rewards: stage cost of blue's move b<j> in the current graph k, whatever red does;
+    # one item per (j, k) whose weight is a conditional on p (equal costs share a test)
     out += ['rewards "cost"', ""]
+    cost_of: dict[tuple[int, int], dict[float, list[int]]] = {}
     for p in range(P):
         for a in range(game.act_ptr[p], game.act_ptr[p + 1]):
             j = int(game.act_next[a])
             for k in range(K):
                 c = float(game.act_cost[a, k])
-                if c == 0.0:
-                    continue
-                rows = model.red_moves[k] if ammo > 0 else (k,)
-                for g in rows:
-                    out.append(f"\t[b{j},r{g}] p={p} & k={k} : {_num(c)};")
+                if c != 0.0:
+                    cost_of.setdefault((j, k), {}).setdefault(c, []).append(p)
+    for (j, k), by_cost in sorted(cost_of.items()):
+        arms = [f"({_or('p', ps)}) ? {_num(c)}" if len(ps) > 1 else f"p={ps[0]} ? {_num(c)}"
+                for c, ps in by_cost.items()]
+        out.append(f"\t[b{j}] k={k} : ({' : '.join(arms)} : 0);")
     out += ["", "endrewards", ""]
 
     props = [

@@ -174,7 +174,7 @@ def parse_csg(text: str) -> _Csg:
         i += 1
         if m := re.fullmatch(r"player (\w+) (\w+) endplayer", ln):
             g.players[m.group(1)] = m.group(2)
-        elif m := re.fullmatch(r"const double (\w+) = ([^;]+);", ln):
+        elif m := re.fullmatch(r"const (?:double|int) (\w+) = ([^;]+);", ln):
             g.consts[m.group(1)] = _Expr(m.group(2)).eval({})
         elif m := re.fullmatch(r'label "(\w+)" = ([^;]+);', ln):
             g.labels[m.group(1)] = _Expr(m.group(2))
@@ -192,6 +192,8 @@ def parse_csg(text: str) -> _Csg:
             rewards = None
         elif module and (m := re.fullmatch(r"(\w+) : \[(\d+)\.\.(\d+)\] init (\d+);", ln)):
             lo, hi, init = int(m.group(2)), int(m.group(3)), int(m.group(4))
+            if not lo < hi:  # PRISM: "Invalid range (0-0) for variable"
+                raise SyntaxError(f"invalid range ({lo}-{hi}): {ln}")
             if not lo <= init <= hi:
                 raise SyntaxError(f"init out of range: {ln}")
             g.vars[m.group(1)] = (lo, hi, init)
@@ -209,9 +211,9 @@ def parse_csg(text: str) -> _Csg:
                         assigns.append((am.group(1), _Expr(am.group(2))))
                     ups.append((prob, assigns))
             g.modules[module].append(_Command(m.group(1), _Expr(m.group(2)), ups))
-        elif rewards and (m := re.fullmatch(r"\[(\w+),(\w+)\] (.+) : ([^:;]+);", ln)):
-            g.rewards[rewards].append(((m.group(1), m.group(2)), _Expr(m.group(3)),
-                                       _Expr(m.group(4))))
+        elif rewards and (m := re.fullmatch(r"\[(\w+)(?:,(\w+))?\] ([^:]+) : (.+);", ln)):
+            acts = (m.group(1),) if m.group(2) is None else (m.group(1), m.group(2))
+            g.rewards[rewards].append((acts, _Expr(m.group(3)), _Expr(m.group(4))))
         else:
             raise SyntaxError(f"unexpected line {ln!r}")
     if module or rewards:
@@ -222,6 +224,12 @@ def parse_csg(text: str) -> _Csg:
     acts = [{c.action for c in g.modules[m]} for m in g.players.values()]
     if acts[0] & acts[1]:
         raise SyntaxError("players' actions must be distinct")
+    for cmds in g.modules.values():
+        for c in cmds:
+            for _, assigns in c.updates:
+                for var, _ in assigns:
+                    if var not in g.vars:
+                        raise SyntaxError(f"update of {var!r}, which is not a variable")
     return g
 
 
@@ -263,8 +271,9 @@ def csg_value(g: _Csg, sweeps: int = 2000) -> float:
         assert B and R
         cells = {}
         for r, b in itertools.product(R, B):
-            reward = sum(float(val.eval(env(s))) for (ab, ar), gd, val in g.rewards["cost"]
-                         if ab == b.action and ar == r.action and gd.eval(env(s)))
+            # an item on one action counts whenever that action is part of the joint action
+            reward = sum(float(val.eval(env(s))) for acts, gd, val in g.rewards["cost"]
+                         if set(acts) <= {b.action, r.action} and gd.eval(env(s)))
             succ = []
             for (pb, ub), (pr, ur) in itertools.product(dist(b, s), dist(r, s)):
                 nxt = dict(zip(names, s, strict=True))
@@ -319,6 +328,45 @@ def test_prism_export_states_the_same_game(name):
     assert PRISM_PROPERTY in props
     sol = adgt.solve(model)
     assert csg_value(g) == pytest.approx(sol.value(), rel=TOL, abs=TOL)
+
+
+@pytest.mark.parametrize("over", [{"ammo": 0}, {"ammo": 0, "discount": 1, "robots": 2}])
+def test_prism_export_without_ammo_has_no_single_valued_range(over):
+    model = _two(**over)
+    text, _ = to_prism(model)
+    assert "al : [0..0]" not in text and "const int al = 0;" in text
+    ranges = re.findall(r"(\w+) : \[(\d+)\.\.(\d+)\]", text)
+    assert ranges and all(int(lo) < int(hi) for _, lo, hi in ranges)
+    assert csg_value(parse_csg(text)) == pytest.approx(adgt.solve(model).value(), rel=TOL)
+
+
+def test_prism_export_one_graph_and_goal_start():
+    spec = _two().to_dict()
+    spec["graphs"] = ["only"]
+    for e in spec["edges"]:
+        e["weights"] = e["weights"][:1]
+    spec["start"] = {"positions": [1]}
+    model = adgt.Model.from_dict(spec)
+    text, _ = to_prism(model)
+    assert "const int k = 0;" in text and "k : [" not in text
+    assert csg_value(parse_csg(text)) == pytest.approx(adgt.solve(model).value(), rel=TOL)
+    at_goal = model.with_(positions=[4])
+    text, _ = to_prism(at_goal)
+    assert "const int p = 0;" in text
+    assert csg_value(parse_csg(text)) == 0.0 == adgt.solve(at_goal).value()
+
+
+@pytest.mark.parametrize("over", [{}, {"robots": 3, "ammo": 2}])
+def test_prism_reward_items_linear_in_blue_actions_times_graphs(over):
+    model = _two(**over)
+    game = adgt.JointStateGraph.from_model(model)
+    text, _ = to_prism(model, game=game)
+    g = parse_csg(text)
+    items = g.rewards["cost"]
+    blue_actions = {c.action for c in g.modules["blue"]}
+    assert all(len(acts) == 1 and acts[0] in blue_actions for acts, _, _ in items)
+    assert len(items) <= len(blue_actions) * model.num_graphs
+    assert len({(acts, str(gd.toks)) for acts, gd, _ in items}) == len(items)  # one per pair
 
 
 def test_prism_export_two_branches_value_is_hand_value():
