@@ -128,10 +128,27 @@ def _add_solve(sub) -> None:
     p.add_argument("--no-check", action="store_true",
                    help="skip the exact check of the equilibrium (best responses, "
                         "exploitability, goal probability)")
+    p.add_argument("--states", metavar="FILE",
+                   help="also write one row per state (bracket, bounds, strategies, "
+                        "probability of visiting it): .csv, or .parquet (needs pandas)")
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
+    states = getattr(args, "states", None)
+    if states is not None:  # refuse a bad file name before solving
+        from pathlib import Path
+
+        from .tables import STATE_FORMATS
+
+        if Path(states).suffix.lower() not in STATE_FORMATS:
+            raise OptionError(f"--states: expected a file name ending in .csv or .parquet, "
+                              f"got {states!r}")
     sol = solve_from_args(args)
+    if states is not None:
+        from .tables import write_states
+
+        write_states(sol, states)
+        print(f"wrote {states}: {sol.game.num_states} states", file=sys.stderr)
     check = None
     if sol.converged and not getattr(args, "no_check", False):
         from .evaluation import check_equilibrium

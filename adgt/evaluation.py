@@ -76,6 +76,7 @@ __all__ = [
     "exploitability",
     "check_equilibrium",
     "named_policies",
+    "reach_probabilities",
     "BLUE_POLICIES",
     "RED_POLICIES",
     "GOAL_PROBABILITY_TOL",
@@ -367,6 +368,69 @@ def evaluate(game: JointStateGraph, blue: BluePolicy, red: RedPolicy) -> Evaluat
     shape = (game.num_ammo, game.num_graphs, game.num_positions)
     return Evaluation(game=game, cost=J.reshape(shape), goal_probability=h.reshape(shape),
                       blue=blue.name, red=red.name)
+
+
+def reach_probabilities(game: JointStateGraph, blue: BluePolicy, red: RedPolicy,
+                        state: Any = None) -> NDArray[np.float64]:
+    """Probability that the play from ``state`` (default: the start) ever visits each state.
+
+    Exact, on the Markov chain of the two strategies. In a closed communicating class (e.g.
+    the goal states) every state is visited once the class is entered, so its probability is
+    that of entering. For a transient state ``s`` it is :math:`N(s) / G_{ss}`: the expected
+    number of visits ``N`` (one sparse solve, :math:`N^T = e_0^T (I - Q)^{-1}` on the
+    transient states) over the expected visits of a play started at ``s``, which only depends
+    on the strongly connected component of ``s`` (one small solve per component).
+
+    Returns
+    -------
+    ndarray, shape (ammo + 1, K, P)
+        Values in [0, 1]; 1 at ``state``.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    _check_game(game, blue, red)
+    S = game.num_states
+    shape = (game.num_ammo, game.num_graphs, game.num_positions)
+    s0 = int(np.ravel_multi_index(state_index(game, state), shape))
+    T, _ = _chain(game, blue, red)
+    T = T.tocsr()
+    ncomp, comp = connected_components(T, directed=True, connection="strong")
+    Tc = T.tocoo()
+    leaves = comp[Tc.row] != comp[Tc.col]
+    closed = np.ones(ncomp, dtype=bool)
+    closed[comp[Tc.row[leaves]]] = False
+    trans = ~closed[comp]
+    reach = np.zeros(S)
+    N = np.zeros(S)
+    idx = np.flatnonzero(trans)
+    if trans[s0] and idx.size:
+        A = (sp.identity(idx.size, format="csc") - T[idx][:, idx].tocsc()).T.tocsc()
+        e0 = (idx == s0).astype(np.float64)
+        N[idx] = np.atleast_1d(spla.spsolve(A, e0)) if idx.size > 1 else e0 / A.toarray()[0]
+        # G_ss: expected visits to s of a play started at s, within the component of s
+        order = np.argsort(comp[idx], kind="stable")
+        members = np.split(idx[order], np.flatnonzero(np.diff(comp[idx][order])) + 1)
+        G = np.ones(S)
+        for mem in members:
+            if mem.size <= 500:
+                B = np.identity(mem.size) - T[mem][:, mem].toarray()
+                G[mem] = np.diag(np.linalg.inv(B)) if mem.size > 1 else 1.0 / B[0, 0]
+                continue
+            lu = spla.splu((sp.identity(mem.size, format="csc") - T[mem][:, mem]).tocsc())
+            eye = np.zeros(mem.size)
+            for i in range(mem.size):  # large components: one sparse solve per state
+                eye[i] = 1.0
+                G[mem[i]] = lu.solve(eye)[i]
+                eye[i] = 0.0
+        reach[idx] = N[idx] / G[idx]
+        # a closed class is entered with the flow into it from the transient states
+        into = np.asarray(T[idx].T @ N[idx]).ravel()
+        flow = np.bincount(comp, weights=np.where(trans, 0.0, into), minlength=ncomp)
+        reach[~trans] = flow[comp[~trans]]
+    else:
+        reach[comp == comp[s0]] = 1.0
+    reach[s0] = 1.0
+    return np.clip(reach, 0.0, 1.0).reshape(shape)
 
 
 # ---------------------------------------------------------------------- MDPs

@@ -329,6 +329,11 @@ class Model:
         """The model as a YAML-ready specification (round-trips through :meth:`from_dict`)."""
         return _deepcopy(self.spec)
 
+    def _repr_html_(self) -> str:
+        from .display import model_html  # lazy: display draws with plots
+
+        return model_html(self)
+
     def discount_condition(self) -> tuple[bool, float]:
         """Check the paper's condition :math:`\\gamma \\ge 1 - C_{min}/d_{max}` on the joint graph.
 

@@ -243,6 +243,22 @@ class SolveResult:
                      f"{s['seconds']:.3f} s")
         return "\n".join(lines)
 
+    def to_frame(self, *, top: int = 3, reach: bool = True) -> Any:
+        """One row per state as a ``pandas.DataFrame`` (see :func:`adgt.tables.state_table`).
+
+        Columns: positions, graph, ammo, the bracket, the bounds, both players' top moves and
+        strategies, and the probability of visiting the state from the start under the
+        returned strategies. Needs the optional extra ``pandas``.
+        """
+        from .tables import to_frame  # lazy: tables imports result
+
+        return to_frame(self, top=top, reach=reach)
+
+    def _repr_html_(self) -> str:
+        from .display import result_html
+
+        return result_html(self)
+
     def __repr__(self) -> str:
         return (f"SolveResult(model={self.model.name!r}, converged={self.converged}, "
                 f"gap={self.gap:.2g}, num_iter={self.num_iter}, method={self.method!r}, "
