@@ -10,6 +10,7 @@ nav:
   - How-to guides:
       - Reproducing the paper: reproducing-the-paper.md
       - Performance: performance.md
+      - State tables and notebooks: results.md
       - Cross-checking with PRISM-games: export.md
       - Cross-checking with PRISM-games: export.md
   - Explanation:

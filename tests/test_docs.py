@@ -48,7 +48,7 @@ def test_tutorial_blocks_run_in_order(monkeypatch) -> None:
 
 def test_python_blocks_of_the_other_pages_run(monkeypatch) -> None:
     monkeypatch.chdir(ROOT)
-    for name in ("index.md", "library.md", "theory.md", "cli.md", "api.md"):
+    for name in ("index.md", "library.md", "theory.md", "cli.md", "api.md", "results.md"):
         page = DOCS / name
         namespace: dict = {"__name__": page.stem}
         for i, block in enumerate(python_blocks(page)):
@@ -94,7 +94,8 @@ def test_cli_reference_covers_every_command_and_option() -> None:
 
 
 BASH = re.compile(r"^```bash\n(.*?)^```", re.S | re.M)
-MY_PAGES = ("index.md", "tutorial.md", "library.md", "cli.md", "theory.md", "api.md")
+MY_PAGES = ("index.md", "tutorial.md", "library.md", "cli.md", "theory.md", "api.md",
+            "results.md", "models.md")
 
 
 def test_cli_examples_parse() -> None:
