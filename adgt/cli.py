@@ -152,8 +152,13 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     check = None
     if sol.converged and not getattr(args, "no_check", False):
         from .evaluation import check_equilibrium
+        from .resources import check_resources, equilibrium_check_fits
 
-        check = check_equilibrium(sol)
+        skip = equilibrium_check_fits(check_resources(sol.model, game=sol.game, budget=0))
+        if skip is not None:  # it would run out of memory: say so and skip it
+            print(f"adgt: warning: {skip}", file=sys.stderr)
+        else:
+            check = check_equilibrium(sol)
     if args.json:
         d = sol.to_dict()
         if check is not None:
@@ -198,20 +203,15 @@ def _cmd_info(args: argparse.Namespace) -> int:
     budget = (resources.parse_bytes(args.memory_budget) or None
               if args.memory_budget is not None else resources.get_memory_budget())
     size = resources.game_size(model, reduce=reduce)
-    if args.exact or size.memory_bytes <= min(budget or 2**62, 256 * 2**20):
-        try:
-            with resources.memory_budget(budget):
-                size = resources.game_size(model, reduce=reduce, exact=True)
-        except AdgtError:
-            if args.exact:  # asked for: report why it cannot be built
-                raise
+    if args.exact or size.num_actions <= 2_000_000:  # one pass over the joint positions
+        size = resources.game_size(model, reduce=reduce, exact=True)
     fits = budget is None or size.memory_bytes <= budget
     if args.json:
         print(json.dumps({"model": model.name, **size.to_dict(), "memory_budget": budget,
                           "fits": fits, "dropped_goal_edges": len(model.dropped_goal_edges),
                           "pruned_nodes": list(model.pruned_nodes)}))
         return EXIT_OK
-    kind = "exact (joint state graph built)" if size.exact else \
+    kind = "exact (one pass over the joint positions)" if size.exact else \
         "upper bounds from reachable nodes and out-degrees (--exact to count)"
     fb = resources.format_bytes
     print("\n".join([
@@ -228,6 +228,10 @@ def _cmd_info(args: argparse.Namespace) -> int:
         f"memory estimate:  {fb(size.memory_bytes)} "
         f"(budget {'none' if budget is None else fb(budget)}"
         f"{'' if fits else '; adgt solve would refuse this game'})",
+        "equilibrium check: " + ("uses the bracket polish's best responses" if not
+                                 size.check_bytes else f"about {fb(size.check_bytes)}" + (
+                                     "" if budget is None or size.check_bytes <= budget
+                                     else ", over the budget: adgt solve would skip it")),
         *[f"note:             {note}" for note in model.load_notes()],
     ]))
     return EXIT_OK

@@ -53,6 +53,8 @@ __all__ = [
     "GameSize",
     "game_size",
     "estimate_memory",
+    "estimate_check",
+    "estimate_phases",
     "machine_memory",
     "default_budget",
     "get_memory_budget",
@@ -61,6 +63,7 @@ __all__ = [
     "format_bytes",
     "format_count",
     "check_resources",
+    "equilibrium_check_fits",
     "BUDGET_ENV",
 ]
 
@@ -93,7 +96,12 @@ class GameSize:
     reduced : bool
         Whether robots are indistinguishable (multiset joint positions).
     exact : bool
-        Whether P and A were counted on the built joint state graph.
+        Whether P and A are exact counts (by :func:`adgt.state_space.count_joint_game` or on
+        the built joint state graph).
+    check_bytes : int
+        Estimated peak memory of the default equilibrium check of ``adgt solve`` when it has
+        to compute the best responses itself (games too large for the bracket polish), see
+        :func:`estimate_check`; 0 when the polish provides them.
     """
 
     num_nodes: int
@@ -107,6 +115,7 @@ class GameSize:
     memory_bytes: int
     reduced: bool
     exact: bool
+    check_bytes: int = 0
 
     def to_dict(self) -> dict:
         """JSON-safe counts (as printed by ``adgt info --json``).
@@ -192,6 +201,50 @@ def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, nu
     return int(3 * (graph + blocks + values + stage + polish) // 2 + overhead)
 
 
+def estimate_check(num_positions: int, num_actions: int, *, num_graphs: int, num_ammo: int,
+                   max_red_moves: int | None = None) -> int:
+    """Estimated peak bytes of :func:`adgt.evaluation.check_equilibrium` (``adgt solve``'s
+    default check) when the solver's polish did not already compute the best responses.
+
+    Blue's best response is a Markov decision process with one choice per (state, blue
+    action), :math:`n = (\bar\alpha + 1) K A` choices, each a sparse row with up to m entries
+    (red's next graphs): assembling it (COO lists, their concatenation and the CSR matrix) and
+    Howard's policy iteration (a copy of the free rows, Q values and segment arrays) dominate.
+    """
+    K, A1 = num_graphs, num_ammo
+    m = K if max_red_moves is None else max_red_moves
+    n = A1 * K * num_actions
+    S = A1 * K * num_positions
+    return int(CHECK_PER_ENTRY * n * m + CHECK_PER_CHOICE * n + 200 * S + 64 * 2**20)
+
+
+def estimate_phases(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
+                    num_ammo: int, max_red_moves: int | None = None,
+                    num_nodes: int | None = None) -> dict[str, int]:
+    """Estimated peak bytes of each phase of ``adgt solve``: ``{"solve": ..., "check": ...}``.
+
+    ``solve`` is :func:`estimate_memory` (building, value iteration and the bracket polish);
+    ``check`` is :func:`estimate_check`, plus the solution that stays in memory meanwhile.
+    """
+    solve = estimate_memory(num_positions, num_actions, num_graphs=num_graphs,
+                            num_robots=num_robots, num_ammo=num_ammo,
+                            max_red_moves=max_red_moves, num_nodes=num_nodes)
+    check = estimate_check(num_positions, num_actions, num_graphs=num_graphs,
+                           num_ammo=num_ammo, max_red_moves=max_red_moves)
+    return {"solve": solve, "check": check}
+
+
+#: Bound on the joint actions below which :func:`check_resources` counts exactly (one pass
+#: over the joint positions, no game built) before refusing a game on the upper bounds.
+EXACT_COUNT_MAX_ACTIONS = 300_000_000
+#: adgt.shapley.POLISH_MAX_CHOICES: above it the solver skips the polish (and the check must
+#: compute the best responses itself).
+POLISH_MAX_CHOICES = 20_000_000
+#: Calibration of :func:`estimate_check` (bytes per sparse entry and per choice).
+CHECK_PER_ENTRY = 72
+CHECK_PER_CHOICE = 100
+
+
 def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> GameSize:
     """Count joint positions, states and actions of a model, and estimate its memory.
 
@@ -202,9 +255,10 @@ def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> Game
     reduce : bool
         Indistinguishable robots (multisets, the solver's default).
     exact : bool
-        Build the joint state graph and count exactly (after checking the bound fits the
-        budget). Otherwise the counts are the combinatorial upper bounds of the module
-        docstring, computed in O(N + E) time.
+        Count exactly with one pass over the joint positions
+        (:func:`~adgt.state_space.count_joint_game`: no game is built, memory
+        :math:`O(P M)`; time about that of building). Otherwise the counts are the
+        combinatorial upper bounds of the module docstring, computed in O(N + E) time.
 
     Returns
     -------
@@ -233,21 +287,30 @@ def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> Game
     else:
         P = math.prod(Rm)
         A = math.prod(Dm)
-    K, A1 = model.num_graphs, model.ammo + 1
-    m = max(len(r) for r in model.red_moves) if A1 > 1 else 1
     is_exact = False
     if exact:
-        check_resources(model, reduce=reduce)
-        from .state_space import JointStateGraph
+        from .state_space import count_joint_game
 
-        game = JointStateGraph.from_model(model, reduce=reduce)
-        P, A = game.num_positions, game.num_actions
+        if A > EXACT_COUNT_MAX_ACTIONS:  # a long pass: only for a game the bound lets in
+            check_resources(model, reduce=reduce)
+
+        P, A = count_joint_game(model, reduce=reduce)
         is_exact = True
-    mem = estimate_memory(P, A, num_graphs=K, num_robots=M, num_ammo=A1, max_red_moves=m,
-                          num_nodes=model.num_nodes)
-    return GameSize(num_nodes=model.num_nodes, num_graphs=K, num_robots=M, num_ammo=A1,
-                    reachable_nodes=R, num_positions=P, num_states=A1 * K * P,
-                    num_actions=A, memory_bytes=mem, reduced=reduce, exact=is_exact)
+    return _size(model, P, A, reachable=R, reduced=reduce, exact=is_exact)
+
+
+def _size(model: Model, P: int, A: int, *, reachable: int, reduced: bool,
+          exact: bool) -> GameSize:
+    K, A1 = model.num_graphs, model.ammo + 1
+    m = max(len(r) for r in model.red_moves) if A1 > 1 else 1
+    phases = estimate_phases(P, A, num_graphs=K, num_robots=model.robots, num_ammo=A1,
+                             max_red_moves=m, num_nodes=model.num_nodes)
+    polished = A1 * K * A <= POLISH_MAX_CHOICES
+    return GameSize(num_nodes=model.num_nodes, num_graphs=K, num_robots=model.robots,
+                    num_ammo=A1, reachable_nodes=reachable, num_positions=P,
+                    num_states=A1 * K * P, num_actions=A, memory_bytes=phases["solve"],
+                    reduced=reduced, exact=exact,
+                    check_bytes=0 if polished else phases["check"])
 
 
 # ---------------------------------------------------------------------- budget
@@ -393,21 +456,17 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
     ResourceError
         With the counts, the estimate, the budget and what to change.
     """
+    limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
     if game is not None:
-        K, A1 = model.num_graphs, model.ammo + 1
-        m = max(len(r) for r in model.red_moves) if A1 > 1 else 1
-        size = GameSize(
-            num_nodes=model.num_nodes, num_graphs=K, num_robots=model.robots, num_ammo=A1,
-            reachable_nodes=len(set(game.positions.ravel().tolist())),
-            num_positions=game.num_positions, num_states=game.num_states,
-            num_actions=game.num_actions,
-            memory_bytes=estimate_memory(game.num_positions, game.num_actions, num_graphs=K,
-                                         num_robots=model.robots, num_ammo=A1, max_red_moves=m,
-                                         num_nodes=model.num_nodes),
-            reduced=game.reduced, exact=True)
+        size = _size(model, game.num_positions, game.num_actions,
+                     reachable=len(set(game.positions.ravel().tolist())),
+                     reduced=game.reduced, exact=True)
     else:
         size = game_size(model, reduce=reduce)
-    limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
+        if limit is not None and size.memory_bytes > limit \
+                and size.num_actions <= EXACT_COUNT_MAX_ACTIONS:
+            # the bounds may overcount several times: count exactly (no game is built)
+            size = game_size(model, reduce=reduce, exact=True)
     if limit is not None and size.memory_bytes > limit:
         hints = []
         if not size.reduced and model.robots > 1:
@@ -436,6 +495,20 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
             f"and needs {need}, more than the memory budget of "
             f"{format_bytes(limit)}; " + ", ".join(hints))
     return size
+
+
+def equilibrium_check_fits(size: GameSize, budget: int | str | None = None) -> str | None:
+    """Whether the default equilibrium check of ``adgt solve`` fits the budget.
+
+    Returns ``None`` when it fits, else a one-line reason (the CLI prints it and skips the
+    check instead of running out of memory).
+    """
+    limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
+    if limit is None or size.check_bytes <= limit:
+        return None
+    return (f"resources: the equilibrium check (best responses without the bracket polish) "
+            f"needs about {format_bytes(size.check_bytes)}, more than the memory budget of "
+            f"{format_bytes(limit)}; skipped (raise {BUDGET_ENV} to run it)")
 
 
 def _suggest(n: int) -> str:

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from .errors import ModelError
 from .model import Model
 
-__all__ = ["JointStateGraph", "count_joint_positions"]
+__all__ = ["JointStateGraph", "count_joint_game", "count_joint_positions"]
 
 
 @lru_cache(maxsize=256)
@@ -61,6 +61,16 @@ def _multiset_moves(p: NDArray[np.int64], succ: list[NDArray[np.int64]],
     for pc, i in zip(parts_cost[1:], sel[1:], strict=True):
         cost = cost + pc[i]
     return nxt, cost
+
+
+def count_joint_game(model: Model, *, reduce: bool = True) -> tuple[int, int]:
+    """Exact numbers of joint positions P and joint actions A, without building the game.
+
+    The same breadth-first search as :meth:`JointStateGraph.from_model`, keeping only the
+    positions and a count of actions per position: memory :math:`O(P M)` plus the candidates
+    of one position, instead of the :math:`O(A K)` arrays of the built game.
+    """
+    return JointStateGraph._explore(model, reduce, keep_actions=False)
 
 
 def count_joint_positions(num_nodes: int, robots: int, reduce: bool = True) -> int:
@@ -142,6 +152,12 @@ class JointStateGraph:
         to position indices through a dense lookup table when :math:`N^M \\le 2^{25}`, so no
         Python loop runs per action; a dictionary is used above that.
         """
+        return cls._explore(model, reduce, keep_actions=True)
+
+    @classmethod
+    def _explore(cls, model: Model, reduce: bool, keep_actions: bool):
+        """The breadth-first search of :meth:`from_model`; without ``keep_actions`` it only
+        counts, returning ``(P, A)`` and keeping no action arrays."""
         n, M = model.num_nodes, model.robots
         base = _Keyer(n, M, reduce)
         K = model.num_graphs
@@ -208,10 +224,13 @@ class JointStateGraph:
                         positions.append(nxt[i][None, :])
                         flat_rows.append(nxt[i])
                     idx[i] = j
-            nexts.append(idx)
-            costs.append(cost)
+            if keep_actions:
+                nexts.append(idx)
+                costs.append(cost)
             counts.append(idx.size)
             q += 1
+        if not keep_actions:
+            return num_pos, int(sum(counts))
         pos = np.concatenate(positions).reshape(-1, M)
         if table is not None:
             keys = base(pos)
