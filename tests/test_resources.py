@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import tiny_random_model
+from conftest import MODELS, tiny_random_model
 
 import adgt
 from adgt import resources
@@ -178,3 +178,54 @@ def test_info_falls_back_to_bounds_when_the_graph_cannot_be_built(tmp_path, caps
     # distinguishable robots: 3**40 joint positions are refused before anything is built
     assert main(["info", str(path), "--exact", "--distinguishable"]) == 2
     assert "memory budget" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- exact counts, phases
+@pytest.mark.parametrize("reduce", [True, False])
+@pytest.mark.parametrize("name,robots", [("ten-nodes", 2), ("coordination", 3),
+                                         ("bridge-and-road", 2)])
+def test_count_pass_equals_the_built_game(name, robots, reduce):
+    from adgt.state_space import JointStateGraph, count_joint_game
+
+    model = adgt.load_model(MODELS / f"{name}.yaml").with_(robots=robots)
+    game = JointStateGraph.from_model(model, reduce=reduce)
+    assert count_joint_game(model, reduce=reduce) == (game.num_positions, game.num_actions)
+    size = resources.game_size(model, reduce=reduce, exact=True)
+    assert size.exact and (size.num_positions, size.num_actions) == \
+        (game.num_positions, game.num_actions)
+
+
+def test_refusal_on_the_bounds_is_rechecked_with_exact_counts():
+    model = adgt.random_model(12, seed=2, robots=3, ammo=2)
+    bound = resources.game_size(model)
+    exact = resources.game_size(model, exact=True)
+    assert exact.num_actions < bound.num_actions  # the bound overcounts here
+    between = (exact.memory_bytes + bound.memory_bytes) // 2
+    size = resources.check_resources(model, budget=between)  # fits once counted exactly
+    assert size.exact and size.memory_bytes == exact.memory_bytes
+    with pytest.raises(adgt.ResourceError, match="needs about"):
+        resources.check_resources(model, budget=exact.memory_bytes - 1)
+
+
+def test_polish_threshold_is_the_solvers():
+    from adgt import shapley
+
+    assert resources.POLISH_MAX_CHOICES == shapley.POLISH_MAX_CHOICES
+
+
+def test_solve_skips_a_check_that_does_not_fit(monkeypatch, capsys):
+    from adgt import shapley
+
+    monkeypatch.setattr(shapley, "POLISH_MAX_CHOICES", 0)  # as for a game too large to polish
+    monkeypatch.setattr(resources, "POLISH_MAX_CHOICES", 0)
+    model = adgt.load_model(MODELS / "two-branches.yaml")
+    size = resources.game_size(model, exact=True)
+    assert size.check_bytes > size.memory_bytes
+    monkeypatch.setenv(resources.BUDGET_ENV, str((size.memory_bytes + size.check_bytes) // 2))
+    assert main(["solve", str(MODELS / "two-branches.yaml")]) == 0
+    out, err = capsys.readouterr()
+    assert "value:           7.499999995" in out and "exploitability" not in out
+    assert err.startswith("adgt: warning: resources: the equilibrium check") and "skipped" in err
+    monkeypatch.delenv(resources.BUDGET_ENV)
+    assert main(["solve", str(MODELS / "two-branches.yaml")]) == 0
+    assert "exploitability" in capsys.readouterr().out
