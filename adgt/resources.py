@@ -150,7 +150,7 @@ def _degrees(model: Model) -> list[int]:
 
 def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
                     num_ammo: int, max_red_moves: int | None = None,
-                    num_nodes: int | None = None) -> int:
+                    num_nodes: int | None = None, polish: bool = True) -> int:
     """Estimated peak bytes of building and solving a game of the given size.
 
     Parameters
@@ -164,6 +164,9 @@ def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, nu
     num_nodes : int, optional
         N: the state graph builder keeps a dense key table of :math:`N^M` entries when
         :math:`N^M \\le 2^{25}` (at most 256 MiB).
+    polish : bool
+        Count the bracket polish's MDPs (for games of at most :data:`POLISH_MAX_CHOICES`
+        choices); False gives what stays resident after the solve.
 
     Returns
     -------
@@ -189,16 +192,22 @@ def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, nu
     values = 10 * A1 * K * P * f + A1 * K * P * K * f
     chunk = min(A, 1 << 20)  # adgt.shapley.CHUNK_ACTIONS: stage payoffs are built in chunks
     stage = 8 * m * chunk * f + 4 * A * f
-    # the best-response MDPs of the bracket polish, built only for games below
-    # adgt.shapley.POLISH_MAX_CHOICES (state, blue action) pairs
+    # the best-response MDPs of the bracket polish, built only for games of at most
+    # POLISH_MAX_CHOICES (state, blue action) pairs: those of the equilibrium check
     choices = A1 * K * A
-    polish = choices * (K + 3) * f if choices <= 20_000_000 else 0
+    polish = _mdp_bytes(choices, m, A1 * K * P) if polish and choices <= POLISH_MAX_CHOICES \
+        else 0
     keys = num_nodes**M if num_nodes is not None else 0
     table = keys * f if keys <= 2**25 else 0
-    overhead = 64 * 2**20 + table  # interpreter, cvxpy problems, the builder's key table
-    # 3/2: allocator slack and transient copies; integer arithmetic, as counts of absurd
+    overhead = OVERHEAD_BYTES + table  # interpreter and imports, the builder's key table
+    # SLACK: allocator slack and transient copies; integer arithmetic, as counts of absurd
     # games (10_000 distinguishable robots) do not fit a float
-    return int(3 * (graph + blocks + values + stage + polish) // 2 + overhead)
+    return int(SLACK_NUM * (graph + blocks + values + stage + polish) // SLACK_DEN + overhead)
+
+
+def _mdp_bytes(choices: int, m: int, states: int) -> int:
+    """Peak bytes of building and solving blue's best-response MDP (and red's, smaller)."""
+    return CHECK_PER_ENTRY * choices * m + CHECK_PER_CHOICE * choices + 200 * states
 
 
 def estimate_check(num_positions: int, num_actions: int, *, num_graphs: int, num_ammo: int,
@@ -213,9 +222,8 @@ def estimate_check(num_positions: int, num_actions: int, *, num_graphs: int, num
     """
     K, A1 = num_graphs, num_ammo
     m = K if max_red_moves is None else max_red_moves
-    n = A1 * K * num_actions
-    S = A1 * K * num_positions
-    return int(CHECK_PER_ENTRY * n * m + CHECK_PER_CHOICE * n + 200 * S + 64 * 2**20)
+    mdp = _mdp_bytes(A1 * K * num_actions, m, A1 * K * num_positions)
+    return int(SLACK_NUM * mdp // SLACK_DEN)
 
 
 def estimate_phases(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
@@ -224,13 +232,15 @@ def estimate_phases(num_positions: int, num_actions: int, *, num_graphs: int, nu
     """Estimated peak bytes of each phase of ``adgt solve``: ``{"solve": ..., "check": ...}``.
 
     ``solve`` is :func:`estimate_memory` (building, value iteration and the bracket polish);
-    ``check`` is :func:`estimate_check`, plus the solution that stays in memory meanwhile.
+    ``check`` is :func:`estimate_check` plus what stays resident from the solve (the game and
+    the solution), i.e. the process's peak while the check computes the best responses.
     """
-    solve = estimate_memory(num_positions, num_actions, num_graphs=num_graphs,
-                            num_robots=num_robots, num_ammo=num_ammo,
-                            max_red_moves=max_red_moves, num_nodes=num_nodes)
-    check = estimate_check(num_positions, num_actions, num_graphs=num_graphs,
-                           num_ammo=num_ammo, max_red_moves=max_red_moves)
+    kw = dict(num_graphs=num_graphs, num_robots=num_robots, num_ammo=num_ammo,
+              max_red_moves=max_red_moves, num_nodes=num_nodes)
+    solve = estimate_memory(num_positions, num_actions, **kw)
+    resident = estimate_memory(num_positions, num_actions, polish=False, **kw)
+    check = resident + estimate_check(num_positions, num_actions, num_graphs=num_graphs,
+                                      num_ammo=num_ammo, max_red_moves=max_red_moves)
     return {"solve": solve, "check": check}
 
 
@@ -240,9 +250,14 @@ EXACT_COUNT_MAX_ACTIONS = 300_000_000
 #: adgt.shapley.POLISH_MAX_CHOICES: above it the solver skips the polish (and the check must
 #: compute the best responses itself).
 POLISH_MAX_CHOICES = 20_000_000
-#: Calibration of :func:`estimate_check` (bytes per sparse entry and per choice).
+#: Calibration of the best-response MDPs (polish and check): bytes per sparse entry and per
+#: (state, blue action) choice; see ``docs/performance.md`` for the measurements.
 CHECK_PER_ENTRY = 72
 CHECK_PER_CHOICE = 100
+#: Allocator slack and transient copies on top of the arrays counted, as a fraction.
+SLACK_NUM, SLACK_DEN = 23, 20
+#: The interpreter with NumPy, SciPy, networkx and adgt imported (resident, measured ~80 MB).
+OVERHEAD_BYTES = 128 * 2**20
 
 
 def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> GameSize:

@@ -12,6 +12,7 @@ Run from the repository root::
     python benchmarks/bench_memory.py                     # the default ladder (small)
     python benchmarks/bench_memory.py --big               # up to tens of millions of actions
     python benchmarks/bench_memory.py --one grid 6 6 3 4  # one instance, one JSON line
+    python benchmarks/bench_memory.py --no-polish         # the check's own best responses
 
 Instances: ``er N_MAX ROBOTS AMMO SEED`` (the paper's generator, ``adgt.generators``) and
 ``grid ROWS COLS ROBOTS AMMO`` (``adgt.generators.grid_model``).
@@ -83,9 +84,13 @@ def _model(kind: str, a: int, b: int, c: int, d: int) -> adgt.Model:
     return grid_model(a, b, seed=0, robots=c, ammo=d)
 
 
-def run_one(kind: str, a: int, b: int, c: int, d: int) -> dict:
+def run_one(kind: str, a: int, b: int, c: int, d: int, *, polish: bool = True) -> dict:
+    if not polish:  # as for a game too large to polish: the check computes best responses
+        from adgt import shapley
+
+        shapley.POLISH_MAX_CHOICES = 0
     model = _model(kind, a, b, c, d)
-    out: dict = {"instance": [kind, a, b, c, d]}
+    out: dict = {"instance": [kind, a, b, c, d], "polish_allowed": polish}
     with warnings.catch_warnings(), resources.memory_budget(None):
         warnings.simplefilter("ignore")
         t0 = time.perf_counter()
@@ -123,15 +128,20 @@ def main() -> None:
     ap.add_argument("--one", nargs=5, metavar="X", help="one instance (see the docstring)")
     ap.add_argument("--limit", default="100G", help="address-space limit per instance")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per instance")
+    ap.add_argument("--no-polish", action="store_true",
+                    help="skip the bracket polish, so that the check computes both best "
+                         "responses (the path of games above POLISH_MAX_CHOICES)")
     args = ap.parse_args()
     if args.one:
         lim = resources.parse_bytes(args.limit)
         resource.setrlimit(resource.RLIMIT_AS, (lim, lim))
         kind, *nums = args.one
-        print(json.dumps(run_one(kind, *map(int, nums))), flush=True)
+        print(json.dumps(run_one(kind, *map(int, nums), polish=not args.no_polish)),
+              flush=True)
         return
     for inst in BIG if args.big else SMALL:
-        cmd = [sys.executable, __file__, "--one", *map(str, inst), "--limit", args.limit]
+        cmd = [sys.executable, __file__, "--one", *map(str, inst), "--limit", args.limit,
+               *(["--no-polish"] if args.no_polish else [])]
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
             line = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else \
