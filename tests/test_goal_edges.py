@@ -107,3 +107,26 @@ def test_prune_unreachable():
     np.testing.assert_array_equal(pruned.W, plain.W)
     assert adgt.Model.from_dict(pruned.to_dict()).pruned_nodes == (7, 8)  # round trip
     assert _solve(pruned).value() == _solve(plain).value()
+
+
+def test_validate_and_info_report_what_was_dropped(tmp_path, capsys):
+    import json
+
+    import yaml
+
+    from adgt.cli import main
+
+    spec = _hand(True, 2, [1, 4], 1.0)
+    spec["edges"] += [{"from": 1, "to": 7, "weights": [1, 1]}]
+    spec["prune_unreachable"] = True
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    assert main(["validate", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "dropped 2 edge(s) leaving the goal 4 (edges[2], edges[3])" in out
+    assert "pruned 1 node(s) that cannot reach the goal: 7" in out
+    assert main(["info", str(path)]) == 0
+    assert "note:             dropped 2 edge(s)" in capsys.readouterr().out
+    assert main(["info", str(path), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["dropped_goal_edges"] == 2 and d["pruned_nodes"] == [7]
