@@ -77,6 +77,11 @@ def spec_from_networkx(G: Any, *, weights: str | Sequence[str], goal: Node, star
     if not attrs:
         raise ModelError("weights: name at least one edge attribute (one per graph)")
     pairs = list(G.edges(data=True))
+    found = sorted({str(k) for _, _, d in pairs for k in d})
+    for i, a in enumerate(attrs):
+        if pairs and all(a not in d for _, _, d in pairs):  # a misspelt name: say it once
+            raise ModelError(f"weights[{i}]: no edge has the attribute {a!r} (edge attributes: "
+                             f"{', '.join(found) or 'none'})")
     if not G.is_directed():  # an undirected edge is both directions
         pairs += [(v, u, d) for u, v, d in pairs if u != v]
     edges = [{"from": _plain(u), "to": _plain(v), "weights": [_plain(d.get(a)) for a in attrs]}

@@ -121,6 +121,9 @@ def test_bad_inputs_get_the_yaml_messages():
                                          start=1, **OPTIONS)) == \
         "goal: 9 is not a node of any edge"
 
+    assert _message(lambda: adgt.Model.from_networkx(city_graph(), weights=["day", "nite"],
+                                                     goal=4, start=1)) == \
+        "weights[1]: no edge has the attribute 'nite' (edge attributes: day, night)"
     assert _message(lambda: adgt.Model.from_arrays(np.ones((2, 3, 4)))) == \
         "W: expected an array of shape (K, N, N) (or (N, N) for K = 1), got shape (2, 3, 4)"
     W = adgt.loads_model(YAML).W
