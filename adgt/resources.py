@@ -252,12 +252,13 @@ EXACT_COUNT_MAX_ACTIONS = 300_000_000
 POLISH_MAX_CHOICES = 20_000_000
 #: Calibration of the best-response MDPs (polish and check): bytes per sparse entry and per
 #: (state, blue action) choice; see ``docs/performance.md`` for the measurements.
-CHECK_PER_ENTRY = 72
-CHECK_PER_CHOICE = 100
+CHECK_PER_ENTRY = 48
+CHECK_PER_CHOICE = 60
 #: Allocator slack and transient copies on top of the arrays counted, as a fraction.
 SLACK_NUM, SLACK_DEN = 23, 20
-#: The interpreter with NumPy, SciPy, networkx and adgt imported (resident, measured ~80 MB).
-OVERHEAD_BYTES = 128 * 2**20
+#: The interpreter with NumPy, SciPy, networkx and adgt imported (~80 MB resident) and the
+#: modules the solve imports on the way (the small games of bench_memory.py: ~150 MB).
+OVERHEAD_BYTES = 192 * 2**20
 
 
 def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> GameSize:

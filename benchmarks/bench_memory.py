@@ -39,10 +39,11 @@ from adgt import resources  # noqa: E402
 from adgt.evaluation import check_equilibrium  # noqa: E402
 from adgt.state_space import JointStateGraph  # noqa: E402
 
-SMALL = [("er", 10, 4, 5, 0), ("er", 12, 3, 6, 1), ("grid", 4, 4, 3, 3), ("er", 15, 3, 6, 0),
-         ("er", 12, 4, 6, 2)]
-BIG = [("er", 15, 4, 6, 0), ("grid", 5, 5, 4, 4), ("er", 20, 3, 6, 0), ("er", 18, 4, 6, 0),
-       ("er", 20, 4, 6, 0)]
+# the ladder of docs/performance.md (44 k to 790 k actions, 0.5 M to 16.5 M MDP choices)
+SMALL = [("er", 12, 3, 6, 1), ("grid", 4, 4, 3, 3), ("er", 15, 3, 6, 0), ("er", 10, 4, 5, 0),
+         ("er", 12, 4, 6, 2), ("er", 20, 3, 6, 0)]
+# for a machine with tens of GiB: 2.7 M, 4.6 M and 26 M joint actions
+BIG = [("er", 15, 4, 6, 0), ("grid", 5, 5, 4, 4), ("er", 20, 4, 6, 0)]
 _PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
@@ -124,7 +125,7 @@ def run_one(kind: str, a: int, b: int, c: int, d: int, *, polish: bool = True) -
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--big", action="store_true", help="the ladder up to ~25 M actions")
+    ap.add_argument("--big", action="store_true", help="the ladder up to 26 M actions")
     ap.add_argument("--one", nargs=5, metavar="X", help="one instance (see the docstring)")
     ap.add_argument("--limit", default="100G", help="address-space limit per instance")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per instance")
