@@ -119,6 +119,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     print(f"{args.model}: valid model '{model.name}': {model.num_nodes} nodes, "
           f"{len(model.edges)} edges (loops included), {model.num_graphs} graphs, "
           f"{model.robots} robot(s), ammo {model.ammo}, discount {model.discount:.10g}")
+    for note in model.load_notes():
+        print(f"  {note}")
     return EXIT_OK
 
 
@@ -131,15 +133,37 @@ def _add_solve(sub) -> None:
     p.add_argument("--no-check", action="store_true",
                    help="skip the exact check of the equilibrium (best responses, "
                         "exploitability, goal probability)")
+    p.add_argument("--states", metavar="FILE",
+                   help="also write one row per state (bracket, bounds, strategies, "
+                        "probability of visiting it): .csv, or .parquet (needs pandas)")
 
 
 def _cmd_solve(args: argparse.Namespace) -> int:
+    states = getattr(args, "states", None)
+    if states is not None:  # refuse a bad file name before solving
+        from pathlib import Path
+
+        from .tables import STATE_FORMATS
+
+        if Path(states).suffix.lower() not in STATE_FORMATS:
+            raise OptionError(f"--states: expected a file name ending in .csv or .parquet, "
+                              f"got {states!r}")
     sol = solve_from_args(args)
+    if states is not None:
+        from .tables import write_states
+
+        write_states(sol, states)
+        print(f"wrote {states}: {sol.game.num_states} states", file=sys.stderr)
     check = None
     if sol.converged and not getattr(args, "no_check", False):
         from .evaluation import check_equilibrium
+        from .resources import check_resources, equilibrium_check_fits
 
-        check = check_equilibrium(sol)
+        skip = equilibrium_check_fits(check_resources(sol.model, game=sol.game, budget=0))
+        if skip is not None:  # it would run out of memory: say so and skip it
+            print(f"adgt: warning: {skip}", file=sys.stderr)
+        else:
+            check = check_equilibrium(sol)
     if args.json:
         d = sol.to_dict()
         if check is not None:
@@ -185,19 +209,15 @@ def _cmd_info(args: argparse.Namespace) -> int:
     budget = (resources.parse_bytes(args.memory_budget) or None
               if args.memory_budget is not None else resources.get_memory_budget())
     size = resources.game_size(model, reduce=reduce)
-    if args.exact or size.memory_bytes <= min(budget or 2**62, 256 * 2**20):
-        try:
-            with resources.memory_budget(budget):
-                size = resources.game_size(model, reduce=reduce, exact=True)
-        except AdgtError:
-            if args.exact:  # asked for: report why it cannot be built
-                raise
+    if args.exact or size.num_actions <= 2_000_000:  # one pass over the joint positions
+        size = resources.game_size(model, reduce=reduce, exact=True)
     fits = budget is None or size.memory_bytes <= budget
     if args.json:
         print(to_json({"model": model.name, **size.to_dict(), "memory_budget": budget,
-                          "fits": fits}))
+                          "fits": fits, "dropped_goal_edges": len(model.dropped_goal_edges),
+                          "pruned_nodes": list(model.pruned_nodes)}))
         return EXIT_OK
-    kind = "exact (joint state graph built)" if size.exact else \
+    kind = "exact (one pass over the joint positions)" if size.exact else \
         "upper bounds from reachable nodes and out-degrees (--exact to count)"
     fb = resources.format_bytes
     print("\n".join([
@@ -214,6 +234,11 @@ def _cmd_info(args: argparse.Namespace) -> int:
         f"memory estimate:  {fb(size.memory_bytes)} "
         f"(budget {'none' if budget is None else fb(budget)}"
         f"{'' if fits else '; adgt solve would refuse this game'})",
+        "equilibrium check: " + ("uses the bracket polish's best responses" if not
+                                 size.check_bytes else f"about {fb(size.check_bytes)}" + (
+                                     "" if budget is None or size.check_bytes <= budget
+                                     else ", over the budget: adgt solve would skip it")),
+        *[f"note:             {note}" for note in model.load_notes()],
     ]))
     return EXIT_OK
 
@@ -402,9 +427,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------- random / study
 def _add_random(sub) -> None:
     p = sub.add_parser("random", help="write a random instance (the paper's modified "
-                       "Erdos-Renyi generator) as a YAML model")
-    p.add_argument("--nodes", type=_nonneg_int, required=True,
-                   help="N_max, the number of nodes before pruning (>= 2)")
+                       "Erdos-Renyi generator, or a road grid) as a YAML model")
+    p.add_argument("--kind", choices=("er", "grid"), default="er",
+                   help="er: the paper's generator (default); grid: a road network of "
+                   "--rows x --cols nodes with K weight classes")
+    p.add_argument("--nodes", type=_nonneg_int, default=None,
+                   help="er: N_max, the number of nodes before pruning (>= 2; required)")
+    p.add_argument("--rows", type=_nonneg_int, default=None, help="grid: rows (required)")
+    p.add_argument("--cols", type=_nonneg_int, default=None, help="grid: columns (required)")
+    p.add_argument("--verbatim", action="store_true",
+                   help="er: also write the edges leaving the goal and the nodes that cannot "
+                   "reach it (with prune_unreachable: true); the model is the same")
     p.add_argument("--seed", type=_nonneg_int, default=None, help="random seed (integer)")
     p.add_argument("--edge-probability", type=float, default=0.5,
                    help="probability of each ordered pair being an edge (default 0.5)")
@@ -412,22 +445,37 @@ def _add_random(sub) -> None:
                    help="weights permuted over the graphs on each edge (default 2 4 8)")
     p.add_argument("--graphs", type=_nonneg_int, default=None,
                    help="number of graphs K (default: one per weight)")
-    p.add_argument("--ammo", type=_nonneg_int, default=6, help="red's ammo (default 6)")
+    p.add_argument("--ammo", type=_nonneg_int, default=None,
+                   help="red's ammo (default 6 for er, 2 for grid)")
     p.add_argument("--robots", type=_nonneg_int, default=1, help="blue robots (default 1)")
     p.add_argument("--discount", type=_discount, default="auto", help="'auto' or (0, 1]")
-    p.add_argument("--name", default=None, help="model name (default random-n<N>-seed<S>)")
+    p.add_argument("--name", default=None, help="model name (default random-n<N>-seed<S> or "
+                   "grid-<R>x<C>-seed<S>)")
     p.add_argument("--out", default=None, help="write the YAML here instead of stdout")
 
 
 def _cmd_random(args: argparse.Namespace) -> int:
-    from .generators import random_model
+    from .generators import grid_model, random_model
     from .scenario import dumps_model
 
     weights = [int(w) if float(w).is_integer() else w for w in args.weights]
-    model = random_model(args.nodes, seed=args.seed, edge_probability=args.edge_probability,
-                         weights=weights, num_graphs=args.graphs or len(weights),
-                         ammo=args.ammo, robots=args.robots, discount=args.discount,
-                         name=args.name)
+    common = dict(seed=args.seed, weights=weights, num_graphs=args.graphs or len(weights),
+                  robots=args.robots, discount=args.discount, name=args.name)
+    if args.kind == "grid":
+        for opt in ("rows", "cols"):
+            if getattr(args, opt) is None:
+                raise OptionError(f"--{opt}: required with --kind grid")
+        for opt in ("nodes", "verbatim"):
+            if getattr(args, opt):
+                raise OptionError(f"--{opt}: only for --kind er")
+        model = grid_model(args.rows, args.cols, ammo=2 if args.ammo is None else args.ammo,
+                           **common)
+    else:
+        if args.nodes is None:
+            raise OptionError("--nodes: required with --kind er")
+        model = random_model(args.nodes, edge_probability=args.edge_probability,
+                             ammo=6 if args.ammo is None else args.ammo,
+                             verbatim=args.verbatim, **common)
     text = dumps_model(model)
     if args.out:
         from pathlib import Path
@@ -437,6 +485,62 @@ def _cmd_random(args: argparse.Namespace) -> int:
               f"included), {model.num_graphs} graphs", file=sys.stderr)
     else:
         sys.stdout.write(text)
+    return EXIT_OK
+
+
+def _add_import(sub) -> None:
+    from .convert import GRAPH_FORMATS
+
+    p = sub.add_parser("import", help="convert a graph file (GraphML, GML, edge list) into a "
+                       "YAML model, through networkx's readers")
+    p.add_argument("file", help="the graph file")
+    p.add_argument("--format", choices=GRAPH_FORMATS, required=True,
+                   help="graphml, gml, or edgelist (lines 'FROM TO W1 .. WK')")
+    p.add_argument("--weights", required=True, metavar="A,B,C",
+                   help="edge attributes (edge-list columns), one per graph, comma-separated")
+    p.add_argument("--goal", required=True, help="the goal node")
+    p.add_argument("--start", required=True, metavar="NODE[,NODE...]",
+                   help="start node of every robot, or one per robot, comma-separated")
+    p.add_argument("--graphs", metavar="NAMES", help="graph names, comma-separated "
+                   "(default: the attribute names)")
+    p.add_argument("--ammo", type=_nonneg_int, default=0, help="red's ammo (default 0)")
+    p.add_argument("--robots", type=_nonneg_int, default=1, help="blue robots (default 1)")
+    p.add_argument("--wait-cost", type=float, default=None,
+                   help="add waiting self-loops of this weight")
+    p.add_argument("--discount", type=_discount, default="auto", help="'auto' or (0, 1]")
+    p.add_argument("--name", default=None, help="model name (default: the file's stem)")
+    p.add_argument("--undirected", action="store_true",
+                   help="edgelist: each line is an edge in both directions")
+    p.add_argument("--prune-unreachable", action="store_true",
+                   help="remove the nodes that cannot reach the goal instead of refusing")
+    p.add_argument("--out", default=None, help="write the YAML here instead of stdout")
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    from .convert import import_spec
+    from .model import Model
+    from .scenario import dumps_model
+
+    def names(text: str) -> list[str]:
+        return [x.strip() for x in text.split(",") if x.strip()]
+
+    start = names(args.start)
+    spec = import_spec(args.file, args.format, weights=names(args.weights), goal=args.goal,
+                       start=start if len(start) > 1 else args.start.strip(),
+                       directed=not args.undirected, name=args.name,
+                       graphs=names(args.graphs) if args.graphs else None, ammo=args.ammo,
+                       robots=args.robots, wait_cost=args.wait_cost, discount=args.discount,
+                       prune_unreachable=args.prune_unreachable)
+    model = Model.from_dict(spec)
+    text = dumps_model(model)
+    if args.out:
+        _write_text(args.out, text)
+        print(f"{args.out}: {model.num_nodes} nodes, {len(model.edges)} edges (loops "
+              f"included), {model.num_graphs} graphs", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    for note in model.load_notes():
+        print(f"adgt: note: {note}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -605,6 +709,7 @@ _COMMANDS: dict[str, tuple[Callable, Callable]] = {
     "info": (_add_info, _cmd_info),
     "export": (_add_export, _cmd_export),
     "random": (_add_random, _cmd_random),
+    "import": (_add_import, _cmd_import),
     "study": (_add_study, _cmd_study),
     "sensitivity": (_add_sensitivity, _cmd_sensitivity),
     "draw": (_add_draw, _cmd_draw),

@@ -53,6 +53,8 @@ __all__ = [
     "GameSize",
     "game_size",
     "estimate_memory",
+    "estimate_check",
+    "estimate_phases",
     "machine_memory",
     "default_budget",
     "get_memory_budget",
@@ -61,6 +63,7 @@ __all__ = [
     "format_bytes",
     "format_count",
     "check_resources",
+    "equilibrium_check_fits",
     "BUDGET_ENV",
 ]
 
@@ -93,7 +96,12 @@ class GameSize:
     reduced : bool
         Whether robots are indistinguishable (multiset joint positions).
     exact : bool
-        Whether P and A were counted on the built joint state graph.
+        Whether P and A are exact counts (by :func:`adgt.state_space.count_joint_game` or on
+        the built joint state graph).
+    check_bytes : int
+        Estimated peak memory of the default equilibrium check of ``adgt solve`` when it has
+        to compute the best responses itself (games too large for the bracket polish), see
+        :func:`estimate_check`; 0 when the polish provides them.
     """
 
     num_nodes: int
@@ -107,6 +115,7 @@ class GameSize:
     memory_bytes: int
     reduced: bool
     exact: bool
+    check_bytes: int = 0
 
     def to_dict(self) -> dict:
         """JSON-safe counts (as printed by ``adgt info --json``).
@@ -141,7 +150,7 @@ def _degrees(model: Model) -> list[int]:
 
 def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
                     num_ammo: int, max_red_moves: int | None = None,
-                    num_nodes: int | None = None) -> int:
+                    num_nodes: int | None = None, polish: bool = True) -> int:
     """Estimated peak bytes of building and solving a game of the given size.
 
     Parameters
@@ -155,6 +164,9 @@ def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, nu
     num_nodes : int, optional
         N: the state graph builder keeps a dense key table of :math:`N^M` entries when
         :math:`N^M \\le 2^{25}` (at most 256 MiB).
+    polish : bool
+        Count the bracket polish's MDPs (for games of at most :data:`POLISH_MAX_CHOICES`
+        choices); False gives what stays resident after the solve.
 
     Returns
     -------
@@ -180,16 +192,73 @@ def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, nu
     values = 10 * A1 * K * P * f + A1 * K * P * K * f
     chunk = min(A, 1 << 20)  # adgt.shapley.CHUNK_ACTIONS: stage payoffs are built in chunks
     stage = 8 * m * chunk * f + 4 * A * f
-    # the best-response MDPs of the bracket polish, built only for games below
-    # adgt.shapley.POLISH_MAX_CHOICES (state, blue action) pairs
+    # the best-response MDPs of the bracket polish, built only for games of at most
+    # POLISH_MAX_CHOICES (state, blue action) pairs: those of the equilibrium check
     choices = A1 * K * A
-    polish = choices * (K + 3) * f if choices <= 20_000_000 else 0
+    polish = _mdp_bytes(choices, m, A1 * K * P) if polish and choices <= POLISH_MAX_CHOICES \
+        else 0
     keys = num_nodes**M if num_nodes is not None else 0
     table = keys * f if keys <= 2**25 else 0
-    overhead = 64 * 2**20 + table  # interpreter, cvxpy problems, the builder's key table
-    # 3/2: allocator slack and transient copies; integer arithmetic, as counts of absurd
+    overhead = OVERHEAD_BYTES + table  # interpreter and imports, the builder's key table
+    # SLACK: allocator slack and transient copies; integer arithmetic, as counts of absurd
     # games (10_000 distinguishable robots) do not fit a float
-    return int(3 * (graph + blocks + values + stage + polish) // 2 + overhead)
+    return int(SLACK_NUM * (graph + blocks + values + stage + polish) // SLACK_DEN + overhead)
+
+
+def _mdp_bytes(choices: int, m: int, states: int) -> int:
+    """Peak bytes of building and solving blue's best-response MDP (and red's, smaller)."""
+    return CHECK_PER_ENTRY * choices * m + CHECK_PER_CHOICE * choices + 200 * states
+
+
+def estimate_check(num_positions: int, num_actions: int, *, num_graphs: int, num_ammo: int,
+                   max_red_moves: int | None = None) -> int:
+    """Estimated peak bytes of :func:`adgt.evaluation.check_equilibrium` (``adgt solve``'s
+    default check) when the solver's polish did not already compute the best responses.
+
+    Blue's best response is a Markov decision process with one choice per (state, blue
+    action), :math:`n = (\bar\alpha + 1) K A` choices, each a sparse row with up to m entries
+    (red's next graphs): assembling it (COO lists, their concatenation and the CSR matrix) and
+    Howard's policy iteration (a copy of the free rows, Q values and segment arrays) dominate.
+    """
+    K, A1 = num_graphs, num_ammo
+    m = K if max_red_moves is None else max_red_moves
+    mdp = _mdp_bytes(A1 * K * num_actions, m, A1 * K * num_positions)
+    return int(SLACK_NUM * mdp // SLACK_DEN)
+
+
+def estimate_phases(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
+                    num_ammo: int, max_red_moves: int | None = None,
+                    num_nodes: int | None = None) -> dict[str, int]:
+    """Estimated peak bytes of each phase of ``adgt solve``: ``{"solve": ..., "check": ...}``.
+
+    ``solve`` is :func:`estimate_memory` (building, value iteration and the bracket polish);
+    ``check`` is :func:`estimate_check` plus what stays resident from the solve (the game and
+    the solution), i.e. the process's peak while the check computes the best responses.
+    """
+    kw = dict(num_graphs=num_graphs, num_robots=num_robots, num_ammo=num_ammo,
+              max_red_moves=max_red_moves, num_nodes=num_nodes)
+    solve = estimate_memory(num_positions, num_actions, **kw)
+    resident = estimate_memory(num_positions, num_actions, polish=False, **kw)
+    check = resident + estimate_check(num_positions, num_actions, num_graphs=num_graphs,
+                                      num_ammo=num_ammo, max_red_moves=max_red_moves)
+    return {"solve": solve, "check": check}
+
+
+#: Bound on the joint actions below which :func:`check_resources` counts exactly (one pass
+#: over the joint positions, no game built) before refusing a game on the upper bounds.
+EXACT_COUNT_MAX_ACTIONS = 300_000_000
+#: adgt.shapley.POLISH_MAX_CHOICES: above it the solver skips the polish (and the check must
+#: compute the best responses itself).
+POLISH_MAX_CHOICES = 20_000_000
+#: Calibration of the best-response MDPs (polish and check): bytes per sparse entry and per
+#: (state, blue action) choice; see ``docs/performance.md`` for the measurements.
+CHECK_PER_ENTRY = 48
+CHECK_PER_CHOICE = 60
+#: Allocator slack and transient copies on top of the arrays counted, as a fraction.
+SLACK_NUM, SLACK_DEN = 23, 20
+#: The interpreter with NumPy, SciPy, networkx and adgt imported (~80 MB resident) and the
+#: modules the solve imports on the way (the small games of bench_memory.py: ~150 MB).
+OVERHEAD_BYTES = 192 * 2**20
 
 
 def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> GameSize:
@@ -202,9 +271,10 @@ def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> Game
     reduce : bool
         Indistinguishable robots (multisets, the solver's default).
     exact : bool
-        Build the joint state graph and count exactly (after checking the bound fits the
-        budget). Otherwise the counts are the combinatorial upper bounds of the module
-        docstring, computed in O(N + E) time.
+        Count exactly with one pass over the joint positions
+        (:func:`~adgt.state_space.count_joint_game`: no game is built, memory
+        :math:`O(P M)`; time about that of building). Otherwise the counts are the
+        combinatorial upper bounds of the module docstring, computed in O(N + E) time.
 
     Returns
     -------
@@ -233,21 +303,30 @@ def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> Game
     else:
         P = math.prod(Rm)
         A = math.prod(Dm)
-    K, A1 = model.num_graphs, model.ammo + 1
-    m = max(len(r) for r in model.red_moves) if A1 > 1 else 1
     is_exact = False
     if exact:
-        check_resources(model, reduce=reduce)
-        from .state_space import JointStateGraph
+        from .state_space import count_joint_game
 
-        game = JointStateGraph.from_model(model, reduce=reduce)
-        P, A = game.num_positions, game.num_actions
+        if A > EXACT_COUNT_MAX_ACTIONS:  # a long pass: only for a game the bound lets in
+            check_resources(model, reduce=reduce)
+
+        P, A = count_joint_game(model, reduce=reduce)
         is_exact = True
-    mem = estimate_memory(P, A, num_graphs=K, num_robots=M, num_ammo=A1, max_red_moves=m,
-                          num_nodes=model.num_nodes)
-    return GameSize(num_nodes=model.num_nodes, num_graphs=K, num_robots=M, num_ammo=A1,
-                    reachable_nodes=R, num_positions=P, num_states=A1 * K * P,
-                    num_actions=A, memory_bytes=mem, reduced=reduce, exact=is_exact)
+    return _size(model, P, A, reachable=R, reduced=reduce, exact=is_exact)
+
+
+def _size(model: Model, P: int, A: int, *, reachable: int, reduced: bool,
+          exact: bool) -> GameSize:
+    K, A1 = model.num_graphs, model.ammo + 1
+    m = max(len(r) for r in model.red_moves) if A1 > 1 else 1
+    phases = estimate_phases(P, A, num_graphs=K, num_robots=model.robots, num_ammo=A1,
+                             max_red_moves=m, num_nodes=model.num_nodes)
+    polished = A1 * K * A <= POLISH_MAX_CHOICES
+    return GameSize(num_nodes=model.num_nodes, num_graphs=K, num_robots=model.robots,
+                    num_ammo=A1, reachable_nodes=reachable, num_positions=P,
+                    num_states=A1 * K * P, num_actions=A, memory_bytes=phases["solve"],
+                    reduced=reduced, exact=exact,
+                    check_bytes=0 if polished else phases["check"])
 
 
 # ---------------------------------------------------------------------- budget
@@ -393,21 +472,17 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
     ResourceError
         With the counts, the estimate, the budget and what to change.
     """
+    limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
     if game is not None:
-        K, A1 = model.num_graphs, model.ammo + 1
-        m = max(len(r) for r in model.red_moves) if A1 > 1 else 1
-        size = GameSize(
-            num_nodes=model.num_nodes, num_graphs=K, num_robots=model.robots, num_ammo=A1,
-            reachable_nodes=len(set(game.positions.ravel().tolist())),
-            num_positions=game.num_positions, num_states=game.num_states,
-            num_actions=game.num_actions,
-            memory_bytes=estimate_memory(game.num_positions, game.num_actions, num_graphs=K,
-                                         num_robots=model.robots, num_ammo=A1, max_red_moves=m,
-                                         num_nodes=model.num_nodes),
-            reduced=game.reduced, exact=True)
+        size = _size(model, game.num_positions, game.num_actions,
+                     reachable=len(set(game.positions.ravel().tolist())),
+                     reduced=game.reduced, exact=True)
     else:
         size = game_size(model, reduce=reduce)
-    limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
+        if limit is not None and size.memory_bytes > limit \
+                and size.num_actions <= EXACT_COUNT_MAX_ACTIONS:
+            # the bounds may overcount several times: count exactly (no game is built)
+            size = game_size(model, reduce=reduce, exact=True)
     if limit is not None and size.memory_bytes > limit:
         hints = []
         if not size.reduced and model.robots > 1:
@@ -436,6 +511,20 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
             f"and needs {need}, more than the memory budget of "
             f"{format_bytes(limit)}; " + ", ".join(hints))
     return size
+
+
+def equilibrium_check_fits(size: GameSize, budget: int | str | None = None) -> str | None:
+    """Whether the default equilibrium check of ``adgt solve`` fits the budget.
+
+    Returns ``None`` when it fits, else a one-line reason (the CLI prints it and skips the
+    check instead of running out of memory).
+    """
+    limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
+    if limit is None or size.check_bytes <= limit:
+        return None
+    return (f"resources: the equilibrium check (best responses without the bracket polish) "
+            f"needs about {format_bytes(size.check_bytes)}, more than the memory budget of "
+            f"{format_bytes(limit)}; skipped (raise {BUDGET_ENV} to run it)")
 
 
 def _suggest(n: int) -> str:
