@@ -2,8 +2,10 @@
 
 The stage games of the adversarial graph-traversal game have few rows (red's moves, at most K,
 typically 2-3) and many columns (blue's joint moves, up to ~1000), and a whole ammo/graph block
-of them is solved at once. This module solves every game of such a block with one batched
-revised simplex method in numpy.
+of them is solved at once. This module solves every game of such a block by a revised simplex
+method: by default the compiled per-game kernel of :mod:`adgt._kernels` (numba, one game per loop
+iteration), or, as a reference for the tests, the same method batched over the games in numpy
+(``ExactBlockSolver(kernel="numpy")``).
 
 LP. For a payoff matrix :math:`Q \\in \\mathbb R^{m \\times n}` (red rows maximise, blue columns
 minimise) shift and scale it to :math:`Q' = (Q - \\min Q)/(\\max Q - \\min Q) + 1 \\ge 1`, which
@@ -48,7 +50,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ExactBlockSolver", "ExactBlockResult", "solve_game_exact"]
+from .errors import OptionError
+
+__all__ = ["ExactBlockSolver", "ExactBlockResult", "solve_game_exact", "undominated_mask"]
 
 #: Reduced-cost optimality tolerance in the scaled problem (entries of Q' lie in [1, 2]).
 _EPS_D = 1e-12
@@ -58,6 +62,8 @@ _EPS_PIV = 1e-11
 _EPS_TIE = 1e-12
 #: Target number of padded columns per chunk (memory ~ 8 * m * this bytes per array).
 _CHUNK_COLUMNS = 1 << 17
+#: Implementations of :meth:`ExactBlockSolver.solve`.
+KERNELS = ("numba", "numpy")
 
 
 @dataclass
@@ -102,14 +108,19 @@ class ExactBlockSolver:
     max_pivots : int
         Pivot limit per game (beyond it the game is reported as not ``ok``).
     chunk_columns : int
-        Target number of padded columns per dense chunk.
+        Target number of padded columns per dense chunk (``kernel="numpy"`` only).
+    kernel : {"numba", "numpy"}
+        ``"numba"`` (default): the compiled per-game simplex of :mod:`adgt._kernels`, compiled
+        on first use and cached on disk (``NUMBA_CACHE_DIR``). ``"numpy"``: the same method
+        batched over the games in numpy, kept as the reference implementation for the tests.
 
     Notes
     -----
-    A solve first checks the warm bases of all games in one pass over the flat CSR columns
-    (no padding): a game whose old basis is still primal feasible and has no positive reduced
-    cost is solved by it. Only the other games are gathered, sorted by size, into padded dense
-    chunks (at most half padding) for the simplex iterations.
+    The compiled kernel solves one game after the other: warm-basis check, then the simplex.
+    The numpy kernel first checks the warm bases of all games in one pass over the flat CSR
+    columns (no padding): a game whose old basis is still primal feasible and has no positive
+    reduced cost is solved by it. Only the other games are gathered, sorted by size, into
+    padded dense chunks (at most half padding) for the simplex iterations.
 
     Examples
     --------
@@ -121,6 +132,12 @@ class ExactBlockSolver:
 
     max_pivots: int = 200
     chunk_columns: int = _CHUNK_COLUMNS
+    kernel: str = "numba"
+
+    def __post_init__(self) -> None:
+        if self.kernel not in KERNELS:
+            raise OptionError(f"kernel: unknown kernel {self.kernel!r}; choose one of "
+                              f"{', '.join(KERNELS)}")
 
     def _chunks(self, games: NDArray[np.int64], sizes: NDArray[np.int64]):
         """Split ``games`` (sorted by size) into chunks of similar size within the budget."""
@@ -155,7 +172,14 @@ class ExactBlockSolver:
         ExactBlockResult
         """
         Q = np.ascontiguousarray(Q, dtype=np.float64)  # row reductions are slow on F order
-        ptr = np.asarray(ptr, dtype=np.int64)
+        ptr = np.ascontiguousarray(ptr, dtype=np.int64)
+        if self.kernel == "numba":
+            return _solve_numba(Q, ptr, basis, self.max_pivots)
+        return self._solve_numpy(Q, ptr, basis)
+
+    def _solve_numpy(self, Q: NDArray[np.float64], ptr: NDArray[np.int64],
+                     basis: NDArray[np.int64] | None) -> ExactBlockResult:
+        """The batched numpy reference of :meth:`solve` (same arguments)."""
         m, A = Q.shape
         G = ptr.size - 1
         starts = ptr[:-1]
@@ -202,6 +226,63 @@ class ExactBlockSolver:
                 ok[games] = oks
                 pivots += piv
         return ExactBlockResult(x, y, out_basis, ok, pivots, warm, scale)
+
+
+def _solve_numba(Q: NDArray[np.float64], ptr: NDArray[np.int64],
+                 basis: NDArray[np.int64] | None, max_pivots: int) -> ExactBlockResult:
+    """:meth:`ExactBlockSolver.solve` by the compiled kernel (C-ordered float64 Q, int64 ptr)."""
+    from . import _kernels  # numba is imported (and the kernel loaded) on the first solve
+
+    m, A = Q.shape
+    G = ptr.size - 1
+    has_basis = basis is not None
+    wb = (np.ascontiguousarray(basis, dtype=np.int64) if has_basis
+          else np.zeros((0, m), dtype=np.int64))
+    x = np.empty((G, m))
+    y = np.zeros(A)
+    out_basis = np.empty((G, m), dtype=np.int64)
+    ok = np.empty(G, dtype=bool)
+    scale = np.empty(G)
+    pivots, warm = _kernels.solve_block(Q, ptr, wb, has_basis, max_pivots, x, y, out_basis, ok,
+                                        scale)
+    return ExactBlockResult(x, y, out_basis, ok, int(pivots), int(warm), scale)
+
+
+def undominated_mask(QL: NDArray[np.float64], QU: NDArray[np.float64],
+                     ptr: NDArray[np.int64]) -> NDArray[np.bool_]:
+    r"""Columns of a CSR block that the bracket cannot prove strictly dominated (compiled).
+
+    With :math:`\mathcal Q(L) \le \mathcal Q(V^*) \le \mathcal Q(U)` the stage payoffs of
+    the lower and upper iterate, column j of game g is dropped when
+    :math:`\mathcal Q(L)_{rj} > \mathcal Q(U)_{rb} + 10^{-9}\max(1, |\mathcal Q(U)_{rb}|)`
+    in every row r, for the column b that minimises :math:`\max_r \mathcal Q(U)_{rb}` (first
+    on ties), which is always kept (the rule of ``adgt.shapley.undominated_columns``).
+
+    Parameters
+    ----------
+    QL, QU : ndarray, shape (m, A)
+        Stage payoffs of the lower and upper iterate.
+    ptr : ndarray, shape (G + 1,)
+        CSR pointer of the games.
+
+    Returns
+    -------
+    ndarray of bool, shape (A,)
+        True for the columns to keep.
+
+    Examples
+    --------
+    >>> QU = np.array([[1.0, 3.0, 2.0], [1.0, 3.0, 0.5]])
+    >>> undominated_mask(QU - 0.1, QU, np.array([0, 3])).tolist()
+    [True, False, True]
+    """
+    from . import _kernels
+
+    QL = np.ascontiguousarray(QL, dtype=np.float64)
+    QU = np.ascontiguousarray(QU, dtype=np.float64)
+    ptr = np.ascontiguousarray(ptr, dtype=np.int64)
+    keep = np.empty(QL.shape[1], dtype=bool)
+    return _kernels.undominated(QL, QU, ptr, keep)
 
 
 def _check_warm(S: NDArray[np.float64], starts: NDArray[np.int64], sizes: NDArray[np.int64],

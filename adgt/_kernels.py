@@ -1,0 +1,348 @@
+"""Compiled (numba) kernels of the stage-game hot loop: the per-game simplex and the pruning.
+
+Private module behind :mod:`adgt.fast_games`: every kernel loops over the games of a CSR block
+(game g owns columns ``ptr[g]:ptr[g + 1]`` of a dense (m, A) payoff array), one game per
+iteration, with work arrays allocated once per call (none per game). The functions are compiled
+on first use and cached on disk (``cache=True``; the cache directory is ``__pycache__`` beside
+this file, or ``NUMBA_CACHE_DIR`` when set). They release the GIL (``nogil=True``), so threads
+over independent blocks run in parallel.
+
+The simplex is the same method as the NumPy reference ``fast_games._solve_numpy`` (see the
+:mod:`adgt.fast_games` docstring for the LP): Karlin's scaling to entries in [1, 2], warm start
+from the previous basis where it is still primal feasible, Dantzig's rule while pivots make
+progress and Bland's rule on a degenerate run, a fresh Gauss-Jordan inverse of the m x m basis
+every pivot (no product-form drift), x from the simplex multipliers and y from the basic solution.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: Reduced-cost optimality tolerance in the scaled problem (same as ``fast_games._EPS_D``).
+EPS_D = 1e-12
+#: Smallest pivot element accepted in the ratio test.
+EPS_PIV = 1e-11
+#: Relative tolerance of ties in the ratio test.
+EPS_TIE = 1e-12
+#: Basis matrices with ``|det| <= DET_MIN`` count as singular (as ``fast_games._factor``).
+DET_MIN = 1e-13
+
+
+@njit(cache=True, nogil=True)
+def _factor(S, n, bv, m, M, Binv, xB):  # pragma: no cover - compiled
+    """Gauss-Jordan inverse of the basis ``[S | I][:, bv]`` into Binv; ``xB = Binv 1``.
+
+    ``S`` is the game's scaled payoffs stored column-major as (n, m). Returns False when the
+    basis is numerically singular.
+    """
+    for r in range(m):
+        v = bv[r]
+        if v < n:
+            for i in range(m):
+                M[i, r] = S[v, i]
+        else:
+            for i in range(m):
+                M[i, r] = 0.0
+            M[v - n, r] = 1.0
+    for i in range(m):
+        for j in range(m):
+            Binv[i, j] = 0.0
+        Binv[i, i] = 1.0
+    det = 1.0
+    for c in range(m):
+        p = c
+        best = abs(M[c, c])
+        for i in range(c + 1, m):
+            if abs(M[i, c]) > best:
+                best = abs(M[i, c])
+                p = i
+        if not best > 0.0:  # also catches nan
+            return False
+        if p != c:
+            for j in range(m):
+                t = M[c, j]
+                M[c, j] = M[p, j]
+                M[p, j] = t
+                t = Binv[c, j]
+                Binv[c, j] = Binv[p, j]
+                Binv[p, j] = t
+        piv = M[c, c]
+        det *= piv
+        inv = 1.0 / piv
+        for j in range(m):
+            M[c, j] *= inv
+            Binv[c, j] *= inv
+        for i in range(m):
+            if i != c:
+                f = M[i, c]
+                if f != 0.0:
+                    for j in range(m):
+                        M[i, j] -= f * M[c, j]
+                        Binv[i, j] -= f * Binv[c, j]
+    if not abs(det) > DET_MIN:
+        return False
+    for i in range(m):
+        s = 0.0
+        for j in range(m):
+            s += Binv[i, j]
+        xB[i] = s
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _price(S, n, m, u, inb, bland):  # pragma: no cover - compiled
+    """Entering variable: Dantzig (largest reduced cost) or Bland (first positive); -1: optimal.
+
+    Variables are the blue columns ``0..n-1`` then the slacks ``n..n+m-1``; the reduced cost of
+    column j is ``1 - u . S_j``, that of slack i is ``-u_i``; basic variables are skipped.
+    """
+    best = EPS_D
+    q = -1
+    for j in range(n):
+        if inb[j]:
+            continue
+        dot = 0.0
+        for i in range(m):
+            dot += u[i] * S[j, i]
+        d = 1.0 - dot
+        if d > best:
+            if bland:
+                return j
+            best = d
+            q = j
+    for i in range(m):
+        if inb[n + i]:
+            continue
+        d = -u[i]
+        if d > best:
+            if bland:
+                return n + i
+            best = d
+            q = n + i
+    return q
+
+
+@njit(cache=True, nogil=True)
+def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
+                ):  # pragma: no cover - compiled
+    """Solve every game of a CSR block; writes x, y, out_basis, ok, scale in place.
+
+    Parameters
+    ----------
+    Q : float64 (m, A), C order
+        Payoffs, red rows maximise.
+    ptr : int64 (G + 1,)
+        CSR pointer, every game non-empty.
+    basis : int64 (G, m)
+        Warm bases in local encoding (``j >= 0`` column j, ``-(i + 1)`` slack i); read only
+        when ``has_basis``.
+    has_basis : bool
+    max_pivots : int
+        Pivot limit per game.
+    x : float64 (G, m); y : float64 (A,), zero on entry; out_basis : int64 (G, m);
+    ok : bool (G,); scale : float64 (G,)
+        Outputs (see ``fast_games.ExactBlockResult``).
+
+    Returns
+    -------
+    (pivots, warm_hits) : (int, int)
+    """
+    m = Q.shape[0]
+    G = ptr.size - 1
+    nmax = 1
+    for g in range(G):
+        nmax = max(nmax, ptr[g + 1] - ptr[g])
+    S = np.empty((nmax, m))
+    inb = np.zeros(nmax + m, dtype=np.bool_)
+    M = np.empty((m, m))
+    Binv = np.empty((m, m))
+    xB = np.empty(m)
+    u = np.empty(m)
+    dirn = np.empty(m)
+    col = np.empty(m)
+    bv = np.empty(m, dtype=np.int64)
+    total = 0
+    warm_hits = 0
+    for g in range(G):
+        a = ptr[g]
+        n = ptr[g + 1] - a
+        lo = np.inf
+        hi = -np.inf
+        for i in range(m):
+            for j in range(n):
+                q = Q[i, a + j]
+                lo = min(lo, q)
+                hi = max(hi, q)
+        scale[g] = max(abs(lo), abs(hi))
+        if m == 1:  # blue's best column, first on ties
+            jb = 0
+            for j in range(1, n):
+                if Q[0, a + j] < Q[0, a + jb]:
+                    jb = j
+            x[g, 0] = 1.0
+            y[a + jb] = 1.0
+            out_basis[g, 0] = jb
+            ok[g] = True
+            warm_hits += 1
+            continue
+        inv_span = 1.0 / (hi - lo) if hi > lo else 1.0
+        for i in range(m):
+            for j in range(n):
+                S[j, i] = (Q[i, a + j] - lo) * inv_span + 1.0
+
+        # ---- initial basis: the warm one where it is regular and primal feasible
+        warm = False
+        if has_basis:
+            valid = True
+            for r in range(m):
+                b = basis[g, r]
+                if b >= n or b < -m:
+                    valid = False
+                bv[r] = b if b >= 0 else n - b - 1
+                for s in range(r):
+                    if bv[s] == bv[r]:
+                        valid = False
+            if valid and _factor(S, n, bv, m, M, Binv, xB):
+                warm = True
+                for r in range(m):
+                    if xB[r] < -1e-12:
+                        warm = False
+        if not warm:
+            for r in range(m):
+                bv[r] = n + r
+                for s in range(m):
+                    Binv[r, s] = 0.0
+                Binv[r, r] = 1.0
+                xB[r] = 1.0
+        for r in range(m):
+            inb[bv[r]] = True
+
+        # ---- simplex
+        done = False
+        fresh = True  # Binv, xB belong to the current basis
+        bland = False
+        count = 0
+        while True:
+            if not fresh and not _factor(S, n, bv, m, M, Binv, xB):
+                break  # numerically singular after a pivot: give up on this game
+            fresh = False
+            for r in range(m):
+                xB[r] = max(xB[r], 0.0)
+            for i in range(m):
+                s = 0.0
+                for r in range(m):
+                    if bv[r] < n:
+                        s += Binv[r, i]
+                u[i] = s
+            q = _price(S, n, m, u, inb, bland)
+            if q < 0:
+                done = True
+                break
+            if count >= max_pivots:
+                break
+            if q < n:
+                for i in range(m):
+                    col[i] = S[q, i]
+            else:
+                for i in range(m):
+                    col[i] = 0.0
+                col[q - n] = 1.0
+            rmin = np.inf
+            for i in range(m):
+                s = 0.0
+                for k in range(m):
+                    s += Binv[i, k] * col[k]
+                dirn[i] = s
+                if s > EPS_PIV:
+                    rmin = min(rmin, xB[i] / s)
+            if not rmin < np.inf:  # unbounded: impossible for S > 0 except by round-off
+                break
+            lim = rmin * (1.0 + EPS_TIE) + 1e-15
+            r = -1
+            for i in range(m):
+                if dirn[i] > EPS_PIV and xB[i] / dirn[i] <= lim:
+                    if r < 0:
+                        r = i
+                    elif bland:
+                        if bv[i] < bv[r]:
+                            r = i
+                    elif dirn[i] > dirn[r]:
+                        r = i
+            theta = xB[r] / dirn[r]
+            inb[bv[r]] = False
+            bv[r] = q
+            inb[q] = True
+            bland = theta <= 1e-14
+            count += 1
+        total += count
+
+        # ---- strategies from the final basis
+        good = True
+        if not done:
+            good = _factor(S, n, bv, m, M, Binv, xB)
+            if good:
+                for i in range(m):
+                    s = 0.0
+                    for r in range(m):
+                        if bv[r] < n:
+                            s += Binv[r, i]
+                    u[i] = s
+        sx = 0.0
+        sy = 0.0
+        for i in range(m):
+            sx += max(u[i], 0.0)
+            if bv[i] < n:
+                sy += max(xB[i], 0.0)
+        if good and sx > 0.0 and sy > 0.0 and sx < np.inf and sy < np.inf:
+            ok[g] = done
+            for i in range(m):
+                x[g, i] = max(u[i], 0.0) / sx
+            for r in range(m):
+                if bv[r] < n:
+                    y[a + bv[r]] = max(xB[r], 0.0) / sy
+        else:  # still probability vectors, flagged for the caller's fallback
+            ok[g] = False
+            for i in range(m):
+                x[g, i] = 1.0 / m
+            y[a] = 1.0
+        for r in range(m):
+            out_basis[g, r] = bv[r] if bv[r] < n else n - bv[r] - 1
+            inb[bv[r]] = False
+        if warm and count == 0 and ok[g]:
+            warm_hits += 1
+    return total, warm_hits
+
+
+@njit(cache=True, nogil=True)
+def undominated(QL, QU, ptr, keep):  # pragma: no cover - compiled
+    r"""Mask of the columns that the bracket cannot prove strictly dominated (in place).
+
+    For each game, b is the column minimising :math:`\max_r QU_{rb}` (first on ties) and
+    column j is dropped when :math:`QU_{rb} + 10^{-9}\max(1, |QU_{rb}|) < QL_{rj}` in every
+    row r; b is always kept. ``QL``, ``QU`` are float64 (m, A), ``keep`` is bool (A,).
+    """
+    m = QL.shape[0]
+    G = ptr.size - 1
+    for g in range(G):
+        a = ptr[g]
+        e = ptr[g + 1]
+        b = a
+        wb = np.inf
+        for j in range(a, e):
+            w = QU[0, j]
+            for i in range(1, m):
+                w = max(w, QU[i, j])
+            if w < wb:
+                wb = w
+                b = j
+        for j in range(a, e):
+            dominated = True
+            for i in range(m):
+                ref = QU[i, b]
+                if not ref + 1e-9 * max(1.0, abs(ref)) < QL[i, j]:
+                    dominated = False
+                    break
+            keep[j] = not dominated
+        keep[b] = True
+    return keep
