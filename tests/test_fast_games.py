@@ -10,11 +10,17 @@ from conftest import lp_value
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from adgt.fast_games import ExactBlockSolver, solve_game_exact
+from adgt.fast_games import KERNELS, ExactBlockSolver, solve_game_exact
 from adgt.matrix_game import solve_matrix_game
 
 TOL = 1e-9  # agreement with the LP references
 CERT = 1e-12  # certificate of the exact backend, relative to max |Q|
+
+
+@pytest.fixture(params=KERNELS)
+def kernel(request) -> str:
+    """Every block test runs on the compiled kernel and on the numpy reference."""
+    return request.param
 
 
 def check_block(Q: np.ndarray, ptr: np.ndarray, res) -> list[float]:
@@ -72,30 +78,30 @@ def random_block(rng, m, G, integer, max_n=60):
 
 @pytest.mark.parametrize("integer", [False, True], ids=["continuous", "degenerate"])
 @pytest.mark.parametrize("m", [2, 3, 4, 6])
-def test_block_agrees_with_scipy(m, integer):
+def test_block_agrees_with_scipy(m, integer, kernel):
     rng = np.random.default_rng(100 * m + integer)
     Q, ptr = random_block(rng, m, 25, integer)
-    res = ExactBlockSolver().solve(Q, ptr)
+    res = ExactBlockSolver(kernel=kernel).solve(Q, ptr)
     assert res.ok.all()
     values = check_block(Q, ptr, res)
     for g, v in enumerate(values):
         assert v == pytest.approx(lp_value(Q[:, ptr[g]:ptr[g + 1]]), abs=TOL)
 
 
-def test_warm_start_same_payoffs_needs_no_pivot():
+def test_warm_start_same_payoffs_needs_no_pivot(kernel):
     rng = np.random.default_rng(7)
     Q, ptr = random_block(rng, 3, 40, integer=True)
-    solver = ExactBlockSolver()
+    solver = ExactBlockSolver(kernel=kernel)
     cold = solver.solve(Q, ptr)
     warm = solver.solve(Q, ptr, cold.basis)
     assert warm.pivots == 0 and warm.warm_hits == ptr.size - 1
     np.testing.assert_allclose(check_block(Q, ptr, warm), check_block(Q, ptr, cold), atol=1e-12)
 
 
-def test_warm_start_after_perturbation_and_from_garbage_bases():
+def test_warm_start_after_perturbation_and_from_garbage_bases(kernel):
     rng = np.random.default_rng(8)
     Q, ptr = random_block(rng, 3, 40, integer=False)
-    solver = ExactBlockSolver()
+    solver = ExactBlockSolver(kernel=kernel)
     cold = solver.solve(Q, ptr)
     Q2 = Q + rng.normal(size=Q.shape) * 0.5
     warm = solver.solve(Q2, ptr, cold.basis)
@@ -109,21 +115,21 @@ def test_warm_start_after_perturbation_and_from_garbage_bases():
     np.testing.assert_allclose(check_block(Q2, ptr, again), check_block(Q2, ptr, ref), atol=1e-10)
 
 
-def test_single_row_block_is_the_column_minimum():
+def test_single_row_block_is_the_column_minimum(kernel):
     Q = np.array([[3.0, 1.0, 2.0, 5.0, 4.0]])
     ptr = np.array([0, 3, 5])
-    res = ExactBlockSolver().solve(Q, ptr)
+    res = ExactBlockSolver(kernel=kernel).solve(Q, ptr)
     assert res.y.tolist() == [0, 1, 0, 0, 1]
     assert res.x.tolist() == [[1.0], [1.0]]
 
 
-def test_large_degenerate_games_mixed_sizes():
+def test_large_degenerate_games_mixed_sizes(kernel):
     """Sizes up to ~1000 columns in one block (padding, several chunks)."""
     rng = np.random.default_rng(11)
     sizes = np.array([1, 2, 5, 40, 300, 1024, 700, 3])
     ptr = np.r_[0, np.cumsum(sizes)]
     Q = rng.integers(10, 14, size=(3, ptr[-1])).astype(float)
-    res = ExactBlockSolver(chunk_columns=2048).solve(Q, ptr)
+    res = ExactBlockSolver(chunk_columns=2048, kernel=kernel).solve(Q, ptr)
     assert res.ok.all()
     for g, v in enumerate(check_block(Q, ptr, res)):
         assert v == pytest.approx(lp_value(Q[:, ptr[g]:ptr[g + 1]]), abs=TOL)
@@ -156,7 +162,7 @@ def test_property_certificate_and_value(m, n, seed, levels):
     assert 0.5 * (lower + upper) == pytest.approx(lp_value(Q), abs=TOL)
 
 
-def test_near_ties_from_the_discount():
+def test_near_ties_from_the_discount(kernel):
     """Payoffs C + gamma V with integer C, V and gamma = 1 - 1e-9 differ by ~1e-9: the
     certificate must still close at round-off level (no drift of the basis inverse)."""
     rng = np.random.default_rng(12)
@@ -166,6 +172,6 @@ def test_near_ties_from_the_discount():
     C = rng.integers(1, 9, size=(1, ptr[-1])).astype(float)
     V = rng.integers(15, 30, size=(3, ptr[-1])).astype(float)
     Q = C + gamma * V
-    res = ExactBlockSolver().solve(Q, ptr)
+    res = ExactBlockSolver(kernel=kernel).solve(Q, ptr)
     assert res.ok.all()
     check_block(Q, ptr, res)

@@ -1,0 +1,184 @@
+"""The compiled stage-game kernels (adgt._kernels) against scipy's LP and the numpy reference."""
+
+from __future__ import annotations
+
+import doctest
+
+import numpy as np
+import pytest
+from conftest import lp_value
+
+from adgt import fast_games
+from adgt.errors import OptionError
+from adgt.fast_games import ExactBlockSolver, undominated_mask
+
+REL = 1e-9  # values and certificates, relative to max(1, max |Q|) of the game
+
+
+def block(rng, m: int, sizes, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """A CSR block of games with m rows and the given column counts.
+
+    ``kind``: "continuous" (Gaussian), "integer" (levels 0..3: ties and degenerate vertices
+    everywhere), "ties" (integer payoffs with duplicated rows and columns, some constant games).
+    """
+    sizes = np.asarray(sizes)
+    ptr = np.r_[0, np.cumsum(sizes)]
+    A = int(ptr[-1])
+    if kind == "continuous":
+        Q = rng.normal(size=(m, A)) * 10.0
+    else:
+        Q = rng.integers(0, 4, size=(m, A)).astype(float)
+    if kind == "ties":
+        Q[:, 1::2] = Q[:, 0:-1:2]  # every odd column repeats its left neighbour
+        if m > 1:
+            Q[-1] = Q[0]  # two equal rows
+        for g in range(0, sizes.size, 5):  # every fifth game is constant
+            Q[:, ptr[g]:ptr[g + 1]] = 2.0
+    return Q, ptr
+
+
+def certified_values(Q, ptr, res) -> np.ndarray:
+    """Check distributions and certificates of every game; returns the certified values."""
+    values = []
+    assert res.x.shape == (ptr.size - 1, Q.shape[0]) and res.y.shape == (Q.shape[1],)
+    for g in range(ptr.size - 1):
+        Qg = Q[:, ptr[g]:ptr[g + 1]]
+        x, y = res.x[g], res.y[ptr[g]:ptr[g + 1]]
+        assert x.min() >= 0 and y.min() >= 0
+        assert abs(x.sum() - 1) <= 1e-12 and abs(y.sum() - 1) <= 1e-12
+        lower, upper = float((x @ Qg).min()), float((Qg @ y).max())
+        scale = max(1.0, float(np.abs(Qg).max()))
+        assert res.scale[g] == pytest.approx(np.abs(Qg).max(), rel=1e-15)
+        assert upper - lower <= REL * scale, (g, upper - lower)
+        values.append(0.5 * (lower + upper))
+    return np.array(values)
+
+
+SIZES = {
+    "small": lambda rng: rng.integers(1, 8, size=30),
+    "medium": lambda rng: rng.integers(1, 120, size=20),
+    "large": lambda rng: np.array([1, 2000, 3, 777, 1500, 40]),
+}
+
+
+@pytest.mark.parametrize("kind", ["continuous", "integer", "ties"])
+@pytest.mark.parametrize("m", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("size", list(SIZES))
+def test_kernel_agrees_with_linprog(m, kind, size):
+    rng = np.random.default_rng([m, len(kind), len(size)])
+    Q, ptr = block(rng, m, SIZES[size](rng), kind)
+    res = ExactBlockSolver().solve(Q, ptr)
+    assert res.ok.all()
+    values = certified_values(Q, ptr, res)
+    for g, v in enumerate(values):
+        Qg = Q[:, ptr[g]:ptr[g + 1]]
+        assert abs(v - lp_value(Qg)) <= REL * max(1.0, np.abs(Qg).max()), g
+    # the bases are the game's own columns and slacks, in the local encoding
+    sizes = np.diff(ptr)
+    assert np.all((res.basis >= -m) & (res.basis < sizes[:, None]))
+
+
+@pytest.mark.parametrize("kind", ["continuous", "integer", "ties"])
+@pytest.mark.parametrize("m", [1, 2, 3, 5])
+def test_kernel_equals_numpy_reference(m, kind):
+    rng = np.random.default_rng(10 * m + len(kind))
+    Q, ptr = block(rng, m, rng.integers(1, 300, size=40), kind)
+    fast = ExactBlockSolver().solve(Q, ptr)
+    ref = ExactBlockSolver(kernel="numpy").solve(Q, ptr)
+    assert fast.ok.all() and ref.ok.all()
+    np.testing.assert_allclose(certified_values(Q, ptr, fast), certified_values(Q, ptr, ref),
+                               rtol=0, atol=1e-12 * max(1.0, np.abs(Q).max()))
+    np.testing.assert_array_equal(fast.scale, ref.scale)
+    # both follow the same pivot rules from the same slack basis, so where the game has a
+    # unique equilibrium both find it
+    if kind == "continuous":
+        np.testing.assert_allclose(fast.x, ref.x, atol=1e-10)
+        np.testing.assert_allclose(fast.y, ref.y, atol=1e-10)
+
+
+@pytest.mark.parametrize("kernel", fast_games.KERNELS)
+def test_warm_start_round_trips(kernel):
+    rng = np.random.default_rng(5)
+    solver = ExactBlockSolver(kernel=kernel)
+    Q, ptr = block(rng, 3, rng.integers(1, 200, size=50), "integer")
+    cold = solver.solve(Q, ptr)
+    again = solver.solve(Q, ptr, cold.basis)  # same payoffs: every warm basis is optimal
+    assert again.pivots == 0 and again.warm_hits == ptr.size - 1
+    np.testing.assert_array_equal(again.basis, cold.basis)
+    np.testing.assert_allclose(again.x, cold.x, atol=1e-14)
+    np.testing.assert_allclose(again.y, cold.y, atol=1e-14)
+    # a value-iteration-like drift of the payoffs: some bases survive, the rest re-pivot
+    Q2 = 0.9 * Q + rng.normal(size=Q.shape) * 0.05
+    warm = solver.solve(Q2, ptr, cold.basis)
+    ref = solver.solve(Q2, ptr)
+    assert warm.ok.all() and 0 < warm.warm_hits < ptr.size - 1
+    np.testing.assert_allclose(certified_values(Q2, ptr, warm), certified_values(Q2, ptr, ref),
+                               atol=1e-10)
+    back = solver.solve(Q2, ptr, warm.basis)
+    assert back.pivots == 0 and back.warm_hits == ptr.size - 1
+
+
+def test_kernel_warm_start_from_bad_bases():
+    """Out-of-range, repeated (singular) and infeasible warm bases fall back to a cold start."""
+    rng = np.random.default_rng(6)
+    Q, ptr = block(rng, 3, rng.integers(3, 30, size=20), "continuous")
+    ref = ExactBlockSolver().solve(Q, ptr)
+    G = ptr.size - 1
+    for bad in (np.tile([[0, 0, 10_000]], (G, 1)), np.tile([[0, 0, 1]], (G, 1)),
+                np.tile([[-7, -1, -2]], (G, 1)), np.tile([[2, 1, 0]], (G, 1))):
+        res = ExactBlockSolver().solve(Q, ptr, bad)
+        assert res.ok.all()
+        np.testing.assert_allclose(certified_values(Q, ptr, res),
+                                   certified_values(Q, ptr, ref), atol=1e-10)
+
+
+def test_kernel_pivot_limit_is_reported():
+    rng = np.random.default_rng(9)
+    Q, ptr = block(rng, 4, [200] * 10, "continuous")
+    res = ExactBlockSolver(max_pivots=1).solve(Q, ptr)
+    assert not res.ok.all()  # one pivot cannot solve a 4 x 200 game from the slack basis
+    assert np.allclose(res.x.sum(axis=1), 1) and res.x.min() >= 0 and res.y.min() >= 0
+    assert np.allclose(np.add.reduceat(res.y, ptr[:-1]), 1)
+
+
+def test_unknown_kernel_is_an_option_error():
+    with pytest.raises(OptionError, match="kernel"):
+        ExactBlockSolver(kernel="cuda")
+
+
+def test_fast_games_doctests():
+    """The examples of solve_game_exact, ExactBlockSolver and undominated_mask still hold."""
+    result = doctest.testmod(fast_games, extraglobs={"np": np})
+    assert result.attempted >= 3 and result.failed == 0
+
+
+def undominated_reference(QL, QU, ptr) -> np.ndarray:
+    """The pruning rule as a plain loop (the rule of adgt.shapley.undominated_columns)."""
+    keep = np.ones(QL.shape[1], dtype=bool)
+    for g in range(ptr.size - 1):
+        a, e = ptr[g], ptr[g + 1]
+        b = a + int(np.argmin(QU[:, a:e].max(axis=0)))
+        for j in range(a, e):
+            keep[j] = not all(QU[r, b] + 1e-9 * max(1.0, abs(QU[r, b])) < QL[r, j]
+                              for r in range(QL.shape[0]))
+        keep[b] = True
+    return keep
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 5])
+def test_undominated_mask(m):
+    rng = np.random.default_rng(m)
+    sizes = rng.integers(1, 60, size=40)
+    ptr = np.r_[0, np.cumsum(sizes)]
+    QU = rng.integers(0, 6, size=(m, ptr[-1])).astype(float)
+    QL = QU - rng.integers(0, 2, size=QU.shape)  # a bracket, with ties between L and U
+    keep = undominated_mask(QL, QU, ptr)
+    np.testing.assert_array_equal(keep, undominated_reference(QL, QU, ptr))
+    assert (~keep).sum() > 0 and np.all(np.add.reduceat(keep, ptr[:-1]) >= 1)
+    # soundness: every dropped column is worse for blue than some kept one in every row,
+    # whatever value V* in [L, U] the stage payoffs have
+    for g in range(ptr.size - 1):
+        a, e = ptr[g], ptr[g + 1]
+        kept = np.flatnonzero(keep[a:e]) + a
+        for j in np.flatnonzero(~keep[a:e]) + a:
+            assert any(np.all(QU[:, b] < QL[:, j]) for b in kept)
