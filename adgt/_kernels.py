@@ -346,3 +346,30 @@ def undominated(QL, QU, ptr, keep):  # pragma: no cover - compiled
             keep[j] = not dominated
         keep[b] = True
     return keep
+
+
+@njit(cache=True, nogil=True)
+def bounds(Q, ptr, x, y, lower, upper):  # pragma: no cover - compiled
+    r"""Certificate sums of every game, in place: :math:`\min_j (x^TQ)_j` and :math:`\max_i (Qy)_i`.
+
+    ``Q`` float64 (m, A), ``x`` (G, m), ``y`` (A,), ``lower``, ``upper`` (G,).
+    """
+    m = Q.shape[0]
+    for g in range(ptr.size - 1):
+        a = ptr[g]
+        e = ptr[g + 1]
+        lo = np.inf
+        for j in range(a, e):
+            s = 0.0
+            for i in range(m):
+                s += x[g, i] * Q[i, j]
+            lo = min(lo, s)
+        hi = -np.inf
+        for i in range(m):
+            s = 0.0
+            for j in range(a, e):
+                s += Q[i, j] * y[j]
+            hi = max(hi, s)
+        lower[g] = lo
+        upper[g] = hi
+    return lower, upper

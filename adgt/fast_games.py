@@ -52,7 +52,8 @@ from numpy.typing import NDArray
 
 from .errors import OptionError
 
-__all__ = ["ExactBlockSolver", "ExactBlockResult", "solve_game_exact", "undominated_mask"]
+__all__ = ["ExactBlockSolver", "ExactBlockResult", "solve_game_exact", "undominated_mask",
+           "block_bounds"]
 
 #: Reduced-cost optimality tolerance in the scaled problem (entries of Q' lie in [1, 2]).
 _EPS_D = 1e-12
@@ -283,6 +284,40 @@ def undominated_mask(QL: NDArray[np.float64], QU: NDArray[np.float64],
     ptr = np.ascontiguousarray(ptr, dtype=np.int64)
     keep = np.empty(QL.shape[1], dtype=bool)
     return _kernels.undominated(QL, QU, ptr, keep)
+
+
+def block_bounds(Q: NDArray[np.float64], ptr: NDArray[np.int64], x: NDArray[np.float64],
+                 y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    r"""Certified bounds of every game of a CSR block (compiled): :math:`\min_j (x_g^T Q_g)_j`
+    and :math:`\max_i (Q_g y_g)_i`, red's guarantee and blue's.
+
+    Parameters
+    ----------
+    Q : ndarray, shape (m, A)
+    ptr : ndarray, shape (G + 1,)
+    x : ndarray, shape (G, m)
+        Red's strategies.
+    y : ndarray, shape (A,)
+        Blue's strategies over the CSR columns.
+
+    Returns
+    -------
+    lower, upper : ndarray, shape (G,)
+
+    Examples
+    --------
+    >>> Q = np.array([[9.0, 6.0], [3.0, 12.0]])
+    >>> block_bounds(Q, np.array([0, 2]), np.array([[0.75, 0.25]]), np.array([0.5, 0.5]))
+    (array([7.5]), array([7.5]))
+    """
+    from . import _kernels
+
+    G = ptr.size - 1
+    lower, upper = np.empty(G), np.empty(G)
+    return _kernels.bounds(np.ascontiguousarray(Q, dtype=np.float64),
+                           np.ascontiguousarray(ptr, dtype=np.int64),
+                           np.ascontiguousarray(x, dtype=np.float64),
+                           np.ascontiguousarray(y, dtype=np.float64), lower, upper)
 
 
 def _check_warm(S: NDArray[np.float64], starts: NDArray[np.int64], sizes: NDArray[np.int64],

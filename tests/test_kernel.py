@@ -10,7 +10,7 @@ from conftest import lp_value
 
 from adgt import fast_games
 from adgt.errors import OptionError
-from adgt.fast_games import ExactBlockSolver, undominated_mask
+from adgt.fast_games import ExactBlockSolver, block_bounds, undominated_mask
 
 REL = 1e-9  # values and certificates, relative to max(1, max |Q|) of the game
 
@@ -182,3 +182,22 @@ def test_undominated_mask(m):
         kept = np.flatnonzero(keep[a:e]) + a
         for j in np.flatnonzero(~keep[a:e]) + a:
             assert any(np.all(QU[:, b] < QL[:, j]) for b in kept)
+
+
+@pytest.mark.parametrize("m", [1, 3, 5])
+def test_block_bounds(m):
+    rng = np.random.default_rng(20 + m)
+    Q, ptr = block(rng, m, rng.integers(1, 500, size=30), "continuous")
+    res = ExactBlockSolver().solve(Q, ptr)
+    lower, upper = block_bounds(Q, ptr, res.x, res.y)
+    for g in range(ptr.size - 1):
+        Qg = Q[:, ptr[g]:ptr[g + 1]]
+        yg = res.y[ptr[g]:ptr[g + 1]]
+        tol = 1e-13 * max(1.0, np.abs(Qg).max())
+        assert lower[g] == pytest.approx((res.x[g] @ Qg).min(), abs=tol)
+        assert upper[g] == pytest.approx((Qg @ yg).max(), abs=tol)
+    # a strategy that is not an equilibrium opens the bracket
+    x = np.zeros_like(res.x)
+    x[:, 0] = 1.0
+    low0, _ = block_bounds(Q, ptr, x, res.y)
+    np.testing.assert_allclose(low0, np.minimum.reduceat(Q[0], ptr[:-1]))
