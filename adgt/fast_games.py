@@ -236,9 +236,12 @@ def _solve_numba(Q: NDArray[np.float64], ptr: NDArray[np.int64],
 
     m, A = Q.shape
     G = ptr.size - 1
+    _check_csr(ptr, A)
     has_basis = basis is not None
     wb = (np.ascontiguousarray(basis, dtype=np.int64) if has_basis
           else np.zeros((0, m), dtype=np.int64))
+    if has_basis and wb.shape != (G, m):
+        raise ValueError(f"basis: shape {wb.shape}, expected {(G, m)}")
     x = np.empty((G, m))
     y = np.zeros(A)
     out_basis = np.empty((G, m), dtype=np.int64)
@@ -282,6 +285,9 @@ def undominated_mask(QL: NDArray[np.float64], QU: NDArray[np.float64],
     QL = np.ascontiguousarray(QL, dtype=np.float64)
     QU = np.ascontiguousarray(QU, dtype=np.float64)
     ptr = np.ascontiguousarray(ptr, dtype=np.int64)
+    _check_csr(ptr, QL.shape[1])
+    if QU.shape != QL.shape:
+        raise ValueError(f"QU: shape {QU.shape}, expected {QL.shape}")
     keep = np.empty(QL.shape[1], dtype=bool)
     return _kernels.undominated(QL, QU, ptr, keep)
 
@@ -312,12 +318,25 @@ def block_bounds(Q: NDArray[np.float64], ptr: NDArray[np.int64], x: NDArray[np.f
     """
     from . import _kernels
 
+    Q = np.ascontiguousarray(Q, dtype=np.float64)
+    ptr = np.ascontiguousarray(ptr, dtype=np.int64)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    y = np.ascontiguousarray(y, dtype=np.float64)
+    _check_csr(ptr, Q.shape[1])
     G = ptr.size - 1
+    if x.shape != (G, Q.shape[0]) or y.shape != (Q.shape[1],):
+        raise ValueError(f"x, y: shapes {x.shape}, {y.shape}, expected {(G, Q.shape[0])}, "
+                         f"{(Q.shape[1],)}")
     lower, upper = np.empty(G), np.empty(G)
-    return _kernels.bounds(np.ascontiguousarray(Q, dtype=np.float64),
-                           np.ascontiguousarray(ptr, dtype=np.int64),
-                           np.ascontiguousarray(x, dtype=np.float64),
-                           np.ascontiguousarray(y, dtype=np.float64), lower, upper)
+    return _kernels.bounds(Q, ptr, x, y, lower, upper)
+
+
+def _check_csr(ptr: NDArray[np.int64], A: int) -> None:
+    """The compiled kernels index without bounds checks: ptr must be a CSR pointer over A
+    columns with no empty game."""
+    if ptr.ndim != 1 or ptr.size < 1 or ptr[0] != 0 or ptr[-1] != A \
+            or (ptr.size > 1 and np.diff(ptr).min() < 1):
+        raise ValueError(f"ptr: not a CSR pointer over {A} columns with non-empty games")
 
 
 def _check_warm(S: NDArray[np.float64], starts: NDArray[np.int64], sizes: NDArray[np.int64],

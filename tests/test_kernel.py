@@ -201,3 +201,15 @@ def test_block_bounds(m):
     x[:, 0] = 1.0
     low0, _ = block_bounds(Q, ptr, x, res.y)
     np.testing.assert_allclose(low0, np.minimum.reduceat(Q[0], ptr[:-1]))
+
+
+def test_kernels_reject_bad_csr_pointers():
+    """The compiled loops do not check bounds, so the wrappers check the layout."""
+    Q = np.ones((2, 4))
+    for ptr in ([0, 2, 2, 4], [0, 3], [1, 4], [0, 5]):
+        with pytest.raises(ValueError, match="ptr"):
+            ExactBlockSolver().solve(Q, np.array(ptr))
+        with pytest.raises(ValueError, match="ptr"):
+            undominated_mask(Q, Q, np.array(ptr))
+    with pytest.raises(ValueError, match="basis"):
+        ExactBlockSolver().solve(Q, np.array([0, 4]), np.zeros((2, 2), dtype=np.int64))
