@@ -33,14 +33,14 @@ DET_MIN = 1e-13
 def _factor(S, n, bv, m, M, Binv, xB):  # pragma: no cover - compiled
     """Gauss-Jordan inverse of the basis ``[S | I][:, bv]`` into Binv; ``xB = Binv 1``.
 
-    ``S`` is the game's scaled payoffs stored column-major as (n, m). Returns False when the
+    ``S`` is the game's scaled payoffs, (m, n) with n >= the game's columns. Returns False when the
     basis is numerically singular.
     """
     for r in range(m):
         v = bv[r]
         if v < n:
             for i in range(m):
-                M[i, r] = S[v, i]
+                M[i, r] = S[i, v]
         else:
             for i in range(m):
                 M[i, r] = 0.0
@@ -91,34 +91,35 @@ def _factor(S, n, bv, m, M, Binv, xB):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _price(S, n, m, u, inb, bland):  # pragma: no cover - compiled
+def _price(S, n, m, u, inb, bland, d):  # pragma: no cover - compiled
     """Entering variable: Dantzig (largest reduced cost) or Bland (first positive); -1: optimal.
 
     Variables are the blue columns ``0..n-1`` then the slacks ``n..n+m-1``; the reduced cost of
-    column j is ``1 - u . S_j``, that of slack i is ``-u_i``; basic variables are skipped.
+    column j is ``d_j = 1 - u . S_j`` (computed row by row into the work array ``d``, which
+    vectorises), that of slack i is ``-u_i``; basic variables are skipped.
     """
+    for j in range(n):
+        d[j] = 1.0
+    for i in range(m):
+        ui = u[i]
+        for j in range(n):
+            d[j] -= ui * S[i, j]
     best = EPS_D
     q = -1
     for j in range(n):
-        if inb[j]:
-            continue
-        dot = 0.0
-        for i in range(m):
-            dot += u[i] * S[j, i]
-        d = 1.0 - dot
-        if d > best:
+        if d[j] > best and not inb[j]:
             if bland:
                 return j
-            best = d
+            best = d[j]
             q = j
     for i in range(m):
         if inb[n + i]:
             continue
-        d = -u[i]
-        if d > best:
+        dd = -u[i]
+        if dd > best:
             if bland:
                 return n + i
-            best = d
+            best = dd
             q = n + i
     return q
 
@@ -153,7 +154,8 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
     nmax = 1
     for g in range(G):
         nmax = max(nmax, ptr[g + 1] - ptr[g])
-    S = np.empty((nmax, m))
+    S = np.empty((m, nmax))
+    d = np.empty(nmax)
     inb = np.zeros(nmax + m, dtype=np.bool_)
     M = np.empty((m, m))
     Binv = np.empty((m, m))
@@ -172,8 +174,10 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
         for i in range(m):
             for j in range(n):
                 q = Q[i, a + j]
-                lo = min(lo, q)
-                hi = max(hi, q)
+                if q < lo:
+                    lo = q
+                if q > hi:
+                    hi = q
         scale[g] = max(abs(lo), abs(hi))
         if m == 1:  # blue's best column, first on ties
             jb = 0
@@ -189,7 +193,7 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
         inv_span = 1.0 / (hi - lo) if hi > lo else 1.0
         for i in range(m):
             for j in range(n):
-                S[j, i] = (Q[i, a + j] - lo) * inv_span + 1.0
+                S[i, j] = (Q[i, a + j] - lo) * inv_span + 1.0
 
         # ---- initial basis: the warm one where it is regular and primal feasible
         warm = False
@@ -235,7 +239,7 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
                     if bv[r] < n:
                         s += Binv[r, i]
                 u[i] = s
-            q = _price(S, n, m, u, inb, bland)
+            q = _price(S, n, m, u, inb, bland, d)
             if q < 0:
                 done = True
                 break
@@ -243,7 +247,7 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
                 break
             if q < n:
                 for i in range(m):
-                    col[i] = S[q, i]
+                    col[i] = S[i, q]
             else:
                 for i in range(m):
                     col[i] = 0.0
