@@ -45,16 +45,17 @@ import adgt  # noqa: E402
 from adgt import fast_games, matrix_game  # noqa: E402
 from adgt.fast_games import ExactBlockSolver  # noqa: E402
 
+KERNELS = ("numpy", "numba")  # baseline first
 FIRST_CALL = """
 import time
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 import numpy as np
 from adgt.fast_games import ExactBlockSolver, undominated_mask
 Q = np.array([[9.0, 6.0, 1.0], [3.0, 12.0, 2.0]])
 ptr = np.array([0, 3])
 ExactBlockSolver().solve(Q, ptr)
 undominated_mask(Q, Q, ptr)
-print(time.perf_counter() - t0)
+print(time.perf_counter() - t0, time.process_time() - c0)
 """
 
 
@@ -94,13 +95,13 @@ def record_blocks(n_max: int, robots: int, ammo: int, max_mb: float) -> list[tup
     return calls
 
 
-def time_blocks(calls: list[tuple], kernel: str, warm: bool) -> float:
-    """Seconds to solve every recorded block with one kernel, cold or warm-started."""
+def time_blocks(calls: list[tuple], kernel: str, warm: bool) -> tuple[float, float]:
+    """Wall and CPU seconds to solve every recorded block with one kernel, cold or warm."""
     solver = ExactBlockSolver(kernel=kernel)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for Q, ptr, basis in calls:
         solver.solve(Q, ptr, basis if warm else None)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def time_solve(kernel: str) -> dict:
@@ -108,17 +109,21 @@ def time_solve(kernel: str) -> dict:
     original = matrix_game.ExactBlockSolver
     matrix_game.ExactBlockSolver = functools.partial(original, kernel=kernel)
     try:
-        return run_one(10, 4, 5, 0, 1e-6, "exact")
+        c0 = time.process_time()
+        row = run_one(10, 4, 5, 0, 1e-6, "exact")
+        row["cpu_s"] = time.process_time() - c0  # includes drawing the instance
+        return row
     finally:
         matrix_game.ExactBlockSolver = original
 
 
-def first_call(cache_dir: str) -> float:
-    """Seconds of the first compiled solve in a fresh interpreter using ``cache_dir``."""
+def first_call(cache_dir: str) -> tuple[float, float]:
+    """Wall and CPU seconds of the first compiled solve in a fresh interpreter."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     out = subprocess.run([sys.executable, "-c", FIRST_CALL], capture_output=True, text=True,
                          env=env, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    wall, cpu = out.stdout.strip().splitlines()[-1].split()
+    return float(wall), float(cpu)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,10 +142,10 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.repeat - 1):
         with tempfile.TemporaryDirectory() as cache:
             cold.append(first_call(cache))
-    print(f"first call: cold cache {statistics.median(cold):.2f} s "
-          f"({', '.join(f'{t:.2f}' for t in cold)}), warm cache "
-          f"{statistics.median(warm_c):.2f} s ({', '.join(f'{t:.2f}' for t in warm_c)})",
-          flush=True)
+    for name, runs in (("cold", cold), ("warm", warm_c)):
+        print(f"first call, {name} cache: wall {statistics.median(w for w, _ in runs):.2f} s, "
+              f"CPU {statistics.median(c for _, c in runs):.2f} s (wall of each run: "
+              f"{', '.join(f'{w:.2f}' for w, _ in runs)})", flush=True)
 
     calls = record_blocks(10, 4, 5, args.max_mb)
     games = sum(ptr.size - 1 for _, ptr, _ in calls)
@@ -150,32 +155,35 @@ def main(argv: list[str] | None = None) -> int:
     print(f"recorded {len(calls)} blocks, {games:,} stage games ({warm_games:,} with a warm "
           f"basis), {cols:,} columns, rows {rows}", flush=True)
     fast_games.ExactBlockSolver().solve(*calls[0][:2])  # compile/load outside the timing
-    times: dict[tuple[str, bool], list[float]] = {}
+    times: dict[tuple[str, bool], list[tuple[float, float]]] = {}
     for _ in range(args.repeat):
         for warm in (False, True):
-            for kernel in ("numpy", "numba"):
+            for kernel in KERNELS:
                 times.setdefault((kernel, warm), []).append(time_blocks(calls, kernel, warm))
-    print("\n| blocks of (10, 4, 5) | numpy µs/game | numba µs/game | speed-up |")
-    print("|---|---|---|---|")
+    print("\n| blocks of (10, 4, 5) | numpy µs/game | numba µs/game | speed-up "
+          "| numpy CPU µs/game | numba CPU µs/game |")
+    print("|---|---|---|---|---|---|")
     for warm in (False, True):
-        t_np = statistics.median(times[("numpy", warm)])
-        t_nb = statistics.median(times[("numba", warm)])
+        t_np, t_nb = (statistics.median(w for w, _ in times[(k, warm)]) for k in KERNELS)
+        c_np, c_nb = (statistics.median(c for _, c in times[(k, warm)]) for k in KERNELS)
         print(f"| {'warm-started' if warm else 'cold'} | {1e6 * t_np / games:.2f} | "
-              f"{1e6 * t_nb / games:.2f} | {t_np / t_nb:.1f}x |", flush=True)
+              f"{1e6 * t_nb / games:.2f} | {t_np / t_nb:.1f}x | {1e6 * c_np / games:.2f} | "
+              f"{1e6 * c_nb / games:.2f} |", flush=True)
     if args.skip_solve:
         return 0
     solves: dict[str, list[dict]] = {"numpy": [], "numba": []}
     for _ in range(args.repeat):
         for kernel in ("numpy", "numba"):
             solves[kernel].append(time_solve(kernel))
-    print("\n| adgt.solve (10, 4, 5), tol 1e-6 | total s (median) | runs | sweeps | stage games "
-          "| µs/stage game | value |")
-    print("|---|---|---|---|---|---|---|")
+    print("\n| adgt.solve (10, 4, 5), tol 1e-6 | total s (median) | runs | CPU s (median) "
+          "| sweeps | stage games | µs/stage game | value |")
+    print("|---|---|---|---|---|---|---|---|")
     for kernel, runs in solves.items():
         t = statistics.median(r["total_s"] for r in runs)
         r = runs[0]
         each = ", ".join(f"{x['total_s']:.2f}" for x in runs)
-        print(f"| {kernel} | {t:.2f} | {each} | "
+        cpu = statistics.median(x["cpu_s"] for x in runs)
+        print(f"| {kernel} | {t:.2f} | {each} | {cpu:.2f} | "
               f"{r['sweeps']} | {r['stage_games']:,} | {1e6 * t / r['stage_games']:.1f} | "
               f"{r['value']:.9f} |", flush=True)
     return 0
