@@ -10,9 +10,9 @@ Three measurements, both kernels in the same run (medians of ``--repeat`` interl
 2. **adgt.solve** on ``bench_scaling.py --one 10 4 5`` (tol 1e-6), in-process, once per kernel
    per repeat (the numpy kernel is selected by replacing ``ExactBlockSolver`` in
    ``adgt.matrix_game`` for the run: there is no option for it, by design).
-3. **First call** of the compiled kernel in a fresh interpreter (numba import, compile or
-   cache load, one small solve), with an empty ``NUMBA_CACHE_DIR`` (cold) and again with the
-   cache that run wrote (warm).
+3. **First call** of the compiled kernels in a fresh interpreter (numba import, compile or
+   cache load, one small solve, pruning and certificate call), with an empty
+   ``NUMBA_CACHE_DIR`` (cold) and again with the cache that run wrote (warm).
 
 Run from the repository root::
 
@@ -50,11 +50,12 @@ FIRST_CALL = """
 import time
 t0, c0 = time.perf_counter(), time.process_time()
 import numpy as np
-from adgt.fast_games import ExactBlockSolver, undominated_mask
+from adgt.fast_games import ExactBlockSolver, block_bounds, undominated_mask
 Q = np.array([[9.0, 6.0, 1.0], [3.0, 12.0, 2.0]])
 ptr = np.array([0, 3])
-ExactBlockSolver().solve(Q, ptr)
+res = ExactBlockSolver().solve(Q, ptr)
 undominated_mask(Q, Q, ptr)
+block_bounds(Q, ptr, res.x, res.y)
 print(time.perf_counter() - t0, time.process_time() - c0)
 """
 
