@@ -40,6 +40,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from .state_space import JointStateGraph
@@ -60,25 +61,26 @@ __all__ = [
 #: Unit roundoff u of IEEE-754 double precision (round to nearest).
 UNIT_ROUNDOFF = 2.0**-53
 _TINY = 2.0**-1074  # smallest subnormal
-_SMALL = 2.0**-960  # below this, relative error bounds are not used
 
 
 def round_down(v: NDArray[np.float64] | float, n: int) -> NDArray[np.float64]:
-    """A double below the exact value of a non-negative result computed with ``n`` roundings."""
+    """A double below the exact value of a non-negative result computed with ``n`` roundings.
+
+    Relative error :math:`(1 \\pm u)^n` plus, for products that underflow, at most ``n + 1``
+    subnormal units.
+    """
     v = np.asarray(v, dtype=np.float64)
-    out = np.nextafter(v * (1.0 - (2 * n + 2) * UNIT_ROUNDOFF), -np.inf)
-    return np.where(v < _SMALL, 0.0, np.maximum(out, 0.0))
+    out = np.nextafter(v * (1.0 - (2 * n + 2) * UNIT_ROUNDOFF) - (n + 1) * _TINY, -np.inf)
+    return np.maximum(out, 0.0)
 
 
 def round_up(v: NDArray[np.float64] | float, n: int) -> NDArray[np.float64]:
     """A double above the exact value of a non-negative result computed with ``n`` roundings.
 
-    Exact zeros stay zero only where ``exact_zero`` is known by the caller; here a computed 0
-    is moved to a few subnormal units (an underflowed product may hide below it).
+    A computed 0 becomes ``n + 1`` subnormal units (an underflowed product may hide below it).
     """
     v = np.asarray(v, dtype=np.float64)
-    out = np.nextafter(v * (1.0 + (2 * n + 2) * UNIT_ROUNDOFF), np.inf)
-    return np.where(v < _SMALL, np.maximum(v, 0.0) + 2.0**-958, out)
+    return np.nextafter(v * (1.0 + (2 * n + 2) * UNIT_ROUNDOFF) + (n + 1) * _TINY, np.inf)
 
 
 def cost_roundings(game: JointStateGraph) -> int:
@@ -112,33 +114,91 @@ class Verification:
         return not self.structure and bool(self.lower_ok.all() and self.upper_ok.all())
 
 
-def _chunks(game: JointStateGraph, budget: int = 1 << 20):
-    ptr = game.act_ptr
-    P = game.num_positions
-    p0 = 0
-    while p0 < P:
-        p1 = int(np.searchsorted(ptr, ptr[p0] + budget, side="right")) - 1
-        p1 = min(max(p1, p0 + 1), P)
-        yield p0, p1
-        p0 = p1
-
-
 def _one_minus_gamma(gamma: float) -> tuple[float, int]:
     """``fl(1 - gamma)`` and its roundings (exact for gamma in [0.5, 1], Sterbenz)."""
     return 1.0 - gamma, 0 if 0.5 <= gamma <= 1.0 else 1
 
 
-def _residual_terms(C: NDArray, Vn: NDArray, Vs: NDArray, omg: float):
-    """``R = C - (1 - gamma) Vn + (Vn - Vs)`` and ``B = C + (1 - gamma) Vn + |Vn - Vs|``."""
-    t2 = omg * Vn
-    t3 = Vn - Vs
-    return (C - t2) + t3, C + t2 + np.abs(t3)
+@njit(cache=True, nogil=True)
+def _lower_kernel(ptr, nxt, cost, Vs, Vrows, X, omg, n, miss_out, need_out):  # pragma: no cover
+    """Per position: worst deficit of ``sum_r x_r R_rj`` against its rounding margin.
+
+    The same operations, in the same order per term as the module notes describe:
+    ``R = (C - t2) + t3``, ``B = C + t2 + |t3|`` with ``t2 = (1 - gamma) V(n)``,
+    ``t3 = V(n) - V(s)`` (numba keeps IEEE semantics: no fast-math, so no reassociation).
+    """
+    P = ptr.size - 1
+    m = Vrows.shape[0]
+    coef = (2 * n + 4) * UNIT_ROUNDOFF
+    absolute = (n + 4) * 16 * _TINY
+    for p in range(P):
+        vs = Vs[p]
+        worst = 0.0
+        need = 0.0
+        for c in range(ptr[p], ptr[p + 1]):
+            C = cost[c]
+            j = nxt[c]
+            S = 0.0
+            E = 0.0
+            nz = False
+            for i in range(m):
+                xr = X[p, i]
+                vn = Vrows[i, j]
+                t2 = omg * vn
+                t3 = vn - vs
+                R = (C - t2) + t3
+                B = C + t2 + abs(t3)
+                S += xr * R
+                E += xr * B
+                if xr > 0 and B > 0:
+                    nz = True
+            margin = np.nextafter(E * coef, np.inf) + absolute if nz else 0.0
+            if margin > S:
+                d = margin - S
+                worst = max(worst, d)
+                need = max(need, d / C if C > 0 else np.inf)
+        miss_out[p] = worst
+        need_out[p] = need
 
 
-def _margin(E: NDArray, nonzero: NDArray[np.bool_], n: int) -> NDArray:
-    """Rigorous bound of the rounding error of a residual sum with absolute-value sum ``E``."""
-    bound = np.nextafter(E * ((2 * n + 4) * UNIT_ROUNDOFF), np.inf)
-    return np.where(nonzero, bound + (n + 4) * 16 * _TINY, 0.0)
+@njit(cache=True, nogil=True)
+def _upper_kernel(seg, act, q, pos_of, nxt, cost, Vs, Vrows, omg, n0, miss_out,
+                  need_out):  # pragma: no cover
+    """Per position with a blue strategy: worst excess of ``sum_j y_j R_rj`` over the rows."""
+    P = seg.size - 1
+    m = Vrows.shape[0]
+    absolute_base = 16 * _TINY
+    for p in range(P):
+        lo, hi = seg[p], seg[p + 1]
+        if hi == lo:
+            continue
+        vs = Vs[pos_of[p]]
+        n = n0 + (hi - lo)
+        coef = (2 * n + 4) * UNIT_ROUNDOFF
+        paid = 0.0
+        for e in range(lo, hi):
+            paid += q[e] * cost[act[e]]
+        worst = -np.inf
+        for i in range(m):
+            S = 0.0
+            E = 0.0
+            nz = False
+            for e in range(lo, hi):
+                C = cost[act[e]]
+                vn = Vrows[i, nxt[act[e]]]
+                t2 = omg * vn
+                t3 = vn - vs
+                R = (C - t2) + t3
+                B = C + t2 + abs(t3)
+                S += q[e] * R
+                E += q[e] * B
+                if q[e] > 0 and B > 0:
+                    nz = True
+            margin = np.nextafter(E * coef, np.inf) + (n + 4) * absolute_base if nz else 0.0
+            worst = max(worst, S + margin)
+        if worst > 0:
+            miss_out[p] = worst
+            need_out[p] = worst / paid if paid > 0 else np.inf
 
 
 def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArray[np.float64],
@@ -158,39 +218,20 @@ def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArra
     need = np.zeros(L.shape)
     ptr, nxt, cost = game.act_ptr, game.act_next, game.act_cost
     layers = range(game.num_ammo) if layers is None else layers
+    miss = np.zeros(game.num_positions)
+    per = np.zeros(game.num_positions)
     for a in layers:
         for k in range(K):
             rows = game.red_rows(k, a)
             m = len(rows)
             n = cost_roundings(game) + r_omg + 4 + m
-            X = red_prob[a, k][:, list(rows)]  # (P, m)
-            for p0, p1 in _chunks(game):
-                c0, c1 = int(ptr[p0]), int(ptr[p1])
-                pos = np.repeat(np.arange(p0, p1), np.diff(ptr[p0:p1 + 1]))
-                C = cost[c0:c1, k]
-                Vs = L[a, k, pos]
-                S = np.zeros(c1 - c0)
-                E = np.zeros(c1 - c0)
-                nz = np.zeros(c1 - c0, dtype=bool)
-                for i, r in enumerate(rows):
-                    Vn = L[a if r == k else a - 1, r, nxt[c0:c1]]
-                    R, B = _residual_terms(C, Vn, Vs, omg)
-                    xr = X[pos, i]
-                    S += xr * R
-                    E += xr * B
-                    nz |= (xr > 0) & (B > 0)
-                margin = _margin(E, nz, n)
-                bad = margin > S
-                if bad.any():
-                    miss = np.where(bad, margin - S, 0.0)
-                    seg = ptr[p0:p1] - c0
-                    worst = np.maximum.reduceat(miss, seg)
-                    ok[a, k, p0:p1] &= worst <= 0
-                    deficit[a, k, p0:p1] = np.maximum(deficit[a, k, p0:p1], worst)
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        per = np.where(bad, np.where(C > 0, miss / C, np.inf), 0.0)
-                    need[a, k, p0:p1] = np.maximum(need[a, k, p0:p1],
-                                                   np.maximum.reduceat(per, seg))
+            X = np.ascontiguousarray(red_prob[a, k][:, list(rows)])  # (P, m)
+            Vrows = np.stack([L[a if r == k else a - 1, r] for r in rows])
+            _lower_kernel(ptr, nxt, np.ascontiguousarray(cost[:, k]), L[a, k], Vrows, X, omg, n,
+                          miss, per)
+            ok[a, k] = miss <= 0
+            deficit[a, k] = miss
+            need[a, k] = per
     ok[:, :, game.terminal] = True
     deficit[:, :, game.terminal] = 0.0
     need[:, :, game.terminal] = 0.0
@@ -213,36 +254,20 @@ def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArra
     excess = np.zeros(U.shape)
     need = np.zeros(U.shape)
     layers = range(A1) if layers is None else layers
-    state = np.repeat(np.arange(A1 * K * P), np.diff(blue_ptr))
+    cost_all = game.act_cost
     for a in layers:
         for k in range(K):
             b = a * K + k
-            lo, hi = int(blue_ptr[b * P]), int(blue_ptr[(b + 1) * P])
-            if lo == hi:
-                continue
-            pos = state[lo:hi] - b * P
-            act, q = blue_act[lo:hi], blue_prob[lo:hi]
-            seg = blue_ptr[b * P:(b + 1) * P] - lo
-            has = np.diff(blue_ptr[b * P:(b + 1) * P + 1]) > 0
-            support = np.diff(blue_ptr[b * P:(b + 1) * P + 1])
-            C = game.act_cost[act, k]
-            Vs = U[a, k, pos]
-            worst = np.full(P, -np.inf)
-            paid = np.add.reduceat(q * C, np.minimum(seg, hi - lo - 1))  # sum_j y_j C_j
-            for r in game.red_rows(k, a):
-                Vn = U[a if r == k else a - 1, r, game.act_next[act]]
-                R, B = _residual_terms(C, Vn, Vs, omg)
-                segp = np.minimum(seg, hi - lo - 1)
-                S = np.add.reduceat(q * R, segp)
-                E = np.add.reduceat(q * B, segp)
-                nz = np.logical_or.reduceat((q > 0) & (B > 0), segp)
-                n = cost_roundings(game) + r_omg + 4 + support
-                miss = np.where(has, S + _margin(E, nz, n), -np.inf)
-                worst = np.maximum(worst, miss)
-            ok[a, k] &= worst <= 0
-            excess[a, k] = np.maximum(excess[a, k], np.where(worst > 0, worst, 0.0))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                need[a, k] = np.where(worst > 0, np.where(paid > 0, worst / paid, np.inf), 0.0)
+            seg = np.ascontiguousarray(blue_ptr[b * P:(b + 1) * P + 1])
+            miss = np.zeros(P)
+            per = np.zeros(P)
+            Vrows = np.stack([U[a if r == k else a - 1, r] for r in game.red_rows(k, a)])
+            _upper_kernel(seg, blue_act, blue_prob, np.arange(P), game.act_next,
+                          np.ascontiguousarray(cost_all[:, k]), U[a, k], Vrows, omg,
+                          cost_roundings(game) + r_omg + 4, miss, per)
+            ok[a, k] = miss <= 0
+            excess[a, k] = miss
+            need[a, k] = per
     ok[:, :, game.terminal] = True
     excess[:, :, game.terminal] = 0.0
     need[:, :, game.terminal] = 0.0

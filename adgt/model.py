@@ -76,9 +76,9 @@ def _num_hint(x: Any) -> str:
 #: Largest number of robots a model may declare (the joint state space explodes long before).
 MAX_ROBOTS = 10_000
 #: Largest value a game may reach (sums of weights over robots and steps stay below it).
-MAX_VALUE = 1e300
+MAX_VALUE = 1e306
 #: Smallest positive weight: below it products underflow to subnormal numbers.
-MIN_WEIGHT = 1e-280
+MIN_WEIGHT = 1e-300
 
 
 def _fmt(x: Any) -> str:

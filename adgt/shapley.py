@@ -552,7 +552,10 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
                      "value_iteration_converged": converged},
     )
     if polish:
-        res = polish_bracket(res, rounds=3 if converged else STRATEGY_ITERATION_ROUNDS)
+        # closed: tighten with a few rounds while they halve the bracket; stalled: strategy
+        # iteration for as long as it makes progress
+        res = (polish_bracket(res, rounds=3) if converged else
+               polish_bracket(res, rounds=STRATEGY_ITERATION_ROUNDS, progress=1 - 1e-3))
     t1 = time.perf_counter()
     res = _final_verification(res, L0, U0, start_strategies)
     t_verify += time.perf_counter() - t1
@@ -716,7 +719,7 @@ def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tup
     return newL, newU, strat, whole
 
 
-def polish_bracket(res: SolveResult, *, rounds: int = 3) -> SolveResult:
+def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) -> SolveResult:
     """Tighten a certified bracket with exact best responses and strategy iteration.
 
     For *any* stationary blue strategy y, red's best-response value :math:`J^{max}_y` bounds
@@ -727,7 +730,8 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3) -> SolveResult:
     red's stage-game strategies at L and blue's at U, then the other player's exact best
     response. Every candidate is floating point, so it enters the bracket only after
     :mod:`adgt.certify` has proved it (lowered/raised by the round-off it needs); a candidate
-    that cannot be proved is rejected and the previous bracket kept.
+    that cannot be proved is rejected and the previous bracket kept. The rounds stop when one
+    does not shrink the widest relative bracket by the factor ``progress``.
     """
     floor = value_floor(res.model)
     L, U = res.v_lower, res.v_upper
@@ -755,8 +759,8 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3) -> SolveResult:
         L, U, cur, whole = out
         polished = True
         raw = values if (r == 0 or whole) else None
-        if r > 0 and float(relative_gap(L, U, floor).max()) > (1 - 1e-3) * gap:
-            break  # no longer closing
+        if r > 0 and float(relative_gap(L, U, floor).max()) > progress * gap:
+            break  # no longer closing fast enough
     if not polished:
         return res
     gap = float(relative_gap(L, U, floor).max())

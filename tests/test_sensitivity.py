@@ -205,7 +205,8 @@ def test_study_sensitivity_adds_the_top_gradients(tmp_path) -> None:
     full = rows[1]
     assert full["gradient_unique"] is True
     assert full["d_discount"] == pytest.approx(5.0, rel=1e-6)
-    assert full["top_gradients"].split("; ")[:2] == ["1->2@g1=0.5", "1->3@g1=0.5"]
+    # two equal gradients (0.5 each, up to round-off): their order is not part of the result
+    assert sorted(full["top_gradients"].split("; ")[:2]) == ["1->2@g1=0.5", "1->3@g1=0.5"]
     assert rows[0]["top_gradients"] is None
     with pytest.raises(ModelError, match="sensitivity: must be true or false"):
         Study.from_dict({**spec, "sensitivity": 3}, base_dir="models")
