@@ -49,12 +49,13 @@ import mpmath
 
 __all__ = ["OracleResult", "solve_exact"]
 
-#: Working precision (decimal digits) of the strategy iteration.
+#: Working precision (decimal digits) of the strategy iteration, plus the decimal range of
+#: the weights and of 1 / (1 - gamma) (see :func:`_digits`).
 DPS = 60
-#: Relative change of the values at which the strategy iteration stops.
-STOP = mpmath.mpf(10) ** -42
-#: Probabilities below this are dropped from a strategy before it is made exact.
-PROB_FLOOR = mpmath.mpf(10) ** -45
+#: The strategy iteration stops at a relative Shapley residual of 10**-(DPS - STOP_DIGITS).
+STOP_DIGITS = 18
+#: Probabilities below 10**-(DPS - FLOOR_DIGITS) are dropped before a strategy is made exact.
+FLOOR_DIGITS = 15
 
 INF = math.inf
 
@@ -127,6 +128,9 @@ class _Game:
             self.actions[p] = acts
         self.positions = [p for p in order if p != self.terminal]
         self.start = (self.ammo, int(model.start_graph), start)
+        positive = [w for w in wf.values() if w > 0]
+        self.w_min = min(positive, default=Fraction(1))
+        self.w_max = max(positive, default=Fraction(1))
         # blue's proper fallback: every robot moves one hop closer to the goal
         hops = _hops(succ, self.goal)
         self.hop_action = {}
@@ -169,7 +173,7 @@ def _matrix_game(Q: list[list]) -> tuple[list, list, mpmath.mpf]:
     lo = min(min(row) for row in Q)
     hi = max(max(row) for row in Q)
     scale = hi - lo if hi > lo else mpmath.mpf(1)
-    eps = mpmath.mpf(10) ** (-(DPS - 12))
+    eps = mpmath.mpf(10) ** (-(mpmath.mp.dps - 12))
     # tableau rows: [Q'_r (n), slack (m), rhs]
     T = [[(Q[r][a] - lo) / scale + 1 for a in range(n)]
          + [mpmath.mpf(int(r == s)) for s in range(m)] + [mpmath.mpf(1)] for r in range(m)]
@@ -235,12 +239,13 @@ def _solve_exact(A: list[dict], b: list) -> list:
 
 
 def _outward(x, up: bool):
-    """Round an exact bound outward to a multiple of 2**-300 when its denominator is huge."""
-    if x == INF or x.denominator < 2**400:
+    """Round an exact bound outward to 300 significant bits when its denominator is huge."""
+    if x == INF or x <= 0 or x.denominator < 2**400:
         return x
-    s = x * 2**300
-    return Fraction(-((-s.numerator) // s.denominator) if up else s.numerator // s.denominator,
-                    2**300)
+    shift = 300 - (x.numerator.bit_length() - x.denominator.bit_length())
+    s = x * Fraction(2) ** shift
+    n = -((-s.numerator) // s.denominator) if up else s.numerator // s.denominator
+    return Fraction(n) / Fraction(2) ** shift
 
 
 def _to_fraction(v: mpmath.mpf) -> Fraction:
@@ -250,7 +255,8 @@ def _to_fraction(v: mpmath.mpf) -> Fraction:
 
 def _exact_strategies(probs: list) -> list[list[Fraction]]:
     """Candidate exact versions of an mp strategy: full precision and two snaps."""
-    kept = [mpmath.mpf(0) if v < PROB_FLOOR else v for v in probs]
+    floor = mpmath.mpf(10) ** (-(DPS - FLOOR_DIGITS))
+    kept = [mpmath.mpf(0) if v < floor else v for v in probs]
     out = []
     for snap in (None, 10**6, 10**12):
         f = [_to_fraction(v) for v in kept]
@@ -277,6 +283,8 @@ class _SubGame:
         self.pos = game.positions
         self.idx = {p: i for i, p in enumerate(self.pos)}
         self.gmp = mpmath.mpf(game.gamma.numerator) / game.gamma.denominator
+        self.stop = mpmath.mpf(10) ** (-(DPS - STOP_DIGITS))
+        self.floor = mpmath.mpf(game.w_min.numerator) / game.w_min.denominator * self.stop
         self.cmp = {p: [mpmath.mpf(c[k].numerator) / c[k].denominator for _, c in game.actions[p]]
                     for p in self.pos}
 
@@ -333,7 +341,7 @@ class _SubGame:
             for p in self.pos:
                 cv = sum(xa * (c + self.gmp * (0 if q == g.terminal else v[q]))
                          for xa, (q, _), c in zip(x[p], g.actions[p], self.cmp[p], strict=True))
-                tol = STOP * (abs(v[p]) + 1)
+                tol = self.stop * (abs(v[p]) + self.floor)
                 if exit_val[p] is not None and not stop[p] and exit_val[p] > cv + tol:
                     stop[p], changed = True, True
                 elif stop[p] and cv > exit_val[p] + tol:
@@ -369,7 +377,7 @@ class _SubGame:
         x, y, res = {}, {}, mpmath.mpf(0)
         for p in self.pos:
             x[p], y[p], val = _matrix_game(self.stage(v, p))
-            res = max(res, abs(val - v[p]) / (abs(v[p]) + 1))
+            res = max(res, abs(val - v[p]) / (abs(v[p]) + self.floor))
         return res, x, y
 
     # ---- strategy iteration
@@ -383,7 +391,7 @@ class _SubGame:
         v, stop = self.red_value_mp(x)
         res, x, y = self.residual(v)
         for _ in range(300):
-            if res <= STOP:
+            if res <= self.stop:
                 return v, x, y
             v_hk, stop = self.red_value_mp(x, stop)
             best = (*self.residual(v_hk), v_hk)
@@ -520,6 +528,17 @@ class _SubGame:
 
 
 # --------------------------------------------------------------------------- driver
+def _digits(game: _Game) -> int:
+    """Working digits: DPS plus the decimal range of the weights and of 1 / (1 - gamma)."""
+    def log10(x: Fraction) -> float:
+        return math.log10(x.numerator) - math.log10(x.denominator)
+
+    spread = log10(game.w_max / game.w_min)
+    horizon = -log10(1 - game.gamma) if game.gamma < 1 else 0.0
+    return DPS + math.ceil(spread + horizon)
+
+
+
 def solve_exact(model) -> OracleResult:
     """Exact bracket ``L_or <= V* <= U_or`` at every state of a small model.
 
@@ -532,8 +551,8 @@ def solve_exact(model) -> OracleResult:
     -------
     OracleResult
     """
-    with mpmath.workdps(DPS):
-        game = _Game(model)
+    game = _Game(model)
+    with mpmath.workdps(_digits(game)):
         lower, upper, approx = {}, {}, {}
         for alpha in range(game.ammo + 1):
             below_mp = {(r, p): approx[(alpha - 1, r, p)] for r in range(game.K)

@@ -80,12 +80,56 @@ def float_tie() -> adgt.Model:
         "start": {"positions": [1], "graph": "g1"}, "discount": 1})
 
 
-#: name -> (model factory, exact value as a Fraction)
+def wait_free() -> adgt.Model:
+    """``wait_cost: 0`` with gamma < 1 (a warning, not an error): waiting forever is free, V* = 0.
+
+    The stopping rule needs an absolute floor for this to converge (issue 10, item 4).
+    """
+    return _model({
+        "name": "wait-free", "goal": 2, "graphs": ["g1", "g2"],
+        "edges": [{"from": 1, "to": 2, "weights": [1.0, 2.0]}], "wait_cost": 0,
+        "red": {"ammo": 1, "moves": "complete"}, "robots": 1,
+        "start": {"positions": [1], "graph": "g1"}, "discount": "auto"})
+
+
+TINY = 1e-300
+
+
+def huge_weights() -> adgt.Model:
+    """Weights 1e300 and 1e-300 (sums stay below 1e301): both robots wait forever at 1e-300
+    each, V* = 2 * 1e-300 / (1 - 1/2)."""
+    return _model({
+        "name": "huge-weights", "goal": 3, "graphs": ["g1", "g2"],
+        "edges": [{"from": 1, "to": 2, "weights": [1e300, TINY]},
+                  {"from": 2, "to": 3, "weights": [TINY, 1e300]},
+                  {"from": 1, "to": 3, "weights": [2e300, 2e300]}], "wait_cost": TINY,
+        "red": {"ammo": 1, "moves": "complete"}, "robots": 2,
+        "start": {"positions": [1], "graph": "g1"}, "discount": 0.5})
+
+
+GAMMA_12 = 1 - 1e-12
+
+
+def ammo_zero_wait() -> adgt.Model:
+    """Ammo 0, gamma = fl(1 - 1e-12): waiting forever (2e-9 a step) beats the 3e9 edge, so the
+    ammo-0 value is not the shortest path: V* = 2e-9 / (1 - gamma) ~ 2000 (found by the
+    random family, seed 431 of a longer run)."""
+    return _model({
+        "name": "ammo0-wait", "goal": 2, "graphs": ["g1"],
+        "edges": [{"from": 1, "to": 2, "weights": [3e9]}], "wait_cost": 2e-9,
+        "red": {"ammo": 0}, "start": {"positions": [1]}, "discount": GAMMA_12})
+
+
+#: name -> (model factory, exact value as a Fraction): the issue's four examples, then
+#: three more: a value of 0, a huge dynamic range, an ammo-0 layer that is not a shortest path.
 EXAMPLES = {
     "two-branches": (two_branches, Fraction(5, 2) + 5 * GAMMA_AUTO),
     "pi-tolerance": (pi_tolerance, 2 + 10 * Fraction(0.9)),
     "wait-forever": (wait_forever, Fraction(WAIT) / (1 - GAMMA_AUTO)),
     "float-tie": (float_tie, Fraction(2 * 10**9)),
+    "wait-free": (wait_free, Fraction(0)),
+    "huge-weights": (huge_weights, 4 * Fraction(TINY)),
+    "ammo0-wait": (ammo_zero_wait, Fraction(2e-9) / (1 - Fraction(GAMMA_12))),
 }
 
 
@@ -336,7 +380,7 @@ def _strict_json(text: str):
     return json.loads(text, parse_constant=refuse)
 
 
-@pytest.mark.parametrize("name", ["wait-forever", "float-tie"])
+@pytest.mark.parametrize("name", ["wait-forever", "float-tie", "huge-weights"])
 def test_solve_json_is_strict(name, tmp_path):
     factory, _ = EXAMPLES[name]
     path = tmp_path / f"{name}.yaml"
