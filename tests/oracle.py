@@ -254,7 +254,9 @@ def _to_fraction(v: mpmath.mpf) -> Fraction:
 
 
 def _exact_strategies(probs: list) -> list[list[Fraction]]:
-    """Candidate exact versions of an mp strategy: full precision and two snaps."""
+    """Exact versions of an mp strategy: full precision, two ``limit_denominator`` snaps
+    (which recover simple rational equilibria exactly) and the pure mode (which is exact
+    where the game is degenerate and a pure strategy is optimal too)."""
     floor = mpmath.mpf(10) ** (-(DPS - FLOOR_DIGITS))
     kept = [mpmath.mpf(0) if v < floor else v for v in probs]
     out = []
@@ -263,11 +265,15 @@ def _exact_strategies(probs: list) -> list[list[Fraction]]:
         if snap is not None:
             f = [v.limit_denominator(snap) for v in f]
         total = sum(f)
-        if total <= 0:
-            continue
-        f = [v / total for v in f]
-        if f not in out:
-            out.append(f)
+        out.append([v / total for v in f] if total > 0 else out[0])
+    mode = max(range(len(probs)), key=lambda a: probs[a])
+    out.append([Fraction(int(a == mode)) for a in range(len(probs))])
+    # a little mass spread over the support: where the value is attained by an action whose
+    # payoff does not depend on the opponent, this makes every tied deviation strictly worse
+    support = [a for a, v in enumerate(out[0]) if v > 0]
+    delta = Fraction(1, 10 ** (DPS - FLOOR_DIGITS))
+    out.append([(1 - delta) * v + (delta / len(support) if a in support else 0)
+                for a, v in enumerate(out[0])])
     return out
 
 
@@ -587,5 +593,9 @@ def solve_exact(model) -> OracleResult:
 def _candidates(strategy: dict, positions: list) -> list[dict]:
     """Exact strategies from an mp one: each candidate applies one conversion everywhere."""
     per = {p: _exact_strategies(strategy[p]) for p in positions}
-    n = max(len(c) for c in per.values())
-    return [{p: per[p][min(i, len(per[p]) - 1)] for p in positions} for i in range(n)]
+    out: list[dict] = []
+    for i in range(len(per[positions[0]])):
+        cand = {p: per[p][i] for p in positions}
+        if cand not in out:
+            out.append(cand)
+    return out

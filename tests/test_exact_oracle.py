@@ -292,33 +292,68 @@ def _solve(model: adgt.Model, **kw) -> adgt.SolveResult:
 FAMILY_MAX_ITER = 2000
 
 
+def _verdict(lo: Fraction, up: Fraction, lo_or, up_or) -> str:
+    if up_or < lo or up < lo_or:
+        return "fails"
+    if lo <= lo_or and up_or <= up:
+        return "contained"
+    return "undecided"
+
+
 @functools.cache
 def family_case(seed: int) -> dict:
-    """Oracle and adgt on one game of the family, compared exactly."""
+    """Oracle and adgt on one game of the family, compared exactly at every state.
+
+    adgt's joint positions (``sol.game.positions``, sorted when robots are
+    indistinguishable) are matched to the oracle's ordered ones up to a permutation.
+    """
     model = random_game(seed)
     ref = solve_exact(model)
-    lo_or, up_or = ref.interval()
     sol = _solve(model, max_iter=FAMILY_MAX_ITER)
+    by_multiset = {}
+    for key in ref.lower:
+        by_multiset.setdefault((key[0], key[1], tuple(sorted(key[2]))), key)
+    terminal = tuple([model.goal] * model.robots)
+    verdicts, worst = {}, None
+    A, K, P = sol.v_lower.shape
+    for a in range(A):
+        for k in range(K):
+            for p in range(P):
+                nodes = tuple(sorted(int(v) for v in sol.game.positions[p]))
+                if nodes == terminal:
+                    bracket = (Fraction(0), Fraction(0))
+                else:
+                    bracket = ref.interval(by_multiset[(a, k, nodes)])
+                lo = Fraction(float(sol.v_lower[a, k, p]))
+                up = Fraction(float(sol.v_upper[a, k, p]))
+                v = _verdict(lo, up, *bracket)
+                verdicts[(a, k, nodes)] = v
+                if v != "contained" and (worst is None or v == "fails"):
+                    worst = (a, k, nodes, float(lo), float(up), *map(float, bracket))
+    lo_or, up_or = ref.interval()
     lo, up = sol.interval()
-    lo_f, up_f = Fraction(lo), Fraction(up)
-    case = {"seed": seed, "L": lo_f, "U": up_f, "L_or": lo_or, "U_or": up_or,
-            "converged": sol.converged,
-            "detail": f"seed {seed}: adgt [{lo!r}, {up!r}] converged={sol.converged}, oracle "
-                      f"[{float(lo_or)!r}, {float(up_or)!r}] V~{mpmath.nstr(ref.value(), 20)}"}
-    if up_or < lo_f or up_f < lo_or:
-        case["verdict"] = "fails"
-    elif lo_f <= lo_or and up_or <= up_f:
-        case["verdict"] = "contained"
-    else:
-        case["verdict"] = "undecided"
-    case["exploitability"] = adgt.exploitability(sol) if sol.converged else None
-    return case
+    start = _verdict(Fraction(lo), Fraction(up), lo_or, up_or)
+    values = set(verdicts.values())
+    verdict = "fails" if "fails" in values else "undecided" if "undecided" in values \
+        else "contained"
+    return {
+        "seed": seed, "L": Fraction(lo), "U": Fraction(up), "L_or": lo_or, "U_or": up_or,
+        "verdict": verdict, "start_verdict": start, "converged": sol.converged,
+        "exploitability": adgt.exploitability(sol) if sol.converged else None,
+        "detail": f"seed {seed}: start state {start}: adgt [{lo!r}, {up!r}] "
+                  f"converged={sol.converged}, oracle [{float(lo_or)!r}, {float(up_or)!r}] "
+                  f"V~{mpmath.nstr(ref.value(), 20)}; states {len(verdicts)}, failing "
+                  f"{sum(v == 'fails' for v in verdicts.values())}, undecided "
+                  f"{sum(v == 'undecided' for v in verdicts.values())}"
+                  + ("" if worst is None else f"; e.g. (alpha, k, p) = {worst[:3]}: adgt "
+                     f"[{worst[3]!r}, {worst[4]!r}], oracle [{worst[5]!r}, {worst[6]!r}]"),
+    }
 
 
 @pytest.mark.parametrize("seed", range(NUM_GAMES))
 def test_random_bracket_contains_exact_value(seed):
-    """L <= L_or and U_or <= U as Fractions (so L <= V* <= U), and a converged bracket's
-    strategies have finite exploitability at most its width."""
+    """L <= L_or and U_or <= U as Fractions (so L <= V* <= U) at every state, and a converged
+    bracket's strategies have finite exploitability at most its width at the start state."""
     case = family_case(seed)
     assert case["verdict"] != "fails", case["detail"]
     if case["converged"]:
