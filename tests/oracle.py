@@ -18,13 +18,16 @@ The ammo layers are solved in order. Layer 0 is a discounted shortest-path probl
 :math:`\\alpha` the K sub-games (one per graph k) are independent: red's switching rows end the
 sub-game with the known value of layer :math:`\\alpha - 1`.
 
-1. Each sub-game is solved by Hoffman-Karp strategy iteration in ``mpmath`` (``DPS`` digits):
-   blue's stage strategies from the current values (each stage matrix game by a small simplex),
-   then the value of red's best response to them (an optimal-stopping MDP, by policy
-   iteration with ``mpmath`` linear solves), until the values stop moving (1e-40 relative).
+1. Each sub-game is solved approximately in ``mpmath`` (``DPS`` digits plus the decimal range
+   of the weights and of 1 / (1 - gamma)): Hoffman-Karp strategy iteration (blue's stage
+   strategies from the current values, each stage matrix game by a small simplex; then the
+   value of red's best response to them, an optimal-stopping MDP, by policy iteration with
+   ``mpmath`` linear solves), each step raced against a Newton step (the value of the stage
+   strategy pair), keeping the one with the smaller Shapley residual, down to 1e-42.
 2. The proof: blue's and red's final stage strategies are converted to exact ``Fraction``
-   probabilities (exactly normalised; both the full-precision conversion and a
-   ``limit_denominator`` snap are tried) and the exact values of the opponents' best
+   probabilities (exactly normalised; the full-precision conversion, ``limit_denominator``
+   snaps, the pure mode and a support-spread variant are all tried, and the tightest bound
+   kept at each state) and the exact values of the opponents' best
    responses are computed in rational arithmetic (policy iteration with exact linear solves,
    stopped only when the Bellman optimality inequalities hold exactly). Red's best response
    to blue's strategy, with the terminal values ``U`` of layer :math:`\\alpha - 1`, is an
@@ -34,8 +37,10 @@ sub-game with the known value of layer :math:`\\alpha - 1`.
    the goal while red stays, the only way red can avoid ending the sub-game); an improper one
    gives ``U = inf``.
 
-So ``L <= V* <= U`` holds exactly, whatever the floating-point iteration did. Keep games small
-(tens of states): the rational arithmetic grows with the layers.
+So ``L <= V* <= U`` holds exactly, whatever the floating-point iteration did. Bounds whose
+denominators grow past 2**400 are rounded outward to 300 significant bits between layers.
+Keep games small (tens of states). :func:`best_responses` gives the exact best-response values
+to any given pair of stationary strategies (e.g. adgt's), with the same machinery.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ from fractions import Fraction
 
 import mpmath
 
-__all__ = ["OracleResult", "solve_exact"]
+__all__ = ["OracleResult", "best_responses", "joint_actions", "solve_exact"]
 
 #: Working precision (decimal digits) of the strategy iteration, plus the decimal range of
 #: the weights and of 1 / (1 - gamma) (see :func:`_digits`).
@@ -599,3 +604,52 @@ def _candidates(strategy: dict, positions: list) -> list[dict]:
         if cand not in out:
             out.append(cand)
     return out
+
+
+def joint_actions(model) -> dict[tuple, list[tuple]]:
+    """Blue's joint actions at each ordered joint position: ``[(next position, costs per k)]``
+    with exact costs; the order that :func:`best_responses` expects strategies in."""
+    return _Game(model).actions
+
+
+def best_responses(model, blue, red) -> tuple[dict, dict]:
+    """Exact values of the best responses to a pair of stationary strategies, at every state.
+
+    Parameters
+    ----------
+    model : adgt.Model
+    blue : callable
+        ``blue(alpha, k, p)`` -> exact probabilities over ``joint_actions(model)[p]``.
+    red : callable
+        ``red(alpha, k, p)`` -> ``{next graph: exact probability}`` over red's rows.
+
+    Returns
+    -------
+    (red_br, blue_br) : dict, dict
+        ``{(alpha, k, p): Fraction}``: red's best response to ``blue`` (``inf`` when blue's
+        strategy is not proper at gamma = 1) and blue's best response to ``red``; the
+        exploitability of the pair is ``red_br - blue_br``.
+    """
+    game = _Game(model)
+    red_br, blue_br = {}, {}
+    for alpha in range(game.ammo + 1):
+        below_up = {(r, p): red_br[(alpha - 1, r, p)] for r in range(game.K)
+                    for p in game.positions} if alpha else {}
+        below_lo = {(r, p): blue_br[(alpha - 1, r, p)] for r in range(game.K)
+                    for p in game.positions} if alpha else {}
+        for k in range(game.K):
+            sub = _SubGame(game, k, alpha, {}, below_lo, below_up)
+            x = {p: [Fraction(v) for v in blue(alpha, k, p)] for p in game.positions}
+            y = {}
+            for p in game.positions:
+                probs = red(alpha, k, p)
+                if any(v and r not in sub.rows for r, v in probs.items()):
+                    raise ValueError(f"red's strategy at {(alpha, k, p)} uses a graph it cannot "
+                                     f"move to: {probs}")
+                y[p] = [Fraction(probs.get(r, 0)) for r in sub.rows]
+            up = sub.red_value_exact(x, {p: False for p in game.positions})
+            lo = sub.blue_value_exact(y, dict(game.hop_action))
+            for p in game.positions:
+                red_br[(alpha, k, p)] = up[p]
+                blue_br[(alpha, k, p)] = lo[p]
+    return red_br, blue_br

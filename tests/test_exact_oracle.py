@@ -21,7 +21,7 @@ from pathlib import Path
 import mpmath
 import numpy as np
 import pytest
-from oracle import solve_exact
+from oracle import best_responses, joint_actions, solve_exact
 
 import adgt
 
@@ -189,6 +189,40 @@ def test_oracle_2x2_matrix_game():
     assert up - lo < Fraction(1, 10**40)
 
 
+def test_oracle_best_responses_of_the_hand_equilibrium():
+    """two-branches at gamma = 1 with the hand solution of its YAML comments: blue mixes the
+    branches 1/2-1/2 at node 1 with ammo, red stays with 3/4 (on g1 and, mirrored, on g2):
+    both best responses are exactly 7.5, the exploitability exactly 0; a pure blue
+    strategy is exploitable."""
+    model = two_branches().with_(discount=1)
+    n1, n2, n3, n4 = (model.node_index(v) for v in (1, 2, 3, 4))
+    actions = joint_actions(model)
+    shortest = {0: (n3,), 1: (n2,)}  # ammo 0: 1->3->4 = 6 on g1, 1->2->4 = 6 on g2
+
+    def blue(alpha, k, p, mix=Fraction(1, 2)):
+        targets = {q: i for i, (q, _) in enumerate(actions[p])}
+        out = [Fraction(0)] * len(actions[p])
+        if p == (n1,) and alpha == 1:
+            out[targets[(n2,)]], out[targets[(n3,)]] = mix, 1 - mix
+        elif p == (n1,):
+            out[targets[shortest[k]]] = Fraction(1)
+        else:
+            out[targets[(n4,)]] = Fraction(1)
+        return out
+
+    def red(alpha, k, p):
+        if p == (n1,) and alpha == 1:
+            return {k: Fraction(3, 4), 1 - k: Fraction(1, 4)}
+        return {k: Fraction(1)}
+
+    red_br, blue_br = best_responses(model, blue, red)
+    for k in (0, 1):
+        assert red_br[(1, k, (n1,))] == blue_br[(1, k, (n1,))] == Fraction(15, 2)
+        assert red_br[(0, k, (n1,))] == blue_br[(0, k, (n1,))] == 6
+    red_br, _ = best_responses(model, lambda a, k, p: blue(a, k, p, mix=Fraction(1)), red)
+    assert red_br[(1, 0, (n1,))] == 9  # always 1->2: red stays on g1, 1 + 8
+
+
 def _dijkstra_exact(model: adgt.Model, k: int, gamma: Fraction) -> dict[int, Fraction]:
     """Exact discounted shortest distances on graph k by value iteration in Fractions."""
     W = model.W[k]
@@ -292,6 +326,42 @@ def _solve(model: adgt.Model, **kw) -> adgt.SolveResult:
 FAMILY_MAX_ITER = 2000
 
 
+def _normalised(probs: dict) -> dict:
+    total = sum(probs.values())
+    return {a: v / total for a, v in probs.items()}
+
+
+def exact_exploitability(sol: adgt.SolveResult) -> Fraction:
+    """Exploitability of adgt's returned strategies at the start state, in exact arithmetic.
+
+    adgt's strategies (read through ``SolveResult.blue_strategy`` / ``red_strategy`` and the
+    joint positions ``sol.game.positions``) are mapped onto the oracle's ordered joint
+    positions: a multiset move is realised by its cheapest robot assignment in the current
+    graph; probabilities are the floats' exact values, normalised exactly.
+    """
+    model, game = sol.model, sol.game
+    actions = joint_actions(model)
+
+    def blue(alpha: int, k: int, p: tuple) -> list[Fraction]:
+        acts, probs = sol.blue_strategy(alpha, k, game.position_index(list(p)))
+        out = [Fraction(0)] * len(actions[p])
+        for act, prob in zip(acts.tolist(), probs.tolist(), strict=True):
+            target = tuple(sorted(int(v) for v in game.positions[game.act_next[act]]))
+            best = min((i for i, (q, _) in enumerate(actions[p]) if tuple(sorted(q)) == target),
+                       key=lambda i: actions[p][i][1][k])
+            out[best] += Fraction(prob)
+        total = sum(out)
+        return [v / total for v in out]
+
+    def red(alpha: int, k: int, p: tuple) -> dict:
+        probs = sol.red_strategy(alpha, k, game.position_index(list(p)))
+        return _normalised({r: Fraction(float(v)) for r, v in enumerate(probs) if v > 0})
+
+    red_br, blue_br = best_responses(model, blue, red)
+    start = (model.ammo, model.start_graph, tuple(int(v) for v in model.start_positions))
+    return red_br[start] - blue_br[start]
+
+
 def _verdict(lo: Fraction, up: Fraction, lo_or, up_or) -> str:
     if up_or < lo or up < lo_or:
         return "fails"
@@ -340,6 +410,7 @@ def family_case(seed: int) -> dict:
         "seed": seed, "L": Fraction(lo), "U": Fraction(up), "L_or": lo_or, "U_or": up_or,
         "verdict": verdict, "start_verdict": start, "converged": sol.converged,
         "exploitability": adgt.exploitability(sol) if sol.converged else None,
+        "exact_exploitability": exact_exploitability(sol) if sol.converged else None,
         "detail": f"seed {seed}: start state {start}: adgt [{lo!r}, {up!r}] "
                   f"converged={sol.converged}, oracle [{float(lo_or)!r}, {float(up_or)!r}] "
                   f"V~{mpmath.nstr(ref.value(), 20)}; states {len(verdicts)}, failing "
@@ -357,8 +428,11 @@ def test_random_bracket_contains_exact_value(seed):
     case = family_case(seed)
     assert case["verdict"] != "fails", case["detail"]
     if case["converged"]:
+        width = case["U"] - case["L"]
         x = case["exploitability"]
-        assert math.isfinite(x) and Fraction(x) <= case["U"] - case["L"], (x, case["detail"])
+        assert math.isfinite(x) and Fraction(x) <= width, (x, case["detail"])
+        exact = case["exact_exploitability"]
+        assert exact <= width, (float(exact), case["detail"])
 
 
 def test_random_family_is_decided():
@@ -406,6 +480,8 @@ def test_example_bracket_contains_exact_value(name):
     assert sol.converged, (name, lo, up)
     x = adgt.exploitability(sol)
     assert math.isfinite(x) and Fraction(x) <= Fraction(up) - Fraction(lo), (name, x, lo, up)
+    exact = exact_exploitability(sol)
+    assert exact <= Fraction(up) - Fraction(lo), (name, float(exact), lo, up)
 
 
 def _strict_json(text: str):
