@@ -56,6 +56,7 @@ __all__ = [
     "verify_bracket",
     "inflate_lower",
     "inflate_upper",
+    "steps_to_goal",
 ]
 
 #: Unit roundoff u of IEEE-754 double precision (round to nearest).
@@ -323,23 +324,40 @@ def verify_bracket(game: JointStateGraph, L: NDArray[np.float64], U: NDArray[np.
 def inflate_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArray[np.float64],
                   *, layers: range | None = None, tries: int = 6
                   ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """A verified sub-solution :math:`(1 - \\varepsilon) L - c \\le L` for red's strategy x.
+    """A verified sub-solution :math:`(1 - \\varepsilon) L - \\delta (\\alpha + 1) - c \\le L`.
 
-    Lowering L by :math:`\\varepsilon L + c` turns every residual
+    Lowering L by :math:`\\varepsilon L` turns every residual
     :math:`R_{rj} = \\mathcal Q_{rj}(L) - L(s)` into :math:`(1 - \\varepsilon) R_{rj} +
-    \\varepsilon C_j + (1 - \\gamma) c`, which absorbs the round-off deficits of a candidate
-    computed in floating point (e.g. an exact best-response value). Returns the lowered values
-    and where they are proved; a caller must not use a bracket that is not proved everywhere.
+    \\varepsilon C_j`; lowering it by :math:`\\delta(\\alpha + 1)` off the goal adds
+    :math:`\\delta\\,\\Pr_x[\\text{red switches}]` to every residual of the state (a switch
+    spends one unit of ammo), and lowering it by a constant c adds :math:`(1 - \\gamma) c`.
+    Together they absorb the round-off deficits of a candidate computed in floating point
+    (e.g. an exact best-response value), also where blue's deficient action is nearly free
+    (waiting at :math:`10^{-9}` while red may switch). Returns the lowered values and where
+    they are proved; a caller must not use a bracket that is not proved everywhere.
     """
     layers = range(game.num_ammo) if layers is None else layers
     ok, deficit, need = verify_lower(game, L, red_prob, layers=layers, with_need=True)
+    K = game.num_graphs
+    stay = red_prob[:, np.arange(K), :, np.arange(K)].transpose(1, 0, 2)  # (A1, K, P)
+    switch = np.maximum(red_prob.sum(axis=-1) - stay, 0.0)
+    level = (np.arange(game.num_ammo, dtype=np.float64) + 1.0)[:, None, None]
     cur = L
     for t in range(tries):
         if ok.all():
             break
-        eps, c = _amounts(game, deficit, need, 4.0**t)
-        cand = np.maximum(np.nextafter(np.nextafter(L * (1.0 - min(eps, 0.5)), -np.inf) - c,
-                                       -np.inf), 0.0)
+        scale = 4.0**t
+        # per failing state: through the ammo term when red switches often enough to make it
+        # the smaller widening, else through the relative term
+        with np.errstate(divide="ignore", invalid="ignore"):
+            by_ammo = np.where(switch > 0, deficit / switch, np.inf)
+        use_ammo = (deficit > 0) & (by_ammo * level < need * L)
+        delta = 2.0 * scale * float(by_ammo[use_ammo].max(initial=0.0))
+        rest = np.where(use_ammo, 0.0, need)
+        eps, c = _amounts(game, np.where(use_ammo, 0.0, deficit), rest, scale)
+        low = np.nextafter(L * (1.0 - min(eps, 0.5)), -np.inf)
+        cand = np.maximum(np.nextafter(np.nextafter(low - delta * level, -np.inf) - c, -np.inf),
+                          0.0)
         cand[:, :, game.terminal] = 0.0
         ok, d2, n2 = verify_lower(game, cand, red_prob, layers=layers, with_need=True)
         cur = cand
@@ -350,27 +368,71 @@ def inflate_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArr
 def inflate_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_act, blue_prob,
                   *, layers: range | None = None, tries: int = 6
                   ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """A verified super-solution :math:`(1 + \\varepsilon) U + c \\ge U` for blue's strategy y.
+    """A verified super-solution :math:`(1 + \\varepsilon) U + \\delta H + c \\ge U`.
 
     Raising U by :math:`\\varepsilon U + c` turns every residual into
-    :math:`(1 + \\varepsilon) R_r - \\varepsilon \\sum_j y_j C_j - (1 - \\gamma) c`. Returns the
-    raised values and where they are proved.
+    :math:`(1 + \\varepsilon) R_r - \\varepsilon \\sum_j y_j C_j - (1 - \\gamma) c`; raising
+    it by :math:`\\delta H`, with H the worst-case expected number of steps to the goal under
+    blue's y (:func:`steps_to_goal`), lowers every residual by about :math:`\\delta`. The
+    latter separates states whose values tie in floating point but not exactly (a step of
+    :math:`3\\cdot 10^{-9}` next to values of :math:`2\\cdot 10^9`). Returns the raised values
+    and where they are proved.
     """
     layers = range(game.num_ammo) if layers is None else layers
     ok, excess, need = verify_upper(game, U, blue_ptr, blue_act, blue_prob, layers=layers,
                                     with_need=True)
     cur = U
+    H = None
     for t in range(tries):
         if ok.all():
             break
-        eps, c = _amounts(game, excess, need, 4.0**t)
+        scale = 4.0**t
+        eps, c = _amounts(game, excess, need, scale)
         cand = np.nextafter(np.nextafter(U * (1.0 + eps), np.inf) + c, np.inf)
+        if not np.isfinite(eps) or t >= 1:  # the relative raise alone did not do it
+            H = steps_to_goal(game, blue_ptr, blue_act, blue_prob) if H is None else H
+            if np.all(np.isfinite(H)):
+                delta = 2.0 * scale * float(excess.max())
+                cand = np.nextafter(cand + delta * H, np.inf)
         cand[:, :, game.terminal] = 0.0
         ok, e2, n2 = verify_upper(game, cand, blue_ptr, blue_act, blue_prob, layers=layers,
                                   with_need=True)
         cur = cand
         excess, need = np.maximum(excess, e2), np.maximum(need, n2)
     return cur, ok
+
+
+def steps_to_goal(game: JointStateGraph, blue_ptr, blue_act, blue_prob, *,
+                  max_sweeps: int = 10_000) -> NDArray[np.float64]:
+    """Worst-case (over red) expected number of steps to the goal under blue's strategy.
+
+    Value iteration :math:`H \\leftarrow 1 + \\max_r \\sum_j y_j H(n_{rj})` from 0 (monotone,
+    it converges to the fixed point when y reaches the goal against every red strategy);
+    ``inf`` where it has not settled within ``max_sweeps`` sweeps (an improper or very slow
+    strategy). Used only as a direction in which to raise a candidate upper bound; the check
+    that follows decides.
+    """
+    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
+    H = np.zeros((A1, K, P))
+    norm = np.add.reduceat(blue_prob, blue_ptr[:-1]).reshape(A1, K, P)
+    for _ in range(max_sweeps):
+        new = np.empty_like(H)
+        for a in range(A1):
+            for k in range(K):
+                b = a * K + k
+                lo, hi = int(blue_ptr[b * P]), int(blue_ptr[(b + 1) * P])
+                seg = blue_ptr[b * P:(b + 1) * P] - lo
+                act, q = blue_act[lo:hi], blue_prob[lo:hi]
+                best = np.full(P, -np.inf)
+                for r in game.red_rows(k, a):
+                    Hn = H[a if r == k else a - 1, r, game.act_next[act]]
+                    best = np.maximum(best, np.add.reduceat(q * Hn, seg))
+                new[a, k] = 1.0 + best / norm[a, k]
+        new[:, :, game.terminal] = 0.0
+        if np.allclose(new, H, rtol=1e-12, atol=0.0):
+            return new
+        H = new
+    return np.full((A1, K, P), np.inf)
 
 
 def _amounts(game: JointStateGraph, miss: NDArray, need: NDArray, scale: float

@@ -726,31 +726,34 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) 
     :math:`V^*` from above, and for any red strategy x blue's best response :math:`J^{min}_x`
     bounds it from below; both are MDP solutions (policy iteration with sparse linear
     solves, :mod:`adgt.evaluation`). Round 0 uses the returned strategies, so the bracket
-    becomes their exploitability. Each further round is a Hoffman-Karp step on both sides:
-    red's stage-game strategies at L and blue's at U, then the other player's exact best
-    response. Every candidate is floating point, so it enters the bracket only after
-    :mod:`adgt.certify` has proved it (lowered/raised by the round-off it needs); a candidate
-    that cannot be proved is rejected and the previous bracket kept. The rounds stop when one
-    does not shrink the widest relative bracket by the factor ``progress``.
+    becomes their exploitability. Each further round is a symmetric strategy-iteration step:
+    both players' stage-game strategies at the midpoint of the last best-response values,
+    then each player's exact best response to the other's. (Hoffman-Karp on each side alone,
+    stage games at L for red and at U for blue, crawls when waiting is nearly free; the
+    midpoint converges in a few rounds there.) Every candidate is floating point, so it
+    enters the bracket only after :mod:`adgt.certify` has proved it (lowered/raised by the
+    round-off it needs); a candidate that cannot be proved is rejected and the previous
+    bracket kept. The rounds stop when one does not shrink the relative bracket widths, summed
+    over the states, by ``progress``.
     """
     floor = value_floor(res.model)
     L, U = res.v_lower, res.v_upper
+    mid_lo, mid_up = L, U
     cur = _current(res)
     polished, raw = False, None
     for r in range(rounds + 1):
-        gap = float(relative_gap(L, U, floor).max())
+        gaps = relative_gap(L, U, floor)
+        gap, total = float(gaps.max()), float(gaps.sum())
         if r > 0 and gap <= 1e-15:
             break
-        if r == 0:
-            cand = cur
-        else:
-            red = _stage_strategies(res, L)["red_prob"]
-            blue = _stage_strategies(res, U)
-            cand = {"red_prob": red, "blue_ptr": blue["blue_ptr"], "blue_act": blue["blue_act"],
-                    "blue_prob": blue["blue_prob"]}
+        # round 0: the returned strategies; then both players' stage strategies at the
+        # midpoint of the last best responses
+        cand = cur if r == 0 else _stage_strategies(res, 0.5 * (mid_lo + mid_up))
         values = _best_responses(res, cand)
         if values is None:
             break
+        mid_lo = np.where(np.isfinite(values[0]), values[0], L)
+        mid_up = np.where(np.isfinite(values[1]), values[1], U)
         out = _try_candidate(res, L, U, cur, cand, values)
         if out is None:
             if r > 0:
@@ -759,8 +762,8 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) 
         L, U, cur, whole = out
         polished = True
         raw = values if (r == 0 or whole) else None
-        if r > 0 and float(relative_gap(L, U, floor).max()) > progress * gap:
-            break  # no longer closing fast enough
+        if r > 0 and float(relative_gap(L, U, floor).sum()) > progress * total:
+            break  # no longer closing fast enough (summed over the states)
     if not polished:
         return res
     gap = float(relative_gap(L, U, floor).max())
