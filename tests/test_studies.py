@@ -27,7 +27,8 @@ from adgt.studies import (
     read_table,
     run_study,
 )
-from adgt.study_plots import ammo_table, cost_by_nodes_table, paper_claims
+from adgt.studies.claims import paper_claims
+from adgt.studies.table import ammo_table, cost_by_nodes_table
 
 ROOT = Path(__file__).resolve().parent.parent
 MODELS = ROOT / "models"
@@ -83,12 +84,12 @@ def test_study_files_in_models_load_and_enumerate():
     paper = load_study("paper")
     assert paper.num_cases == 5 * 3 * 100  # N_max 4..8, M = 1..3, 100 graphs each
     assert paper.per_ammo and set(paper.metrics) == {"value", "security", "naive"}
-    assert {c["ammo"] for c in paper.cases} == {6}
+    assert {c.ammo for c in paper.cases} == {6}
     quick = load_study("paper", quick=True)
-    assert quick.num_cases == 5 * 2 * 8 and {c["ammo"] for c in quick.cases} == {3}
+    assert quick.num_cases == 5 * 2 * 8 and {c.ammo for c in quick.cases} == {3}
     sweep = load_study(MODELS / "ammo-sweep.study.yaml")
     assert sweep.num_cases == 16
-    assert len({c["case_id"] for c in sweep.cases}) == 16
+    assert len({c.case_id for c in sweep.cases}) == 16
     with pytest.raises(ModelError, match="known studies: .*paper"):
         load_study("no-such-study")
 
@@ -420,7 +421,7 @@ def test_claims_detect_a_violation():
 def test_figures_of_a_table_without_usable_rows(tmp_path):
     import warnings
 
-    from adgt.study_plots import draw_figures
+    from adgt.studies.figures import draw_figures
 
     rows = [{"case_id": "x", "status": FAILED, "ammo": 1, "ammo_max": 1, "error": "boom"}]
     with warnings.catch_warnings():
@@ -431,3 +432,95 @@ def test_figures_of_a_table_without_usable_rows(tmp_path):
                                                                           "claims.json"}
     claims = json.loads((tmp_path / "claims.json").read_text())
     assert all(c["holds"] is None for c in claims)
+
+
+# ---------------------------------------------------------------------- issue 13: the subpackage
+STUDY_TEXT = """\
+name: safe
+models: [{models}]
+grid:
+  robots: [1, 2]
+"""
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("name: a\nmodels: &m [two-branches.yaml]\ngrid: {robots: [1]}\nquick: {models: *m}\n",
+     "line 4: aliases (*m) are not allowed"),
+    ("name: a\nmodels: [two-branches.yaml]\nname: b\n", "line 3: duplicate key 'name'"),
+    ("name: a\nmodels: [two-branches.yaml]\ngrid:\n  robots: [1]\n  robots: [2]\n",
+     "line 5: duplicate key 'robots'"),
+    ("name: a\n---\nname: b\n", "expected exactly one YAML document, found 2"),
+    ("name: [a\n", "yaml: line 2, column 1: "),
+])
+def test_study_files_use_the_safe_model_loader(tmp_path, text, message):
+    """The study loader is the model loader: no aliases, no duplicate keys, one-line errors."""
+    path = tmp_path / "bad.study.yaml"
+    path.write_text(text)
+    (tmp_path / "two-branches.yaml").write_text((MODELS / "two-branches.yaml").read_text())
+    with pytest.raises(ModelError) as err:
+        load_study(path)
+    assert len(err.value.problems) == 1
+    assert message in err.value.problems[0]
+    assert str(err.value).startswith(f"{path}: ")
+    path.write_text(STUDY_TEXT.format(models="two-branches.yaml"))  # the same, valid
+    assert load_study(path).num_cases == 2
+
+
+def test_a_model_with_an_alias_is_refused_inside_a_study(tmp_path):
+    (tmp_path / "m.yaml").write_text((MODELS / "two-branches.yaml").read_text()
+                                     .replace("name: two-branches", "name: &n two-branches")
+                                     + "description: *n\n")
+    path = tmp_path / "s.study.yaml"
+    path.write_text(STUDY_TEXT.format(models="m.yaml"))
+    with pytest.raises(ModelError, match=r"models\[0\]: .*aliases"):
+        load_study(path)
+
+
+def test_study_names_resolve_from_any_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no ./models here: the checkout's models/ is used
+    assert load_study("ammo-sweep").num_cases == 16
+
+
+def test_cases_are_frozen_picklable_dataclasses():
+    import dataclasses
+    import pickle
+
+    from adgt.studies import Case
+
+    study = _study({**SMALL_RANDOM, "seeds": 2, "grid": {"num_nodes": [5], "robots": [1, 2]}})
+    case = study.cases[3]
+    assert isinstance(case, Case) and case.index == 3
+    assert case.case_id == "random:ammo=2:num_nodes=5:robots=2:seed=1"
+    assert (case.robots, case.seed, case.ammo, case.num_rows) == (2, 1, 2, 3)
+    assert study.expected_rows(case) == case.num_rows
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        case.robots = 3  # type: ignore[misc]
+    assert pickle.loads(pickle.dumps(case)) == case
+    assert len(set(study.cases)) == study.num_cases  # hashable, and distinct
+
+
+def test_figures_without_matplotlib_raise_the_error_of_adgt_plots(tmp_path, monkeypatch):
+    """One lazy importer for every figure: the AdgtError documented in adgt.studies.figures."""
+    import adgt.plots
+    from adgt.errors import AdgtError
+    from adgt.studies.figures import draw_figures
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # `import matplotlib` fails
+    with pytest.raises(AdgtError, match="matplotlib") as from_study:
+        draw_figures([], ["ammo"], tmp_path)
+    with pytest.raises(AdgtError, match="matplotlib") as from_plots:
+        adgt.plots.draw_model(adgt.load_model(MODELS / "two-branches.yaml"))
+    assert type(from_study.value) is type(from_plots.value) is AdgtError
+
+
+def test_the_study_modules_import_only_the_stages_before_them():
+    import ast
+
+    order = ["spec", "cases", "table", "claims", "figures", "run"]
+    pkg = ROOT / "adgt" / "studies"
+    assert sorted(p.stem for p in pkg.glob("*.py")) == sorted([*order, "__init__"])
+    for i, name in enumerate(order):
+        tree = ast.parse((pkg / f"{name}.py").read_text())
+        used = {node.module.split(".")[0] for node in ast.walk(tree)
+                if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module}
+        assert used <= set(order[:i]), (name, used - set(order[:i]))
