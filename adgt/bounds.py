@@ -32,16 +32,8 @@ __all__ = [
     "lower_bound",
     "ammo_zero_values",
     "worst_case_distances",
+    "discount_condition",
 ]
-
-
-def _digraph(model: Model, W: NDArray[np.float64]) -> nx.DiGraph:
-    G = nx.DiGraph()
-    G.add_nodes_from(range(model.num_nodes))
-    for a, b in model.edges.tolist():
-        if a != b:
-            G.add_edge(a, b, weight=float(W[a, b]))
-    return G
 
 
 def shortest_distances(model: Model, W: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -53,7 +45,7 @@ def shortest_distances(model: Model, W: NDArray[np.float64]) -> NDArray[np.float
     W : ndarray, shape (N, N)
         Weights of the graph (``inf`` where there is no edge), e.g. ``model.W[k]``.
     """
-    G = _digraph(model, W).reverse(copy=False)
+    G = model.digraph(W).reverse(copy=False)
     dist = nx.single_source_dijkstra_path_length(G, model.goal, weight="weight")
     d = np.full(model.num_nodes, np.inf)
     for node, value in dist.items():
@@ -159,6 +151,28 @@ def lower_bound(game: JointStateGraph) -> NDArray[np.float64]:
             out[a, k] = inner[k, rows, :].max(axis=0)
     out[:, :, game.terminal] = 0.0
     return out
+
+
+def discount_condition(model: Model) -> tuple[bool, float]:
+    """Check the paper's condition :math:`\\gamma \\ge 1 - C_{min}/d_{max}` on the joint graph.
+
+    :math:`d_{max}` is the largest distance to the goal on the worst-case graph
+    :math:`\\bar W`. For M robots the joint graph has :math:`C'_{min} = C_{min}` and
+    :math:`d'_{max} = M\\,d_{max}`.
+
+    Returns
+    -------
+    holds : bool
+        Whether the model's discount meets the condition.
+    threshold : float
+        :math:`1 - C_{min}/d'_{max}` (0 when every distance is 0).
+    """
+    d = worst_case_distances(model)
+    d_max = float(np.max(d)) * model.robots
+    if d_max <= 0:
+        return True, 0.0
+    threshold = 1.0 - model.C_min / d_max
+    return bool(model.discount >= threshold), threshold
 
 
 def ammo_zero_values(game: JointStateGraph) -> NDArray[np.float64]:

@@ -14,8 +14,6 @@ variants for sensitivity studies.
 from __future__ import annotations
 
 import difflib
-import math
-import numbers
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -25,6 +23,7 @@ import networkx as nx
 import numpy as np
 from numpy.typing import NDArray
 
+from ._values import finite, fmt, is_int, is_label, key_name, num_hint, unknown_keys
 from .errors import ModelError, ModelWarning
 
 __all__ = ["Model", "Node", "AUTO_DISCOUNT"]
@@ -41,68 +40,12 @@ _RED_KEYS = ("ammo", "moves")
 _START_KEYS = ("positions", "graph")
 
 
-def _is_int(x: Any) -> bool:
-    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
-
-
-def _is_real(x: Any) -> bool:
-    return isinstance(x, numbers.Real) and not isinstance(x, bool)
-
-
-def _is_label(x: Any) -> bool:
-    return isinstance(x, str) or _is_int(x)
-
-
-def _finite(x: Any) -> bool:
-    """A real number that is finite as a float (huge YAML integers overflow: not finite)."""
-    try:
-        return _is_real(x) and math.isfinite(x)
-    except OverflowError:
-        return False
-
-
-def _num_hint(x: Any) -> str:
-    """Explain a number that YAML read as text (YAML 1.1 needs a dot in ``1.0e6``)."""
-    if isinstance(x, str):
-        try:
-            float(x)
-        except ValueError:
-            return ""
-        return " (YAML read this as text: write numbers with a dot and a signed exponent, " \
-               "e.g. 1.0e+6)"
-    return ""
-
-
 #: Largest number of robots a model may declare (the joint state space explodes long before).
 MAX_ROBOTS = 10_000
 #: Largest value a game may reach (sums of weights over robots and steps stay below it).
 MAX_VALUE = 1e300
 #: Smallest positive weight: below it products underflow to subnormal numbers.
 MIN_WEIGHT = 1e-280
-
-
-def _fmt(x: Any) -> str:
-    try:
-        s = repr(x)
-    except RecursionError:  # a hostile, deeply nested Python value (YAML caps the depth)
-        return f"a deeply nested {type(x).__name__}"
-    return s if len(s) <= 40 else s[:37] + "..."
-
-
-def _key(key: Any) -> str:
-    """A mapping key as part of a field name: plain when it is a simple name, else quoted."""
-    if isinstance(key, str) and key.isidentifier() or _is_int(key):
-        return str(key)
-    return _fmt(key)
-
-
-def _unknown_keys(where: str, got: Mapping, allowed: Sequence[str], problems: list[str]) -> None:
-    for key in got:
-        if key not in allowed:
-            close = difflib.get_close_matches(str(key), allowed, n=1)
-            hint = f" (did you mean '{close[0]}'?)" if close else ""
-            place = f"{where}.{_key(key)}" if where else _key(key)
-            problems.append(f"{place}: unknown key{hint}; allowed keys: {', '.join(allowed)}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,9 +158,12 @@ class Model:
         Examples
         --------
         >>> m = Model.from_dict({"name": "e", "goal": 2, "graphs": ["a"],
-        ...     "edges": [{"from": 1, "to": 2, "weights": [3]}], "red": {"ammo": 0}})
+        ...     "edges": [{"from": 1, "to": 2, "weights": [3]}], "red": {"ammo": 0},
+        ...     "start": {"positions": [1]}})
         >>> m.with_(robots=2).start_positions
         (0, 0)
+        >>> m.with_(ammo=1, weight_scale=2).W[0, 0, 1]
+        6.0
         """
         spec = _deepcopy(self.spec)
         red = dict(spec.get("red") or {})
@@ -232,9 +178,9 @@ class Model:
             elif key == "positions":
                 start["positions"] = value
             elif key == "weight_scale":
-                if not _finite(value) or not value > 0:
+                if not finite(value) or not value > 0:
                     raise ModelError(
-                        f"weight_scale: must be a finite number > 0, got {_fmt(value)}")
+                        f"weight_scale: must be a finite number > 0, got {fmt(value)}")
                 spec["edges"] = [
                     {**e, "weights": [w * value for w in e["weights"]]} for e in spec["edges"]
                 ]
@@ -287,6 +233,17 @@ class Model:
         off = ~((self.edges[:, 0] == self.goal) & (self.edges[:, 1] == self.goal))
         return float(self.weights[off].min()) if off.any() else 0.0
 
+    def digraph(self, W: NDArray[np.float64] | None = None) -> nx.DiGraph:
+        """The moves as a networkx ``DiGraph`` on node indices, self-loops left out.
+
+        Parameters
+        ----------
+        W : ndarray, shape (N, N), optional
+            Weights, e.g. ``model.W[k]`` or ``model.W_max``: each edge ``(i, j)`` gets the
+            attribute ``weight = W[i, j]``. Without it the edges carry no attributes.
+        """
+        return _digraph(self.num_nodes, self.edges.tolist(), W)
+
     def out_neighbors(self, node: int) -> NDArray[np.int64]:
         """Indices of the out-neighbours of node index ``node`` (self-loop included)."""
         return self.edges[self.edges[:, 0] == node, 1]
@@ -299,14 +256,14 @@ class Model:
         for i, n in enumerate(self.nodes):  # allow "3" for 3 on the command line
             if str(n) == str(label):
                 return i
-        raise ModelError(f"node {_fmt(label)}: not a node of model '{self.name}'")
+        raise ModelError(f"node {fmt(label)}: not a node of model '{self.name}'")
 
     def graph_index(self, name: str | int) -> int:
         """Index of a graph name; raises ModelError if unknown."""
         for i, g in enumerate(self.graphs):
             if g == name or str(g) == str(name):
                 return i
-        raise ModelError(f"graph {_fmt(name)}: not a graph of model '{self.name}' "
+        raise ModelError(f"graph {fmt(name)}: not a graph of model '{self.name}' "
                          f"(graphs: {', '.join(map(str, self.graphs))})")
 
     def load_notes(self) -> list[str]:
@@ -320,10 +277,10 @@ class Model:
             shown = ", ".join(f"edges[{i}]" for i in self.dropped_goal_edges[:5])
             more = ", ..." if len(self.dropped_goal_edges) > 5 else ""
             notes.append(f"dropped {len(self.dropped_goal_edges)} edge(s) leaving the goal "
-                         f"{_fmt(self.nodes[self.goal])} ({shown}{more}): moving off the goal "
+                         f"{fmt(self.nodes[self.goal])} ({shown}{more}): moving off the goal "
                          "is dominated by staying")
         if self.pruned_nodes:
-            shown = ", ".join(_fmt(x) for x in self.pruned_nodes[:8])
+            shown = ", ".join(fmt(x) for x in self.pruned_nodes[:8])
             more = ", ..." if len(self.pruned_nodes) > 8 else ""
             notes.append(f"pruned {len(self.pruned_nodes)} node(s) that cannot reach the goal: "
                          f"{shown}{more}")
@@ -339,19 +296,11 @@ class Model:
         return model_html(self)
 
     def discount_condition(self) -> tuple[bool, float]:
-        """Check the paper's condition :math:`\\gamma \\ge 1 - C_{min}/d_{max}` on the joint graph.
+        """Whether :math:`\\gamma \\ge 1 - C_{min}/d_{max}` holds: see
+        :func:`adgt.bounds.discount_condition` (it needs the shortest paths of the bounds)."""
+        from .bounds import discount_condition  # lazy: bounds is a layer above the model
 
-        For M robots the joint graph has :math:`C'_{min} = C_{min}` and
-        :math:`d'_{max} = M\\,d_{max}`. Returns ``(holds, threshold)``.
-        """
-        from .bounds import shortest_distances  # local: bounds imports model
-
-        d = shortest_distances(self, self.W_max)
-        d_max = float(np.max(d)) * self.robots
-        if d_max <= 0:
-            return True, 0.0
-        threshold = 1.0 - self.C_min / d_max
-        return bool(self.discount >= threshold), threshold
+        return discount_condition(self)
 
     def check_discount(self) -> None:
         """Warn (``ModelWarning``) when the discount condition of the paper fails."""
@@ -368,6 +317,19 @@ class Model:
             )
 
 
+def _digraph(num_nodes: int, edges: Any, W: NDArray[np.float64] | None = None) -> nx.DiGraph:
+    """The one builder of the model's networkx graph: nodes ``0..num_nodes-1``, the given
+    ``(i, j)`` edges except self-loops (waiting changes no distance or reachability)."""
+    G = nx.DiGraph()
+    G.add_nodes_from(range(num_nodes))
+    if W is None:
+        G.add_edges_from((int(a), int(b)) for a, b in edges if a != b)
+    else:
+        G.add_edges_from((int(a), int(b), {"weight": float(W[a, b])}) for a, b in edges
+                         if a != b)
+    return G
+
+
 def _deepcopy(x: Any) -> Any:
     if isinstance(x, dict):
         return {k: _deepcopy(v) for k, v in x.items()}
@@ -376,334 +338,449 @@ def _deepcopy(x: Any) -> Any:
     return x
 
 
-def _build(spec: Any, problems: list[str]) -> Model | None:  # noqa: C901 - one linear checklist
+# ---------------------------------------------------------------------- validation
+# Calliope's order: the parse functions read one part of the specification each (its schema:
+# types, keys, labels) into a _Draft; the check functions then test what needs the whole model
+# (the goal's edges, reachability, zero and extreme weights). Every function appends to
+# ``problems`` and the order of the calls is the order of the messages.
+
+
+class _Nodes:
+    """Node labels in order of first appearance; ``3`` and ``"3"`` are different nodes."""
+
+    def __init__(self) -> None:
+        self.labels: list = []
+        self._index: dict = {}
+
+    def add(self, label: Any) -> int:
+        key = (type(label).__name__ == "str", label)
+        if key not in self._index:
+            self._index[key] = len(self.labels)
+            self.labels.append(label)
+        return self._index[key]
+
+    def lookup(self, label: Any) -> int | None:
+        return self._index.get((type(label).__name__ == "str", label))
+
+
+@dataclass
+class _Draft:
+    """What the parse functions read so far (node indices, not labels)."""
+
+    name: Any = None
+    description: Any = ""
+    gnames: list = field(default_factory=list)
+    K: int | None = None
+    raw_discount: Any = "auto"
+    discount: float = AUTO_DISCOUNT
+    nodes: _Nodes = field(default_factory=_Nodes)
+    goal: Any = None
+    gi: int | None = None
+    listed: list | None = None
+    edge_rows: list[tuple[int, int]] = field(default_factory=list)
+    weight_rows: list[list[float]] = field(default_factory=list)
+    seen: dict[tuple[int, int], int] = field(default_factory=dict)
+    wait_cost: Any = None
+    ammo: Any = 0
+    moves_spec: Any = "complete"
+    red_moves: list[tuple[int, ...]] = field(default_factory=list)
+    robots: Any = 1
+    start_positions: list[int] = field(default_factory=list)
+    start_graph: int = 0
+    prune: bool = False
+    dropped: list[int] = field(default_factory=list)
+    pruned: list = field(default_factory=list)
+    explicit: set[tuple[int, int]] = field(default_factory=set)
+
+
+def _build(spec: Any, problems: list[str]) -> Model | None:
+    """Parse, then check, a specification; None when ``problems`` is not empty."""
     if not isinstance(spec, Mapping):
         problems.append(f"model: expected a mapping of keys (name, goal, graphs, ...), "
                         f"got {type(spec).__name__}")
         return None
-    _unknown_keys("", spec, _TOP_KEYS, problems)
+    d = _Draft()
+    for parse in (_parse_keys, _parse_name, _parse_graphs, _parse_discount, _parse_goal,
+                  _parse_nodes, _parse_edges, _resolve_goal, _parse_wait_cost, _parse_red,
+                  _parse_red_moves, _parse_robots, _parse_start):
+        parse(spec, d, problems)
+    if problems or d.gi is None or d.K is None:
+        return None
+    _check_goal_edges(d, problems)
+    _check_reachable(spec, d, problems)
+    if problems:
+        return None
+    _add_loops(d)
+    E = np.array(d.edge_rows, dtype=np.int64).reshape(-1, 2)
+    Wt = np.array(d.weight_rows, dtype=np.float64).reshape(-1, d.K)
+    _check_zero_weights(d, E, Wt, problems)
+    _check_magnitudes(spec, d, Wt, problems)
+    if problems:
+        return None
+    return Model(
+        name=d.name, nodes=tuple(d.nodes.labels), goal=d.gi, graphs=tuple(d.gnames), edges=E,
+        weights=Wt, red_moves=tuple(d.red_moves), ammo=int(d.ammo), robots=int(d.robots),
+        start_positions=tuple(d.start_positions), start_graph=d.start_graph,
+        discount=d.discount, description=d.description, spec=_clean_spec(spec, d),
+        dropped_goal_edges=tuple(d.dropped), pruned_nodes=tuple(d.pruned),
+    )
+
+
+# ---------------------------------------------------------------------- parse
+def _parse_keys(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    unknown_keys("", spec, _TOP_KEYS, problems)
     for key in _REQUIRED:
         if key not in spec:
             problems.append(f"{key}: required key is missing")
 
-    name = spec.get("name")
-    if "name" in spec and (not isinstance(name, str) or not name.strip()):
-        problems.append(f"name: must be a non-empty string, got {_fmt(name)}")
-    description = spec.get("description", "")
-    if description is None:
-        description = ""
-    if not isinstance(description, str):
-        problems.append(f"description: must be a string, got {_fmt(description)}")
 
-    # graphs
+def _parse_name(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    d.name = spec.get("name")
+    if "name" in spec and (not isinstance(d.name, str) or not d.name.strip()):
+        problems.append(f"name: must be a non-empty string, got {fmt(d.name)}")
+    d.description = spec.get("description", "")
+    if d.description is None:
+        d.description = ""
+    if not isinstance(d.description, str):
+        problems.append(f"description: must be a string, got {fmt(d.description)}")
+
+
+def _parse_graphs(spec: Mapping, d: _Draft, problems: list[str]) -> None:
     graphs = spec.get("graphs")
-    gnames: list = []
     if "graphs" in spec:
         if not isinstance(graphs, list) or not graphs:
-            problems.append(f"graphs: must be a non-empty list of graph names, got {_fmt(graphs)}")
+            problems.append(f"graphs: must be a non-empty list of graph names, got {fmt(graphs)}")
         else:
             for i, g in enumerate(graphs):
-                if not _is_label(g):
+                if not is_label(g):
                     problems.append(f"graphs[{i}]: graph names are strings or integers, "
-                                    f"got {_fmt(g)}")
-                elif g in gnames:
-                    problems.append(f"graphs[{i}]: duplicate graph name {_fmt(g)}")
+                                    f"got {fmt(g)}")
+                elif g in d.gnames:
+                    problems.append(f"graphs[{i}]: duplicate graph name {fmt(g)}")
                 else:
-                    gnames.append(g)
-    K = len(graphs) if isinstance(graphs, list) and graphs else None
+                    d.gnames.append(g)
+    d.K = len(graphs) if isinstance(graphs, list) and graphs else None
 
-    # discount
-    raw_discount = spec.get("discount", "auto")
-    discount = AUTO_DISCOUNT
-    if raw_discount == "auto" or raw_discount is None:
-        discount = AUTO_DISCOUNT
-    elif not _finite(raw_discount) or not 0 < raw_discount <= 1:
-        problems.append(f"discount: must be 'auto' or a number in (0, 1], got {_fmt(raw_discount)}"
-                        f"{_num_hint(raw_discount)}")
+
+def _parse_discount(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    raw = d.raw_discount = spec.get("discount", "auto")
+    if raw == "auto" or raw is None:
+        d.discount = AUTO_DISCOUNT
+    elif not finite(raw) or not 0 < raw <= 1:
+        problems.append(f"discount: must be 'auto' or a number in (0, 1], got {fmt(raw)}"
+                        f"{num_hint(raw)}")
     else:
-        discount = float(raw_discount)
+        d.discount = float(raw)
 
-    # nodes and edges
-    nodes: list = []
-    index: dict = {}
 
-    def add_node(label: Any) -> int:
-        key = (type(label).__name__ == "str", label)
-        if key not in index:
-            index[key] = len(nodes)
-            nodes.append(label)
-        return index[key]
+def _parse_goal(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    d.goal = spec.get("goal")
+    if "goal" in spec and not is_label(d.goal):
+        problems.append(f"goal: node labels are integers or strings, got {fmt(d.goal)}")
+        d.goal = None
 
-    def lookup(label: Any) -> int | None:
-        return index.get((type(label).__name__ == "str", label))
 
-    goal = spec.get("goal")
-    if "goal" in spec and not _is_label(goal):
-        problems.append(f"goal: node labels are integers or strings, got {_fmt(goal)}")
-        goal = None
-
+def _parse_nodes(spec: Mapping, d: _Draft, problems: list[str]) -> None:
     listed = spec.get("nodes")
-    if listed is not None:
-        if not isinstance(listed, list) or not listed:
-            problems.append(f"nodes: must be a non-empty list of node labels, got {_fmt(listed)}")
-            listed = None
+    if listed is None:
+        return
+    if not isinstance(listed, list) or not listed:
+        problems.append(f"nodes: must be a non-empty list of node labels, got {fmt(listed)}")
+        return
+    d.listed = listed
+    for j, lab in enumerate(listed):
+        if not is_label(lab):
+            problems.append(f"nodes[{j}]: node labels are integers or strings, got {fmt(lab)}")
+        elif d.nodes.lookup(lab) is not None:
+            problems.append(f"nodes[{j}]: duplicate node {fmt(lab)}")
         else:
-            for j, lab in enumerate(listed):
-                if not _is_label(lab):
-                    problems.append(f"nodes[{j}]: node labels are integers or strings, "
-                                    f"got {_fmt(lab)}")
-                elif lookup(lab) is not None:
-                    problems.append(f"nodes[{j}]: duplicate node {_fmt(lab)}")
-                else:
-                    add_node(lab)
+            d.nodes.add(lab)
 
+
+def _parse_edges(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    if "edges" not in spec:
+        return
     edges = spec.get("edges")
-    edge_rows: list[tuple[int, int]] = []
-    weight_rows: list[list[float]] = []
-    seen: dict[tuple[int, int], int] = {}
-    if "edges" in spec:
-        if not isinstance(edges, list) or not edges:
-            problems.append("edges: must be a non-empty list of {from, to, weights} mappings")
-            edges = []
-        for i, e in enumerate(edges):
-            where = f"edges[{i}]"
-            if not isinstance(e, Mapping):
-                problems.append(f"{where}: expected a mapping {{from, to, weights}}, got {_fmt(e)}")
-                continue
-            _unknown_keys(where, e, _EDGE_KEYS, problems)
-            bad = False
-            for key in _EDGE_KEYS:
-                if key not in e:
-                    problems.append(f"{where}.{key}: required key is missing")
-                    bad = True
-            if bad:
-                continue
-            u, v, w = e["from"], e["to"], e["weights"]
-            for key, lab in (("from", u), ("to", v)):
-                if not _is_label(lab):
-                    problems.append(f"{where}.{key}: node labels are integers or strings, "
-                                    f"got {_fmt(lab)}")
-                    bad = True
-            if not isinstance(w, list):
-                problems.append(f"{where}.weights: must be a list with one weight per graph, "
-                                f"got {_fmt(w)}")
-                bad = True
-            elif K is not None and len(w) != K:
-                problems.append(f"{where}.weights: expected {K} weights (one per graph), "
-                                f"got {len(w)}")
-                bad = True
-            else:
-                for j, x in enumerate(w):
-                    if not _finite(x):
-                        problems.append(f"{where}.weights[{j}]: must be a finite number, "
-                                        f"got {_fmt(x)}{_num_hint(x)}")
-                        bad = True
-                    elif x < 0:
-                        problems.append(f"{where}.weights[{j}]: negative weight {x} "
-                                        "(edge costs must be >= 0)")
-                        bad = True
-            if listed is not None:
-                for key, lab in (("from", u), ("to", v)):
-                    if lookup(lab) is None:
-                        problems.append(f"{where}.{key}: unknown node {_fmt(lab)} (not listed "
-                                        "in nodes)")
-                        bad = True
-            if bad:
-                continue
-            a, b = add_node(u), add_node(v)
-            if (a, b) in seen:
-                problems.append(f"{where}: duplicate edge {_fmt(u)} -> {_fmt(v)} "
-                                f"(first given as edges[{seen[(a, b)]}])")
-                continue
-            seen[(a, b)] = i
-            edge_rows.append((a, b))
-            weight_rows.append([float(x) for x in w])
+    if not isinstance(edges, list) or not edges:
+        problems.append("edges: must be a non-empty list of {from, to, weights} mappings")
+        edges = []
+    for i, e in enumerate(edges):
+        where = f"edges[{i}]"
+        if not _parse_edge(where, e, d, problems):
+            continue
+        a, b = d.nodes.add(e["from"]), d.nodes.add(e["to"])
+        if (a, b) in d.seen:
+            problems.append(f"{where}: duplicate edge {fmt(e['from'])} -> {fmt(e['to'])} "
+                            f"(first given as edges[{d.seen[(a, b)]}])")
+            continue
+        d.seen[(a, b)] = i
+        d.edge_rows.append((a, b))
+        d.weight_rows.append([float(x) for x in e["weights"]])
 
-    gi = None
-    if goal is not None and "goal" in spec:
-        gi = lookup(goal)
-        if gi is None and edge_rows:
-            problems.append(f"goal: {_fmt(goal)} is not a node of any edge")
-        elif gi is None and not edge_rows:
-            gi = add_node(goal)
 
-    wait_cost = spec.get("wait_cost")
-    if wait_cost is not None and (not _finite(wait_cost) or wait_cost < 0):
-        problems.append(f"wait_cost: must be a finite number >= 0, got {_fmt(wait_cost)}"
-                        f"{_num_hint(wait_cost)}")
-        wait_cost = None
+def _parse_edge(where: str, e: Any, d: _Draft, problems: list[str]) -> bool:
+    """Whether edge ``e`` is well formed (its labels and weights), appending what is not."""
+    if not isinstance(e, Mapping):
+        problems.append(f"{where}: expected a mapping {{from, to, weights}}, got {fmt(e)}")
+        return False
+    unknown_keys(where, e, _EDGE_KEYS, problems)
+    missing = [key for key in _EDGE_KEYS if key not in e]
+    for key in missing:
+        problems.append(f"{where}.{key}: required key is missing")
+    if missing:
+        return False
+    ok = True
+    for key in ("from", "to"):
+        if not is_label(e[key]):
+            problems.append(f"{where}.{key}: node labels are integers or strings, "
+                            f"got {fmt(e[key])}")
+            ok = False
+    ok = _parse_weights(where, e["weights"], d.K, problems) and ok
+    if d.listed is not None:
+        for key in ("from", "to"):
+            if is_label(e[key]) and d.nodes.lookup(e[key]) is None:
+                problems.append(f"{where}.{key}: unknown node {fmt(e[key])} (not listed "
+                                "in nodes)")
+                ok = False
+    return ok
 
-    # red
+
+def _parse_weights(where: str, w: Any, K: int | None, problems: list[str]) -> bool:
+    if not isinstance(w, list):
+        problems.append(f"{where}.weights: must be a list with one weight per graph, "
+                        f"got {fmt(w)}")
+        return False
+    if K is not None and len(w) != K:
+        problems.append(f"{where}.weights: expected {K} weights (one per graph), got {len(w)}")
+        return False
+    ok = True
+    for j, x in enumerate(w):
+        if not finite(x):
+            problems.append(f"{where}.weights[{j}]: must be a finite number, "
+                            f"got {fmt(x)}{num_hint(x)}")
+            ok = False
+        elif x < 0:
+            problems.append(f"{where}.weights[{j}]: negative weight {x} "
+                            "(edge costs must be >= 0)")
+            ok = False
+    return ok
+
+
+def _resolve_goal(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    if d.goal is None or "goal" not in spec:
+        return
+    d.gi = d.nodes.lookup(d.goal)
+    if d.gi is None and d.edge_rows:
+        problems.append(f"goal: {fmt(d.goal)} is not a node of any edge")
+    elif d.gi is None and not d.edge_rows:
+        d.gi = d.nodes.add(d.goal)
+
+
+def _parse_wait_cost(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    d.wait_cost = spec.get("wait_cost")
+    if d.wait_cost is not None and (not finite(d.wait_cost) or d.wait_cost < 0):
+        problems.append(f"wait_cost: must be a finite number >= 0, got {fmt(d.wait_cost)}"
+                        f"{num_hint(d.wait_cost)}")
+        d.wait_cost = None
+
+
+def _parse_red(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    if "red" not in spec:
+        return
     red = spec.get("red")
-    ammo = 0
-    moves_spec: Any = "complete"
-    if "red" in spec:
-        if not isinstance(red, Mapping):
-            problems.append(f"red: expected a mapping {{ammo, moves}}, got {_fmt(red)}")
-            red = {}
-        _unknown_keys("red", red, _RED_KEYS, problems)
-        if "ammo" not in red:
-            problems.append("red.ammo: required key is missing")
-        else:
-            ammo = red["ammo"]
-            if not _is_int(ammo) or ammo < 0:
-                problems.append(f"red.ammo: must be an integer >= 0, got {_fmt(ammo)}")
-                ammo = 0
-        moves_spec = red.get("moves", "complete")
-        if moves_spec is None:
-            moves_spec = "complete"
+    if not isinstance(red, Mapping):
+        problems.append(f"red: expected a mapping {{ammo, moves}}, got {fmt(red)}")
+        red = {}
+    unknown_keys("red", red, _RED_KEYS, problems)
+    if "ammo" not in red:
+        problems.append("red.ammo: required key is missing")
+    else:
+        d.ammo = red["ammo"]
+        if not is_int(d.ammo) or d.ammo < 0:
+            problems.append(f"red.ammo: must be an integer >= 0, got {fmt(d.ammo)}")
+            d.ammo = 0
+    d.moves_spec = red.get("moves", "complete")
+    if d.moves_spec is None:
+        d.moves_spec = "complete"
 
-    red_moves: list[tuple[int, ...]] = []
-    if K is not None and len(gnames) == K:
-        gidx = {g: i for i, g in enumerate(gnames)}
-        if moves_spec == "complete":
-            red_moves = [tuple(range(K)) for _ in range(K)]
-        elif isinstance(moves_spec, Mapping):
-            targets: list[set[int]] = [{k} for k in range(K)]
-            for src, dsts in moves_spec.items():
-                if src not in gidx:
-                    problems.append(f"red.moves.{_key(src)}: unknown graph {_fmt(src)} "
-                                    f"(graphs: {', '.join(map(str, gnames))})")
-                    continue
-                if not isinstance(dsts, list):
-                    problems.append(f"red.moves.{_key(src)}: must be a list of graph names, "
-                                    f"got {_fmt(dsts)}")
-                    continue
-                for j, d in enumerate(dsts):
-                    if not _is_label(d) or d not in gidx:
-                        problems.append(f"red.moves.{_key(src)}[{j}]: unknown graph {_fmt(d)} "
-                                        f"(graphs: {', '.join(map(str, gnames))})")
-                    else:
-                        targets[gidx[src]].add(gidx[d])
-            red_moves = [tuple(sorted(t)) for t in targets]
-        else:
-            problems.append(f"red.moves: must be 'complete' or a mapping graph -> [graphs], "
-                            f"got {_fmt(moves_spec)}")
 
-    # robots and start
-    robots = spec.get("robots", 1)
-    if not _is_int(robots) or robots < 1:
-        problems.append(f"robots: must be an integer >= 1, got {_fmt(robots)}")
-        robots = 1
-    elif robots > MAX_ROBOTS:
-        problems.append(f"robots: at most {MAX_ROBOTS} robots are supported, got {robots}")
-        robots = 1
+def _parse_red_moves(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    K, gnames, moves = d.K, d.gnames, d.moves_spec
+    if K is None or len(gnames) != K:
+        return
+    gidx = {g: i for i, g in enumerate(gnames)}
+    known = f"(graphs: {', '.join(map(str, gnames))})"
+    if moves == "complete":
+        d.red_moves = [tuple(range(K)) for _ in range(K)]
+    elif isinstance(moves, Mapping):
+        targets: list[set[int]] = [{k} for k in range(K)]
+        for src, dsts in moves.items():
+            if src not in gidx:
+                problems.append(f"red.moves.{key_name(src)}: unknown graph {fmt(src)} {known}")
+                continue
+            if not isinstance(dsts, list):
+                problems.append(f"red.moves.{key_name(src)}: must be a list of graph names, "
+                                f"got {fmt(dsts)}")
+                continue
+            for j, g in enumerate(dsts):
+                if not is_label(g) or g not in gidx:
+                    problems.append(f"red.moves.{key_name(src)}[{j}]: unknown graph {fmt(g)} "
+                                    f"{known}")
+                else:
+                    targets[gidx[src]].add(gidx[g])
+        d.red_moves = [tuple(sorted(t)) for t in targets]
+    else:
+        problems.append(f"red.moves: must be 'complete' or a mapping graph -> [graphs], "
+                        f"got {fmt(moves)}")
+
+
+def _parse_robots(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    d.robots = spec.get("robots", 1)
+    if not is_int(d.robots) or d.robots < 1:
+        problems.append(f"robots: must be an integer >= 1, got {fmt(d.robots)}")
+        d.robots = 1
+    elif d.robots > MAX_ROBOTS:
+        problems.append(f"robots: at most {MAX_ROBOTS} robots are supported, got {d.robots}")
+        d.robots = 1
+
+
+def _parse_start(spec: Mapping, d: _Draft, problems: list[str]) -> None:
     start = spec.get("start")
-    start_positions: list[int] = []
-    start_graph = 0
     if start is None:
         problems.append("start: required key is missing (start: {positions: [node], graph: name})")
         start = {}
     elif not isinstance(start, Mapping):
-        problems.append(f"start: expected a mapping {{positions, graph}}, got {_fmt(start)}")
+        problems.append(f"start: expected a mapping {{positions, graph}}, got {fmt(start)}")
         start = {}
     else:
-        _unknown_keys("start", start, _START_KEYS, problems)
+        unknown_keys("start", start, _START_KEYS, problems)
         if "positions" not in start:
             problems.append("start.positions: required key is missing")
-    pos = start.get("positions") if isinstance(start, Mapping) else None
-    if pos is not None:
-        if _is_label(pos):
-            pos = [pos]
-        if not isinstance(pos, list) or not pos:
-            problems.append(f"start.positions: must be a node or a list of nodes, got {_fmt(pos)}")
-        elif len(pos) not in (1, robots):
-            problems.append(f"start.positions: {len(pos)} nodes given for {robots} robots "
-                            "(give one node per robot, or a single node for all)")
-        else:
-            for j, lab in enumerate(pos):
-                idx = lookup(lab) if _is_label(lab) else None
-                if idx is None:
-                    problems.append(f"start.positions[{j}]: unknown node {_fmt(lab)}")
-                else:
-                    start_positions.append(idx)
-            if len(start_positions) == 1:
-                start_positions = start_positions * robots
-    if isinstance(start, Mapping) and "graph" in start:
+    if start.get("positions") is not None:
+        _parse_positions(start["positions"], d, problems)
+    if "graph" in start:
         g = start["graph"]
-        if g not in gnames:
-            problems.append(f"start.graph: unknown graph {_fmt(g)} "
-                            f"(graphs: {', '.join(map(str, gnames))})")
+        if g not in d.gnames:
+            problems.append(f"start.graph: unknown graph {fmt(g)} "
+                            f"(graphs: {', '.join(map(str, d.gnames))})")
         else:
-            start_graph = gnames.index(g)
+            d.start_graph = d.gnames.index(g)
 
-    if problems or gi is None or K is None:
-        return None
 
-    # edges leaving the goal: accepted, and dropped as dominated (docs/theory.md)
-    dropped = [seen[e] for e in edge_rows if e[0] == gi and e[1] != gi]
-    kept = [j for j, e in enumerate(edge_rows) if not (e[0] == gi and e[1] != gi)]
-    edge_rows = [edge_rows[j] for j in kept]
-    weight_rows = [weight_rows[j] for j in kept]
-    if (gi, gi) in seen and any(w != 0 for w in weight_rows[edge_rows.index((gi, gi))]):
-        problems.append(f"edges[{seen[(gi, gi)]}].weights: the goal's self-loop must weigh 0 "
+def _parse_positions(pos: Any, d: _Draft, problems: list[str]) -> None:
+    if is_label(pos):
+        pos = [pos]
+    if not isinstance(pos, list) or not pos:
+        problems.append(f"start.positions: must be a node or a list of nodes, got {fmt(pos)}")
+    elif len(pos) not in (1, d.robots):
+        problems.append(f"start.positions: {len(pos)} nodes given for {d.robots} robots "
+                        "(give one node per robot, or a single node for all)")
+    else:
+        for j, lab in enumerate(pos):
+            idx = d.nodes.lookup(lab) if is_label(lab) else None
+            if idx is None:
+                problems.append(f"start.positions[{j}]: unknown node {fmt(lab)}")
+            else:
+                d.start_positions.append(idx)
+        if len(d.start_positions) == 1:
+            d.start_positions = d.start_positions * d.robots
+
+
+# ---------------------------------------------------------------------- check
+def _check_goal_edges(d: _Draft, problems: list[str]) -> None:
+    """Drop the edges leaving the goal (dominated, docs/theory.md); its loop must weigh 0."""
+    gi = d.gi
+    d.dropped = [d.seen[e] for e in d.edge_rows if e[0] == gi and e[1] != gi]
+    kept = [j for j, e in enumerate(d.edge_rows) if not (e[0] == gi and e[1] != gi)]
+    d.edge_rows = [d.edge_rows[j] for j in kept]
+    d.weight_rows = [d.weight_rows[j] for j in kept]
+    if (gi, gi) in d.seen and any(w != 0 for w in d.weight_rows[d.edge_rows.index((gi, gi))]):
+        problems.append(f"edges[{d.seen[(gi, gi)]}].weights: the goal's self-loop must weigh 0 "
                         "in every graph")
 
-    # every node must reach the goal, or be pruned when the model asks for it
+
+def _check_reachable(spec: Mapping, d: _Draft, problems: list[str]) -> None:
+    """Every node must reach the goal, or be pruned when the model asks for it."""
     prune = spec.get("prune_unreachable", False)
     if not isinstance(prune, bool):
-        problems.append(f"prune_unreachable: must be true or false, got {_fmt(prune)}")
+        problems.append(f"prune_unreachable: must be true or false, got {fmt(prune)}")
         prune = False
-    n = len(nodes)
-    G = nx.DiGraph()
-    G.add_nodes_from(range(n))
-    G.add_edges_from(edge_rows)
-    can_reach = nx.ancestors(G, gi) | {gi}
+    d.prune = prune
+    nodes, gi, n = d.nodes.labels, d.gi, len(d.nodes.labels)
+    can_reach = nx.ancestors(_digraph(n, d.edge_rows), gi) | {gi}
     stuck = [i for i in range(n) if i not in can_reach]
-    pruned: list = []
     if stuck and not prune:
-        shown = ", ".join(_fmt(nodes[s]) for s in stuck[:8]) + (", ..." if len(stuck) > 8 else "")
-        problems.append(f"edges: node(s) {shown} cannot reach the goal {_fmt(nodes[gi])} "
+        shown = ", ".join(fmt(nodes[s]) for s in stuck[:8]) + (", ..." if len(stuck) > 8 else "")
+        problems.append(f"edges: node(s) {shown} cannot reach the goal {fmt(nodes[gi])} "
                         "(set prune_unreachable: true to drop them)")
     elif stuck:
-        for j, i in enumerate(start_positions if len(set(start_positions)) > 1
-                              else start_positions[:1]):
+        starts = d.start_positions
+        for j, i in enumerate(starts if len(set(starts)) > 1 else starts[:1]):
             if i not in can_reach:
-                problems.append(f"start.positions[{j}]: node {_fmt(nodes[i])} cannot reach the "
-                                f"goal {_fmt(nodes[gi])} (pruned by prune_unreachable)")
-        new_index = {old: new for new, old in enumerate(i for i in range(n) if i in can_reach)}
-        pruned = [nodes[i] for i in stuck]
-        nodes = [nodes[i] for i in range(n) if i in can_reach]
-        kept = [j for j, (a, b) in enumerate(edge_rows) if a in can_reach and b in can_reach]
-        edge_rows = [(new_index[edge_rows[j][0]], new_index[edge_rows[j][1]]) for j in kept]
-        weight_rows = [weight_rows[j] for j in kept]
-        gi = new_index[gi]
-        start_positions = [new_index.get(i, 0) for i in start_positions]
-        n = len(nodes)
-    if problems:
-        return None
+                problems.append(f"start.positions[{j}]: node {fmt(nodes[i])} cannot reach the "
+                                f"goal {fmt(nodes[gi])} (pruned by prune_unreachable)")
+        _prune(d, can_reach, stuck)
 
-    # goal loop and wait loops
-    explicit = set(edge_rows)
-    if (gi, gi) not in explicit:
-        edge_rows.append((gi, gi))
-        weight_rows.append([0.0] * K)
-    if wait_cost is not None:
-        for a in range(n):
-            if a != gi and (a, a) not in explicit:
-                edge_rows.append((a, a))
-                weight_rows.append([float(wait_cost)] * K)
 
-    E = np.array(edge_rows, dtype=np.int64).reshape(-1, 2)
-    Wt = np.array(weight_rows, dtype=np.float64).reshape(-1, K)
+def _prune(d: _Draft, can_reach: set[int], stuck: list[int]) -> None:
+    """Remove the nodes that cannot reach the goal, renumbering the others."""
+    n, nodes = len(d.nodes.labels), d.nodes.labels
+    new_index = {old: new for new, old in enumerate(i for i in range(n) if i in can_reach)}
+    d.pruned = [nodes[i] for i in stuck]
+    kept_nodes = _Nodes()
+    for i in range(n):
+        if i in can_reach:
+            kept_nodes.add(nodes[i])
+    d.nodes = kept_nodes
+    kept = [j for j, (a, b) in enumerate(d.edge_rows) if a in can_reach and b in can_reach]
+    d.edge_rows = [(new_index[d.edge_rows[j][0]], new_index[d.edge_rows[j][1]]) for j in kept]
+    d.weight_rows = [d.weight_rows[j] for j in kept]
+    d.gi = new_index[d.gi]
+    d.start_positions = [new_index.get(i, 0) for i in d.start_positions]
 
-    # zero weights off the goal
-    off = ~((E[:, 0] == gi) & (E[:, 1] == gi))
-    zero = off & (Wt.min(axis=1) == 0)
-    if zero.any():
-        labels = [f"{_fmt(nodes[E[e, 0]])} -> {_fmt(nodes[E[e, 1]])}" for e in np.flatnonzero(zero)]
-        where = "wait_cost" if all(E[e, 0] == E[e, 1] and (E[e, 0], E[e, 1]) not in explicit
-                                   for e in np.flatnonzero(zero)) else "edges"
-        msg = (f"{where}: zero weight on edge(s) off the goal ({', '.join(labels[:5])}"
-               f"{', ...' if len(labels) > 5 else ''}); the theory needs C_min > 0")
-        if discount >= 1.0:
-            problems.append(msg + " when discount = 1")
-        else:
-            warnings.warn(msg + "; the discount condition cannot hold", ModelWarning,
-                          stacklevel=3)
 
-    # magnitudes: the value and every stage payoff are sums of at most robots * nodes weights
-    # (a path per robot), and the certificates need them far from overflow and underflow
+def _add_loops(d: _Draft) -> None:
+    """The goal's zero loop and, with ``wait_cost``, a wait loop on every other node."""
+    d.explicit = set(d.edge_rows)
+    gi, K = d.gi, d.K
+    if (gi, gi) not in d.explicit:
+        d.edge_rows.append((gi, gi))
+        d.weight_rows.append([0.0] * K)
+    if d.wait_cost is not None:
+        for a in range(len(d.nodes.labels)):
+            if a != gi and (a, a) not in d.explicit:
+                d.edge_rows.append((a, a))
+                d.weight_rows.append([float(d.wait_cost)] * K)
+
+
+def _check_zero_weights(d: _Draft, E: NDArray[np.int64], Wt: NDArray[np.float64],
+                        problems: list[str]) -> None:
+    """Zero weights off the goal: an error when discount = 1, else a warning (C_min = 0)."""
+    nodes = d.nodes.labels
+    off = ~((E[:, 0] == d.gi) & (E[:, 1] == d.gi))
+    zero = np.flatnonzero(off & (Wt.min(axis=1) == 0))
+    if not zero.size:
+        return
+    labels = [f"{fmt(nodes[E[e, 0]])} -> {fmt(nodes[E[e, 1]])}" for e in zero]
+    where = "wait_cost" if all(E[e, 0] == E[e, 1] and (E[e, 0], E[e, 1]) not in d.explicit
+                               for e in zero) else "edges"
+    msg = (f"{where}: zero weight on edge(s) off the goal ({', '.join(labels[:5])}"
+           f"{', ...' if len(labels) > 5 else ''}); the theory needs C_min > 0")
+    if d.discount >= 1.0:
+        problems.append(msg + " when discount = 1")
+    else:
+        # stacklevel 4: the caller of Model.from_dict (here, _build, from_dict, the caller)
+        warnings.warn(msg + "; the discount condition cannot hold", ModelWarning, stacklevel=4)
+
+
+def _check_magnitudes(spec: Mapping, d: _Draft, Wt: NDArray[np.float64],
+                      problems: list[str]) -> None:
+    """Weights far from overflow and underflow.
+
+    The value and every stage payoff are sums of at most robots * nodes weights (a path per
+    robot), and the certificates need them far from overflow and underflow.
+    """
+    n, robots = len(d.nodes.labels), d.robots
     n_edges = len(spec["edges"])
     if isinstance(robots, int) and robots >= 1:
         limit = MAX_VALUE / (robots * max(n, 2))
@@ -719,36 +796,30 @@ def _build(spec: Any, problems: list[str]) -> Model | None:  # noqa: C901 - one 
                         "subnormal range of double precision); scale every weight up")
         break
 
-    if problems:
-        return None
 
+def _clean_spec(spec: Mapping, d: _Draft) -> dict:
+    """The specification as it round-trips: defaults written out, keys in schema order."""
+    nodes, starts = d.nodes.labels, d.start_positions
     clean = {
-        "name": name,
-        "description": description,
-        "goal": goal,
-        "graphs": list(gnames),
+        "name": d.name,
+        "description": d.description,
+        "goal": d.goal,
+        "graphs": list(d.gnames),
         "edges": [{"from": e["from"], "to": e["to"], "weights": list(e["weights"])}
                   for e in spec["edges"]],
-        "red": {"ammo": ammo, "moves": _deepcopy(moves_spec)},
-        "robots": robots,
-        "start": {"positions": [nodes[i] for i in start_positions]
-                  if len(set(start_positions)) > 1 else [nodes[start_positions[0]]],
-                  "graph": gnames[start_graph]},
-        "discount": raw_discount if raw_discount is not None else "auto",
+        "red": {"ammo": d.ammo, "moves": _deepcopy(d.moves_spec)},
+        "robots": d.robots,
+        "start": {"positions": [nodes[i] for i in starts]
+                  if len(set(starts)) > 1 else [nodes[starts[0]]],
+                  "graph": d.gnames[d.start_graph]},
+        "discount": d.raw_discount if d.raw_discount is not None else "auto",
     }
-    if wait_cost is not None:
-        clean["wait_cost"] = wait_cost
-    if prune:
+    if d.wait_cost is not None:
+        clean["wait_cost"] = d.wait_cost
+    if d.prune:
         clean["prune_unreachable"] = True
-    if listed is not None:
-        clean["nodes"] = list(listed)
+    if d.listed is not None:
+        clean["nodes"] = list(d.listed)
     order = ("name", "description", "goal", "graphs", "nodes", "edges", "wait_cost", "red",
              "robots", "start", "discount", "prune_unreachable")
-    clean = {k: clean[k] for k in order if k in clean}
-    return Model(
-        name=name, nodes=tuple(nodes), goal=gi, graphs=tuple(gnames), edges=E, weights=Wt,
-        red_moves=tuple(red_moves), ammo=int(ammo), robots=int(robots),
-        start_positions=tuple(start_positions), start_graph=start_graph, discount=discount,
-        description=description, spec=clean, dropped_goal_edges=tuple(dropped),
-        pruned_nodes=tuple(pruned),
-    )
+    return {k: clean[k] for k in order if k in clean}

@@ -128,9 +128,8 @@ class GameSize:
 
 def _reachable(model: Model) -> list[set[int]]:
     """Nodes reachable from each robot's start node (the goal is absorbing)."""
-    G = nx.DiGraph()
-    G.add_nodes_from(range(model.num_nodes))
-    G.add_edges_from((int(a), int(b)) for a, b in model.edges.tolist() if a != model.goal)
+    G = model.digraph()
+    G.remove_edges_from(list(G.out_edges(model.goal)))  # none in a validated model
     cache: dict[int, set[int]] = {}
     out = []
     for s in model.start_positions:

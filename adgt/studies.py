@@ -55,7 +55,6 @@ import io
 import itertools
 import json
 import math
-import numbers
 import os
 import sys
 import time
@@ -68,6 +67,7 @@ from typing import IO, Any
 import numpy as np
 import yaml
 
+from ._values import is_int as _is_int
 from .errors import AdgtError, ConvergenceWarning, ModelError, ModelWarning, OptionError
 from .report import to_json
 
@@ -240,10 +240,6 @@ def load_study(path: str | os.PathLike, *, quick: bool = False) -> Study:
         raise ModelError(f"yaml: {where}{getattr(exc, 'problem', None) or exc}",
                          source=str(p)) from None
     return Study.from_dict(spec, base_dir=p.parent, quick=quick, source=str(p))
-
-
-def _is_int(x: Any) -> bool:
-    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
 
 
 def _axis_values(where: str, value: Any, problems: list[str]) -> list:

@@ -161,6 +161,10 @@ CASES = {
     "unlisted node": Case(spec(nodes=[1, 2, 3, 4], edges=[*E, {"from": 3, "to": 9,
                                                               "weights": [1, 1]}]),
                           "edges[4].to: unknown node 9 (not listed in nodes)"),
+    # regression: with listed nodes an unhashable label raised TypeError, not ModelError
+    "list label with listed nodes": Case(spec(nodes=[1, 2, 3, 4], edges__0__from=[1]),
+                                         "edges[0].from: node labels are integers or strings, "
+                                         "got [1]"),
     "prune not bool": Case(spec(prune_unreachable=1),
                            "prune_unreachable: must be true or false, got 1"),
     "pruned start": Case(spec(prune_unreachable=True, start__positions=[5],
@@ -213,6 +217,13 @@ def test_warning_zero_weight_below_gamma_1():
     with pytest.warns(adgt.ModelWarning, match="wait_cost: zero weight on edge.*the discount "
                                                "condition cannot hold"):
         adgt.Model.from_dict(s)
+
+
+def test_warning_names_the_caller_of_from_dict():
+    # the checks are functions of adgt.model now: the warning still points at the user's line
+    with pytest.warns(adgt.ModelWarning) as record:
+        adgt.Model.from_dict(spec(discount=0.9, wait_cost=0))
+    assert record[0].filename == __file__
 
 
 def test_warning_discount_condition():

@@ -153,3 +153,12 @@ def test_yaml_errors(text, expected):
     with pytest.raises(adgt.ModelError, match=None) as exc:
         loads_model(text)
     assert expected in str(exc.value)
+
+
+def test_digraph_is_the_one_networkx_view(two_branches):
+    G = two_branches.digraph()
+    assert set(G.nodes) == set(range(two_branches.num_nodes))
+    moves = {(int(a), int(b)) for a, b in two_branches.edges.tolist() if a != b}
+    assert set(G.edges) == moves  # waiting loops and the goal's loop left out
+    Gw = two_branches.digraph(two_branches.W_max)
+    assert all(w == two_branches.W_max[a, b] for a, b, w in Gw.edges(data="weight"))
