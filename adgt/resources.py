@@ -48,6 +48,7 @@ import networkx as nx
 
 from .errors import OptionError, ResourceError
 from .model import Model
+from .state_space import count_joint_game
 
 __all__ = [
     "GameSize",
@@ -65,12 +66,23 @@ __all__ = [
     "check_resources",
     "equilibrium_check_fits",
     "BUDGET_ENV",
+    "CHUNK_ACTIONS",
+    "POLISH_MAX_CHOICES",
 ]
 
 #: Environment variable that sets the memory budget (bytes, or with a K/M/G/T suffix).
 BUDGET_ENV = "ADGT_MEMORY_BUDGET"
 
 _override: list[int | None] = []  # stack of budgets set by memory_budget()
+
+#: The solver (:mod:`adgt.shapley`) processes blocks in chunks of whole positions of about
+#: this many blue actions, which bounds the temporaries of a step (a few arrays of m x this
+#: many floats). Defined here, below the solver, because the memory estimate depends on it.
+CHUNK_ACTIONS = 1 << 20
+#: ``solve(polish=None)`` polishes games with at most this many (state, blue action) pairs
+#: (the best-response MDPs are built over all of them); above it the check must compute the
+#: best responses itself. Defined here for the same reason (:func:`estimate_memory`).
+POLISH_MAX_CHOICES = 20_000_000
 
 _UNITS = {"": 1, "B": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
 
@@ -189,7 +201,7 @@ def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, nu
     # active block's dense iterate, pruning mask and warm-start data over its actions
     blocks = A1 * K * P * m * 3 * f + 6 * A * f
     values = 10 * A1 * K * P * f + A1 * K * P * K * f
-    chunk = min(A, 1 << 20)  # adgt.shapley.CHUNK_ACTIONS: stage payoffs are built in chunks
+    chunk = min(A, CHUNK_ACTIONS)  # the solver builds the stage payoffs in chunks
     stage = 8 * m * chunk * f + 4 * A * f
     # the best-response MDPs of the bracket polish, built only for games of at most
     # POLISH_MAX_CHOICES (state, blue action) pairs: those of the equilibrium check
@@ -246,9 +258,6 @@ def estimate_phases(num_positions: int, num_actions: int, *, num_graphs: int, nu
 #: Bound on the joint actions below which :func:`check_resources` counts exactly (one pass
 #: over the joint positions, no game built) before refusing a game on the upper bounds.
 EXACT_COUNT_MAX_ACTIONS = 300_000_000
-#: adgt.shapley.POLISH_MAX_CHOICES: above it the solver skips the polish (and the check must
-#: compute the best responses itself).
-POLISH_MAX_CHOICES = 20_000_000
 #: Calibration of the best-response MDPs (polish and check): bytes per sparse entry and per
 #: (state, blue action) choice; see ``docs/performance.md`` for the measurements.
 CHECK_PER_ENTRY = 48
@@ -304,11 +313,8 @@ def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> Game
         A = math.prod(Dm)
     is_exact = False
     if exact:
-        from .state_space import count_joint_game
-
         if A > EXACT_COUNT_MAX_ACTIONS:  # a long pass: only for a game the bound lets in
             check_resources(model, reduce=reduce)
-
         P, A = count_joint_game(model, reduce=reduce)
         is_exact = True
     return _size(model, P, A, reachable=R, reduced=reduce, exact=is_exact)

@@ -57,7 +57,7 @@ from .certify import (
 from .errors import ConvergenceWarning, OptionError, SolverError
 from .matrix_game import SOLVERS, BlockSolver, _segment_argmin
 from .model import Model
-from .resources import check_resources
+from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
 from .state_space import JointStateGraph
 
@@ -88,12 +88,6 @@ def stage_payoffs(game: JointStateGraph, V: NDArray[np.float64], k: int,
 #: Prune a sub-game again when its widest bracket has shrunk by this factor since the last time.
 PRUNE_REFRESH = 1e-4
 
-#: Blocks are processed in chunks of whole positions of about this many blue actions, which
-#: bounds the temporaries of a step (a few arrays of m x this many floats).
-CHUNK_ACTIONS = 1 << 20
-#: ``solve(polish=None)`` polishes games with at most this many (state, blue action) pairs
-#: (the best-response MDPs are built over all of them).
-POLISH_MAX_CHOICES = 20_000_000
 
 
 def _position_chunks(game: JointStateGraph, budget: int | None = None) -> list[tuple[int, int]]:

@@ -211,6 +211,13 @@ def test_polish_threshold_is_the_solvers():
     from adgt import shapley
 
     assert resources.POLISH_MAX_CHOICES == shapley.POLISH_MAX_CHOICES
+    # one definition, in resources, imported by the solver (was a hand-made copy)
+    package = Path(resources.__file__).parent
+    for path in package.rglob("*.py"):
+        if path.name != "resources.py":
+            text = path.read_text()
+            assert "\nPOLISH_MAX_CHOICES = " not in text and "\nCHUNK_ACTIONS = " not in text, path
+    assert shapley.CHUNK_ACTIONS == resources.CHUNK_ACTIONS
 
 
 def test_solve_skips_a_check_that_does_not_fit(monkeypatch, capsys):
