@@ -33,6 +33,8 @@ __all__ = [
     "ammo_zero_values",
     "worst_case_distances",
     "discount_condition",
+    "red_security_exponent",
+    "red_security_scores",
 ]
 
 
@@ -125,25 +127,56 @@ def upper_bound(game: JointStateGraph) -> NDArray[np.float64]:
     return out
 
 
-def lower_bound(game: JointStateGraph) -> NDArray[np.float64]:
-    """Red security bound :math:`\\underline J(p, k, \\alpha)`, shape (ammo + 1, K, P).
+def red_security_exponent(game: JointStateGraph) -> int:
+    """The exponent :math:`N' - 1` of the red security bound's discount :math:`\\gamma^{N'-1}`.
 
-    Uses :math:`\\gamma^{N'-1}` with N' the number of nodes of the joint graph that is solved:
-    N for one robot, C(N+M-1, M) multisets for indistinguishable robots, N**M otherwise
-    (unreachable joint positions included, as in the paper's definition).
-    Valid (:math:`\\underline J \\le V`) under the paper's discount condition.
+    The paper (eq. redSecurityStratAction) takes N, the number of nodes of the graph the game
+    is played on: for M robots the joint graph, whose nodes are all C(N+M-1, M) multisets of
+    N nodes for indistinguishable robots and all N**M tuples otherwise. Positions that cannot
+    be reached from the start are nodes of that graph too, so they count (a path from the
+    start never visits them, which only makes the bound more conservative).
+
+    Examples
+    --------
+    >>> from adgt import JointStateGraph, load_model
+    >>> red_security_exponent(JointStateGraph.from_model(load_model("models/two-branches.yaml")))
+    3
+    """
+    model = game.model
+    return count_joint_positions(model.num_nodes, model.robots, game.reduced) - 1
+
+
+def red_security_scores(game: JointStateGraph) -> NDArray[np.float64]:
+    """Red's security scores :math:`\\min_{p^+} C_k(p, p^+) + \\gamma^{N'-1} D_{k^+}(p^+)`.
+
+    The inner minimum of the paper's eq. redSecurityStratAction, for every current graph k,
+    next graph :math:`k^+` and joint position p: ``scores[k, k_next, p]``, shape (K, K, P).
+    Red's security strategy picks a maximiser over its moves
+    (:func:`adgt.policy.red_security_policy`) and the maximum is the bound
+    :math:`\\underline J` (:func:`lower_bound`); N' - 1 is :func:`red_security_exponent`.
     """
     model = game.model
     K, P = model.num_graphs, game.num_positions
-    n_joint = count_joint_positions(model.num_nodes, model.robots, game.reduced)
-    factor = model.discount ** (n_joint - 1)
+    factor = model.discount ** red_security_exponent(game)
     D = np.stack([shortest_distances(model, model.W[k])[game.positions].sum(axis=1)
                   for k in range(K)])  # (K, P)
-    # inner[k, kp, p] = min_{p+} C_k(p, p+) + factor * D_kp(p+)
-    inner = np.empty((K, K, P))
+    scores = np.empty((K, K, P))
     for kp in range(K):
         vals = game.act_cost.T + factor * D[kp][game.act_next][None, :]
-        inner[:, kp, :] = _segment_min(vals, game.act_ptr)
+        scores[:, kp, :] = _segment_min(vals, game.act_ptr)
+    return scores
+
+
+def lower_bound(game: JointStateGraph) -> NDArray[np.float64]:
+    """Red security bound :math:`\\underline J(p, k, \\alpha)`, shape (ammo + 1, K, P).
+
+    The maximum of :func:`red_security_scores` over red's moves :math:`k^+` with ammo
+    :math:`\\alpha` (only k itself without ammo), with :math:`\\gamma^{N'-1}` and N' the number
+    of nodes of the joint graph that is solved (:func:`red_security_exponent`).
+    Valid (:math:`\\underline J \\le V`) under the paper's discount condition.
+    """
+    inner = red_security_scores(game)
+    K, P = game.model.num_graphs, game.num_positions
     out = np.empty((game.num_ammo, K, P))
     for a in range(game.num_ammo):
         for k in range(K):

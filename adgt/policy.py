@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .bounds import shortest_distances, worst_case_distances
+from .bounds import red_security_scores, shortest_distances, worst_case_distances
 from .errors import ModelError, OptionError
 from .state_space import JointStateGraph
 
@@ -686,20 +686,14 @@ def red_security_policy(game: JointStateGraph) -> RedPolicy:
     """Red's security strategy (paper, eq. redSecurityStratAction).
 
     At (alpha, k, p) red picks :math:`\\arg\\max_{k^+} \\min_{p^+} C_k(p, p^+) +
-    \\gamma^{N'-1} D_{k^+}(p^+)` over its moves, with N' the number of joint positions and
-    :math:`D_{k}(p) = \\sum_m d_{G^k}(p_m, N)` (as :func:`adgt.bounds.lower_bound`). Ties go to
+    \\gamma^{N'-1} D_{k^+}(p^+)` over its moves (:func:`adgt.bounds.red_security_scores`, with
+    N' the number of nodes of the joint graph, as :func:`adgt.bounds.lower_bound`), where
+    :math:`D_{k}(p) = \\sum_m d_{G^k}(p_m, N)`. Ties go to
     staying, then to the lowest graph index. By Theorem 2 (one robot, discount condition) it
     guarantees red at least :math:`\\underline J(s)` against every blue strategy.
     """
-    model = game.model
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
-    factor = model.discount ** (P - 1)
-    D = np.stack([shortest_distances(model, model.W[k])[game.positions].sum(axis=1)
-                  for k in range(K)])
-    inner = np.empty((K, K, P))
-    for kp in range(K):
-        vals = game.act_cost.T + factor * D[kp][game.act_next][None, :]
-        inner[:, kp, :] = np.minimum.reduceat(vals, game.act_ptr[:-1], axis=1)
+    inner = red_security_scores(game)  # (K, K, P), the one implementation of the bound
     prob = _stay(game)
     for a in range(1, A1):
         for k in range(K):

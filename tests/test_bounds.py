@@ -1,0 +1,113 @@
+"""The security bounds against the paper's formulas, and the one red security bound."""
+
+from __future__ import annotations
+
+import math
+
+import networkx as nx
+import numpy as np
+import pytest
+from conftest import tiny_random_model
+
+import adgt
+from adgt.bounds import (
+    discount_condition,
+    lower_bound,
+    red_security_exponent,
+    red_security_scores,
+)
+from adgt.policy import red_security_policy
+from adgt.state_space import JointStateGraph
+
+TOL = 1e-12
+
+# Four nodes; node 3 reaches the goal 4 but cannot be reached from the start 1, so the game has
+# P = 3 joint positions (1, 2, 4) on a graph of N = 4 nodes.
+FOUR = {
+    "name": "four", "goal": 4, "graphs": ["a", "b"], "wait_cost": 2, "discount": 0.7,
+    "edges": [{"from": 1, "to": 2, "weights": [4, 7]}, {"from": 1, "to": 4, "weights": [8, 9]},
+              {"from": 2, "to": 4, "weights": [3, 2]}, {"from": 3, "to": 4, "weights": [4, 8]}],
+    "red": {"ammo": 1}, "start": {"positions": [1], "graph": "a"},
+}
+
+
+@pytest.fixture(scope="module")
+def four() -> JointStateGraph:
+    return JointStateGraph.from_model(adgt.Model.from_dict(FOUR))
+
+
+def paper_scores(game: JointStateGraph) -> np.ndarray:
+    """eq. redSecurityStratAction for one robot, written out with networkx: for graphs k, k+
+    and node p, min over the out-neighbours j of p of W^k_pj + gamma^(N-1) d_{G^k+}(j, N)."""
+    model = game.model
+    N, K, gamma = model.num_nodes, model.num_graphs, model.discount
+    W = model.W
+    dist = []
+    for k in range(K):
+        G = nx.DiGraph()
+        G.add_weighted_edges_from((i, j, W[k, i, j]) for i in range(N) for j in range(N)
+                                  if i != j and np.isfinite(W[k, i, j]))
+        d = nx.single_source_dijkstra_path_length(G.reverse(), model.goal)
+        dist.append([d.get(i, math.inf) for i in range(N)])
+    out = np.empty((K, K, game.num_positions))
+    for p, (node,) in enumerate(game.positions.tolist()):
+        for k in range(K):
+            for kp in range(K):
+                out[k, kp, p] = min(W[k, node, j] + gamma ** (N - 1) * dist[kp][j]
+                                    for j in range(N) if np.isfinite(W[k, node, j]))
+    return out
+
+
+def test_red_security_exponent_counts_every_node_of_the_graph(four):
+    # regression: policy.red_security_policy used P - 1 = 2, bounds.lower_bound N - 1 = 3
+    assert four.num_positions == 3
+    assert red_security_exponent(four) == 3
+
+
+def test_red_security_scores_by_hand(four):
+    # d_a(1) = min(4 + 3, 8) = 7, d_a(2) = 3; d_b(1) = min(7 + 2, 9) = 9, d_b(2) = 2
+    f = 0.7**3
+    p1 = four.start
+    scores = red_security_scores(four)
+    # on graph a at node 1: wait (2), go to 2 (4) or to the goal (8)
+    assert scores[0, 0, p1] == pytest.approx(min(2 + f * 7, 4 + f * 3, 8), abs=TOL)
+    assert scores[0, 1, p1] == pytest.approx(min(2 + f * 9, 4 + f * 2, 8), abs=TOL)
+    assert lower_bound(four)[1, 0, p1] == pytest.approx(4 + f * 2, abs=TOL)  # switch to b
+    assert lower_bound(four)[0, 0, p1] == pytest.approx(2 + f * 7, abs=TOL)  # no ammo: stay
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_red_security_scores_are_the_papers_formula(four, seed):
+    np.testing.assert_allclose(red_security_scores(four), paper_scores(four), rtol=TOL)
+    game = JointStateGraph.from_model(tiny_random_model(5, seed, K=3, discount=0.95))
+    np.testing.assert_allclose(red_security_scores(game), paper_scores(game), rtol=TOL)
+
+
+def test_red_security_policy_plays_the_bound(four):
+    # regression: with gamma^(P-1) the policy stayed on a at node 1 (5.43 > 4.98); with the
+    # paper's gamma^(N-1) switching to b is worth more (4.686 > 4.401)
+    red = red_security_policy(four)
+    assert red.strategy(([1], "a", 1)) == [{"graph": "b", "probability": 1.0}]
+
+
+@pytest.mark.parametrize(("robots", "reduce"), [(1, True), (2, True), (2, False), (3, True)])
+def test_policy_picks_a_maximiser_of_the_bound(robots, reduce):
+    model = tiny_random_model(5, robots, K=3, ammo=2, robots=robots, discount=0.9)
+    game = JointStateGraph.from_model(model, reduce=reduce)
+    expected = math.comb(5 + robots - 1, robots) if reduce else 5**robots
+    assert red_security_exponent(game) == expected - 1
+    scores, bound = red_security_scores(game), lower_bound(game)
+    red = red_security_policy(game)
+    for a in range(game.num_ammo):
+        for k in range(game.num_graphs):
+            picked = red.prob[a, k].argmax(axis=1)  # (P,), deterministic
+            got = scores[k, picked, np.arange(game.num_positions)]
+            got[game.terminal] = 0.0
+            np.testing.assert_allclose(got, bound[a, k], rtol=1e-9, atol=1e-12)
+
+
+def test_discount_condition_lives_in_bounds(two_branches):
+    m = two_branches.with_(discount=0.5)
+    holds, threshold = discount_condition(m)
+    assert (holds, threshold) == m.discount_condition()  # the Model method only delegates
+    assert not holds and threshold == pytest.approx(1 - 1 / 12)
