@@ -162,7 +162,7 @@ class Model:
         ...     "start": {"positions": [1]}})
         >>> m.with_(robots=2).start_positions
         (0, 0)
-        >>> m.with_(ammo=1, weight_scale=2).W[0, 0, 1]
+        >>> float(m.with_(ammo=1, weight_scale=2).W[0, 0, 1])
         6.0
         """
         spec = _deepcopy(self.spec)

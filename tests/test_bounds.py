@@ -7,7 +7,6 @@ import math
 import networkx as nx
 import numpy as np
 import pytest
-from conftest import tiny_random_model
 
 import adgt
 from adgt.bounds import (
@@ -18,6 +17,7 @@ from adgt.bounds import (
 )
 from adgt.policy import red_security_policy
 from adgt.state_space import JointStateGraph
+from conftest import tiny_random_model
 
 TOL = 1e-12
 
