@@ -40,8 +40,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from .._values import is_int as _is_int
 from ..errors import ConvergenceWarning, ModelWarning, OptionError
-from ..model import _is_int
 from ..report import to_json
 from .cases import Case, Study, load_study
 from .table import (

@@ -37,8 +37,8 @@ from typing import Any
 
 import yaml
 
+from .._values import is_int as _is_int
 from ..errors import ModelError
-from ..model import _is_int
 from ..scenario import MAX_MODEL_BYTES, _Loader
 
 __all__ = [
