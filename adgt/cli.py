@@ -18,7 +18,7 @@ from typing import Any
 
 from . import __version__
 from .errors import AdgtError, ConvergenceWarning, OptionError
-from .report import to_json
+from .report import evaluation_text, to_json
 
 __all__ = ["main"]
 
@@ -366,22 +366,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(to_json(d))
         return EXIT_OK
-    s = d["start"]
-    cost = ev.value()
-    lines = [f"model:            {d['model']}",
-             f"start:            positions {s['positions']}, graph {s['graph']}, "
-             f"ammo {s['ammo']}",
-             f"blue:             {d['blue']}",
-             f"red:              {d['red']}",
-             f"expected cost:    {cost:.10g}",
-             f"cost per robot:   {cost / game.model.robots:.10g}",
-             f"goal probability: {d['goal_probability']:.12g}",
-             "blue strategy at the start state:"]
-    lines += [f"  {e['probability']:.6f}  " + ", ".join(f"{u}->{v}" for u, v in e["moves"])
-              for e in d["blue_strategy"]]
-    lines.append("red strategy at the start state (next graph):")
-    lines += [f"  {e['probability']:.6f}  {e['graph']}" for e in d["red_strategy"]]
-    print("\n".join(lines))
+    print(evaluation_text(d, ev.value(), game.model.robots))
     return EXIT_OK
 
 

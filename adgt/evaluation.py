@@ -42,6 +42,7 @@ C. Baier and J.-P. Katoen, *Principles of Model Checking*, MIT Press 2008, Sec. 
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -52,7 +53,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
-from .errors import ConvergenceWarning, ModelWarning, OptionError, SolverError
+from .errors import ConvergenceWarning, ModelWarning, OptionError, PolicyError, SolverError
 from .policy import (
     BluePolicy,
     RedPolicy,
@@ -60,8 +61,6 @@ from .policy import (
     naive_policy,
     red_security_policy,
     security_policy,
-    state_index,
-    state_labels,
     stay_policy,
 )
 from .state_space import JointStateGraph
@@ -116,16 +115,16 @@ class Evaluation:
 
     def value(self, state: Any = None) -> float:
         """Expected cost at a state (labels ``(positions, graph, ammo)``; None = start)."""
-        return float(self.cost[state_index(self.game, state)])
+        return float(self.cost[self.game.state_index(state)])
 
     def probability(self, state: Any = None) -> float:
         """Probability of reaching the goal from a state (None = start)."""
-        return float(self.goal_probability[state_index(self.game, state)])
+        return float(self.goal_probability[self.game.state_index(state)])
 
     def to_dict(self, state: Any = None) -> dict:
         """JSON-safe summary at a state, with the keys of ``adgt evaluate --json``."""
-        a, k, p = state_index(self.game, state)
-        pos, graph, ammo = state_labels(self.game, a, k, p)
+        a, k, p = self.game.state_index(state)
+        pos, graph, ammo = self.game.state_labels(a, k, p)
         v = self.value(("index", a, k, p))
         M = self.game.model.robots
         return {
@@ -171,7 +170,7 @@ class BestResponse:
 
     def value(self, state: Any = None) -> float:
         """Best-response value at a state (labels; None = start state)."""
-        return float(self.values[state_index(self.game, state)])
+        return float(self.values[self.game.state_index(state)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,7 +219,7 @@ def _check_game(game: JointStateGraph, *policies) -> None:
     for pol in policies:
         if pol.game is not game and (pol.game.model is not game.model
                                      or pol.game.num_states != game.num_states):
-            raise OptionError(f"{type(pol).__name__} '{pol.name}': defined on another game; "
+            raise PolicyError(f"{type(pol).__name__} '{pol.name}': defined on another game; "
                               "build it from the same JointStateGraph")
 
 
@@ -231,14 +230,14 @@ def _terminal_mask(game: JointStateGraph) -> NDArray[np.bool_]:
 
 
 def _blue_entries(game: JointStateGraph, blue: BluePolicy):
-    S, K, P = game.num_states, game.num_graphs, game.num_positions
-    s = np.repeat(np.arange(S), np.diff(blue.ptr))
-    return s, s // (K * P), (s // P) % K, game.act_next[blue.act]
+    s = np.repeat(np.arange(game.num_states), np.diff(blue.ptr))
+    a, k, _ = game.split_index(s)
+    return s, a, k, game.act_next[blue.act]
 
 
 def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
     """Transition matrix (S, S) and expected stage cost (S,) of the induced Markov chain."""
-    S, K, P = game.num_states, game.num_graphs, game.num_positions
+    S, K = game.num_states, game.num_graphs
     s, a, k, nxt = _blue_entries(game, blue)
     X = red.prob.reshape(S, K)
     rows, cols, vals = [], [], []
@@ -247,11 +246,11 @@ def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
         keep = w > 0
         ap = a[keep] - (k[keep] != kp)
         rows.append(s[keep])
-        cols.append((ap * K + kp) * P + nxt[keep])
+        cols.append(game.flat_index(ap, kp, nxt[keep]))
         vals.append(w[keep])
     T = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                       shape=(S, S))
-    c = np.bincount(s, weights=blue.prob * blue.cost, minlength=S)
+    c = np.bincount(s, weights=blue.prob * blue.entry_cost, minlength=S)
     return T, c
 
 
@@ -403,8 +402,7 @@ def reach_probabilities(game: JointStateGraph, blue: BluePolicy, red: RedPolicy,
 
     _check_game(game, blue, red)
     S = game.num_states
-    shape = (game.num_ammo, game.num_graphs, game.num_positions)
-    s0 = int(np.ravel_multi_index(state_index(game, state), shape))
+    s0 = int(game.flat_index(*game.state_index(state)))
     T, _ = _chain(game, blue, red)
     T = T.tocsr()
     ncomp, comp = connected_components(T, directed=True, connection="strong")
@@ -443,7 +441,7 @@ def reach_probabilities(game: JointStateGraph, blue: BluePolicy, red: RedPolicy,
     else:
         reach[comp == comp[s0]] = 1.0
     reach[s0] = 1.0
-    return np.clip(reach, 0.0, 1.0).reshape(shape)
+    return np.clip(reach, 0.0, 1.0).reshape(game.num_ammo, game.num_graphs, game.num_positions)
 
 
 # ---------------------------------------------------------------------- MDPs
@@ -458,26 +456,25 @@ class _MDP:
 def _red_mdp(game: JointStateGraph, blue: BluePolicy) -> _MDP:
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
     s, a, k, nxt = _blue_entries(game, blue)
-    c = np.bincount(s, weights=blue.prob * blue.cost, minlength=game.num_states)
+    c = np.bincount(s, weights=blue.prob * blue.entry_cost, minlength=game.num_states)
     counts = np.array([len(game.red_rows(kk, aa)) for aa in range(A1) for kk in range(K)])
     base = np.concatenate([[0], np.cumsum(counts * P)])
     cptr = np.concatenate([base[b] + np.arange(P) * counts[b] for b in range(A1 * K)]
                           + [[base[-1]]])
     rows, cols, vals, label, r = [], [], [], np.empty(base[-1], np.int64), np.empty(base[-1])
-    for aa in range(A1):
-        for kk in range(K):
-            b = aa * K + kk
-            m = counts[b]
-            sel = (a == aa) & (k == kk)
-            p_e = s[sel] % P
-            for i, kp in enumerate(game.red_rows(kk, aa)):
-                ap = aa - (kp != kk)
-                rows.append(base[b] + p_e * m + i)
-                cols.append((ap * K + kp) * P + nxt[sel])
-                vals.append(blue.prob[sel])
-                ch = base[b] + np.arange(P) * m + i
-                label[ch] = kp
-                r[ch] = c[b * P:(b + 1) * P]
+    for b, (aa, kk) in enumerate(itertools.product(range(A1), range(K))):
+        m = counts[b]
+        sel = (a == aa) & (k == kk)
+        p_e = game.split_index(s[sel])[2]
+        block = c[game.flat_index(aa, kk, 0):game.flat_index(aa, kk, P)]
+        for i, kp in enumerate(game.red_rows(kk, aa)):
+            ap = aa - (kp != kk)
+            rows.append(base[b] + p_e * m + i)
+            cols.append(game.flat_index(ap, kp, nxt[sel]))
+            vals.append(blue.prob[sel])
+            ch = base[b] + np.arange(P) * m + i
+            label[ch] = kp
+            r[ch] = block
     Tc = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(base[-1], game.num_states))
     return _MDP(Tc, r, cptr.astype(np.int64), label)
@@ -487,16 +484,14 @@ def _blue_mdp(game: JointStateGraph, red: RedPolicy) -> _MDP:
     A1, K, P, A = game.num_ammo, game.num_graphs, game.num_positions, game.num_actions
     p_of = np.repeat(np.arange(P), np.diff(game.act_ptr))
     rows, cols, vals = [], [], []
-    for aa in range(A1):
-        for kk in range(K):
-            b = aa * K + kk
-            for kp in range(K):
-                x = red.prob[aa, kk, p_of, kp]
-                keep = x > 0
-                ap = aa - (kp != kk)
-                rows.append(b * A + np.flatnonzero(keep))
-                cols.append((ap * K + kp) * P + game.act_next[keep])
-                vals.append(x[keep])
+    for b, (aa, kk) in enumerate(itertools.product(range(A1), range(K))):
+        for kp in range(K):
+            x = red.prob[aa, kk, p_of, kp]
+            keep = x > 0
+            ap = aa - (kp != kk)
+            rows.append(b * A + np.flatnonzero(keep))
+            cols.append(game.flat_index(ap, kp, game.act_next[keep]))
+            vals.append(x[keep])
     n = A1 * K * A
     Tc = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(n, game.num_states))
@@ -649,7 +644,7 @@ def _best_response(game, player, mdp, J, policy, states, num_iter, ok) -> BestRe
         prob = np.zeros((A1 * K * P, K))
         choice = mdp.label[policy]
         prob[np.arange(A1 * K * P), choice] = 1.0
-        ks = (np.arange(A1 * K * P) // P) % K
+        ks = game.split_index(np.arange(A1 * K * P))[1]
         prob[term] = 0.0
         prob[np.flatnonzero(term), ks[term]] = 1.0
         pol: RedPolicy | BluePolicy = RedPolicy(game, prob.reshape(A1, K, P, K),

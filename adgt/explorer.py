@@ -48,13 +48,13 @@ import numpy as np
 from . import __version__
 from .errors import OptionError
 from .result import SolveResult
+from .state_space import STRATEGY_CUTOFF
 
 __all__ = ["MAX_STATES", "model_hash", "reachable_states", "most_likely_play",
            "page_data", "page_html", "write_html"]
 
 #: Default cap on the states a page embeds (200-300 bytes each: about 6 MB at most).
 MAX_STATES = 20_000
-_SHOW = 1e-9  # the threshold of SolveResult.strategies
 _DEFAULT_SEEDS = (0, 1, 2, 3, 4)
 
 
@@ -64,7 +64,8 @@ def model_hash(model: Any) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def reachable_states(sol: SolveResult, *, threshold: float = _SHOW) -> list[tuple[int, int, int]]:
+def reachable_states(sol: SolveResult, *, threshold: float = STRATEGY_CUTOFF
+                     ) -> list[tuple[int, int, int]]:
     """States ``(alpha, k, p)`` reachable from the start when both players follow the equilibrium.
 
     A move counts when its probability is at least ``threshold`` (blue's joint action and red's
@@ -192,7 +193,7 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
         ``max_steps`` or ``max_states``.
     """
     from .plots import node_layout
-    from .policy import equilibrium_policies, state_labels
+    from .policy import equilibrium_policies
     from .simulate import simulate
 
     if not (isinstance(max_steps, int) and max_steps >= 1):
@@ -241,7 +242,7 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
 
     states = {}
     for a, k, p in chosen:
-        labels = state_labels(game, a, k, p)
+        labels = game.state_labels(a, k, p)
         strat = sol.strategies(labels)
         blue = []
         for e in strat["blue"]:

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ModelError
+from .errors import ModelError, PolicyError
 from .model import Model
 from .report import to_json
 from .result import SolveResult, relative_gap, value_floor
@@ -68,7 +68,10 @@ FORMATS = ("prism", "json")
 #: The property whose value is the game value at the initial state.
 PRISM_PROPERTY = '<<blue>> R{"cost"}min=? [ F "goal" ]'
 
-_SHOW = 1e-12  # probabilities below this are left out of the JSON strategies
+#: Probabilities below this are left out of the JSON strategies: far below the display
+#: cut-off :data:`~adgt.state_space.STRATEGY_CUTOFF`, so that a solution read back keeps its
+#: strategies to the solver's precision (applied by the same labelling functions).
+SAVE_CUTOFF = 1e-12
 
 
 def _comment(text: Any) -> str:
@@ -263,25 +266,16 @@ def solution_to_dict(result: SolveResult) -> dict:
     """
     game, model = result.game, result.model
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
-    labels = [[model.nodes[i] for i in game.positions[p]] for p in range(P)]
     states = []
     for a in range(A1):
         for k in range(K):
             for p in range(P):
                 lo, up = float(result.v_lower[a, k, p]), float(result.v_upper[a, k, p])
-                acts, probs = result.blue_strategy(a, k, p)
-                blue = []
-                pairs = zip(acts.tolist(), probs.tolist(), strict=True)
-                for j, q in sorted(pairs, key=lambda t: -t[1]):
-                    if q < _SHOW:
-                        continue
-                    moves = [[model.nodes[u], model.nodes[v]] for u, v in game.moves(p, j, k)]
-                    blue.append({"next": labels[int(game.act_next[j])], "moves": moves,
-                                 "probability": float(q)})
-                red = [{"graph": model.graphs[g], "probability": float(q)}
-                       for g, q in enumerate(result.red_strategy(a, k, p)) if q >= _SHOW]
+                acts, probs = result.blue.at(a, k, p)
+                blue = game.label_blue(p, k, acts, probs, cutoff=SAVE_CUTOFF, with_next=True)
+                red = game.label_red(result.red.at(a, k, p), cutoff=SAVE_CUTOFF)
                 states.append({
-                    "positions": labels[p],
+                    "positions": list(game.state_labels(a, k, p)[0]),
                     "graph": model.graphs[k],
                     "ammo": a,
                     "terminal": p == game.terminal,
@@ -302,7 +296,8 @@ def solution_to_dict(result: SolveResult) -> dict:
         "solver": {"method": result.method, "backend": result.solver,
                    "tolerance": result.tol, "iterations": result.num_iter,
                    "seconds": result.wall_time_s, "reduced": game.reduced},
-        "start": {"positions": labels[p0], "graph": model.graphs[k0], "ammo": a0},
+        "start": {"positions": list(game.state_labels(a0, k0, p0)[0]),
+                  "graph": model.graphs[k0], "ammo": a0},
         "num_states": len(states),
         "states": states,
     }
@@ -335,7 +330,6 @@ def solution_from_dict(data: dict) -> SolveResult:
         If ``data`` is not an adgt solution (``format``/``version``), its model is invalid, or a
         state or move does not belong to the model's game.
     """
-    from .policy import state_index
     from .state_space import JointStateGraph
 
     if not isinstance(data, dict) or data.get("format") != "adgt-solution":
@@ -359,14 +353,14 @@ def solution_from_dict(data: dict) -> SolveResult:
                             range(int(game.act_ptr[p]), int(game.act_ptr[p + 1])), strict=True))
                    for p in range(P)]
         for st in states:
-            a, k, p = state_index(game, (list(st["positions"]), st["graph"], st["ammo"]))
+            a, k, p = game.state_index((list(st["positions"]), st["graph"], st["ammo"]))
             v_lo[a, k, p], v_up[a, k, p] = st["value_interval"]
             b_lo[a, k, p], b_up[a, k, p] = (np.inf if b is None else b for b in st["bounds"])
             for e in st["red"]:
                 red[a, k, p, model.graph_index(e["graph"])] = e["probability"]
-            s = (a * K + k) * P + p
+            s = game.flat_index(a, k, p)
             for e in st["blue"]:
-                q = state_index(game, (list(e["next"]), st["graph"], st["ammo"]))[2]
+                q = game.state_index((list(e["next"]), st["graph"], st["ammo"]))[2]
                 if q not in next_of[p]:
                     raise ModelError(f"states: move to {e['next']} is not an action at "
                                      f"positions {st['positions']}")
@@ -379,15 +373,18 @@ def solution_from_dict(data: dict) -> SolveResult:
     counts = np.array([len(e) for e in entries])
     ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     flat = [x for e in entries for x in e]
-    return SolveResult(
-        game=game, v_lower=v_lo, v_upper=v_up, bound_lower=b_lo, bound_upper=b_up,
-        red_prob=red, blue_ptr=ptr, blue_act=np.array([j for j, _ in flat], dtype=np.int64),
-        blue_prob=np.array([q for _, q in flat]), num_iter=int(solver["iterations"]),
-        converged=bool(data["converged"]),
-        gap=float(relative_gap(v_lo, v_up, value_floor(model)).max()),
-        method=str(solver["method"]), solver=str(solver["backend"]),
-        tol=float(solver["tolerance"]), max_iter=int(solver["iterations"]),
-        wall_time_s=float(solver["seconds"]))
+    try:
+        return SolveResult(
+            game=game, v_lower=v_lo, v_upper=v_up, bound_lower=b_lo, bound_upper=b_up,
+            red_prob=red, blue_ptr=ptr, blue_act=np.array([j for j, _ in flat], dtype=np.int64),
+            blue_prob=np.array([q for _, q in flat]), num_iter=int(solver["iterations"]),
+            converged=bool(data["converged"]),
+            gap=float(relative_gap(v_lo, v_up, value_floor(model)).max()),
+            method=str(solver["method"]), solver=str(solver["backend"]),
+            tol=float(solver["tolerance"]), max_iter=int(solver["iterations"]),
+            wall_time_s=float(solver["seconds"]))
+    except PolicyError as exc:
+        raise ModelError(f"states: not a strategy of the model's game ({exc})") from None
 
 
 def read_solution_json(path: str | os.PathLike[str]) -> SolveResult:

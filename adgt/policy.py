@@ -1,7 +1,8 @@
 """Stationary mixed strategies of both players over the states of a joint state graph.
 
 A state is :math:`s = (\\alpha, k, p)` (ammo, current graph, joint position), stored flat as
-``s = (alpha * K + k) * P + p`` as in :class:`~adgt.result.SolveResult`.
+``s = game.flat_index(alpha, k, p)`` (the state addressing of
+:class:`~adgt.state_space.JointStateGraph`).
 
 * :class:`BluePolicy` stores blue's probabilities over each state's joint actions in CSR form
   (``ptr`` over flat states, global action indices ``act`` of ``game.act_next`` and their
@@ -13,14 +14,21 @@ A state is :math:`s = (\\alpha, k, p)` (ammo, current graph, joint position), st
   that do not re-assign robots are evaluated exactly.
 * :class:`RedPolicy` stores red's probability of each next graph, shape ``(ammo + 1, K, P, K)``.
 
-Constructors
-------------
-:func:`equilibrium_policies` reads both players' strategies off a solve;
-:func:`security_policy` and :func:`naive_policy` are the paper's blue baselines;
-:func:`stay_policy` ("never switch") and :func:`red_security_policy` are red's.
-User strategies come from a callable (:meth:`BluePolicy.from_callable`,
-:meth:`RedPolicy.from_callable`), a table of states (``from_table``) or, for blue, a per-robot
-table applied to every robot (:meth:`BluePolicy.from_robot_table`).
+Builders
+--------
+The two classes hold validated arrays and nothing else: their constructors check the data
+(raising :class:`~adgt.errors.PolicyError`) but never change it. The free functions below build
+them, clipping round-off negatives and renormalising each state's probabilities first:
+
+* :func:`blue_policy` and :func:`red_policy` from arrays; :func:`blue_from_entries` from
+  unordered ``(flat state, action, probability)`` entries;
+* :func:`equilibrium_policies` reads both players' strategies off a solve;
+* :func:`security_policy` and :func:`naive_policy` are the paper's blue baselines;
+  :func:`stay_policy` ("never switch") and :func:`red_security_policy` are red's;
+* user strategies come from a callable (:func:`blue_from_callable`,
+  :func:`red_from_callable`), a table of states (:func:`blue_from_table`,
+  :func:`red_from_table`) or, for blue, a per-robot rule applied to every robot
+  (:func:`blue_from_robot_table`, :func:`blue_from_robot_kernel`).
 
 Tie-breaking of the deterministic baselines
 -------------------------------------------
@@ -44,12 +52,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .bounds import shortest_distances, worst_case_distances
-from .errors import ModelError, OptionError
-from .state_space import JointStateGraph
+from .errors import ModelError, OptionError, PolicyError, StateError
+from .state_space import JointStateGraph, State
 
 __all__ = [
     "BluePolicy",
     "RedPolicy",
+    "blue_policy",
+    "red_policy",
+    "blue_from_entries",
+    "blue_from_robot_kernel",
+    "blue_from_robot_table",
+    "blue_from_callable",
+    "blue_from_table",
+    "red_from_callable",
+    "red_from_table",
     "equilibrium_policies",
     "security_policy",
     "naive_policy",
@@ -64,50 +81,17 @@ __all__ = [
 TIES = ("progress", "uniform")
 _SUM_TOL = 1e-6  # a strategy's probabilities must sum to 1 within this
 _TIE_REL = 1e-12
-_SHOW = 1e-9
 
 
 # ---------------------------------------------------------------------- states
-def state_index(game: JointStateGraph, state: Any = None) -> tuple[int, int, int]:
-    """``(alpha, k, p)`` indices of a state given by labels ``(positions, graph, ammo)``.
-
-    ``positions`` is one node label per robot (or a single label for all robots); ``None``
-    is the model's start state. An already indexed state ``(alpha, k, p)`` of ints can be
-    passed as ``("index", alpha, k, p)``.
-
-    Raises
-    ------
-    ModelError
-        Naming the unknown node, graph or the out-of-range ammo.
-    """
-    if state is None:
-        return game.start_state
-    if isinstance(state, tuple) and len(state) == 4 and state[0] == "index":
-        return int(state[1]), int(state[2]), int(state[3])
-    if not (isinstance(state, tuple | list) and len(state) == 3):
-        raise ModelError("state: expected (positions, graph, ammo)")
-    positions, graph, ammo = state
-    model = game.model
-    if not isinstance(positions, list | tuple):
-        positions = [positions]
-    idx = [model.node_index(x) for x in positions]
-    if len(idx) == 1:
-        idx = idx * model.robots
-    p = game.position_index(idx)
-    k = model.graph_index(graph)
-    if not (isinstance(ammo, int | np.integer) and 0 <= ammo <= model.ammo):
-        raise ModelError(f"state.ammo: must be an integer in [0, {model.ammo}], got {ammo!r}")
-    return int(ammo), k, p
+def state_index(game: JointStateGraph, state: State | None = None) -> tuple[int, int, int]:
+    """``(alpha, k, p)`` of a state given by labels: :meth:`JointStateGraph.state_index`."""
+    return game.state_index(state)
 
 
 def state_labels(game: JointStateGraph, a: int, k: int, p: int) -> tuple[tuple, Any, int]:
-    """The labels ``(positions, graph, ammo)`` of the state with indices ``(a, k, p)``."""
-    model = game.model
-    return (tuple(model.nodes[i] for i in game.positions[p]), model.graphs[k], int(a))
-
-
-def _flat(game: JointStateGraph, a: int, k: int, p: int) -> int:
-    return (a * game.num_graphs + k) * game.num_positions + p
+    """Labels ``(positions, graph, ammo)`` of indices: :meth:`JointStateGraph.state_labels`."""
+    return game.state_labels(a, k, p)
 
 
 def _action_lookup(game: JointStateGraph) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -125,23 +109,29 @@ def _find_actions(lookup, P: int, p: int, q: NDArray[np.int64]) -> NDArray[np.in
     i = np.searchsorted(keys, want)
     ok = (i < keys.size) & (keys[np.minimum(i, keys.size - 1)] == want)
     if not ok.all():
-        raise OptionError("blue policy: a move is not an action of the joint state graph")
+        raise PolicyError("blue policy: a move is not an action of the joint state graph")
     return order[i]
 
 
 def _position_of(game: JointStateGraph, nodes: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Joint position indices of rows of node indices (sorted first in a reduced game)."""
-    rows = np.sort(nodes, axis=1) if game.reduced else nodes
-    keys = game.position_keys(rows)
-    out = np.empty(rows.shape[0], dtype=np.int64)
-    for i, key in enumerate(keys.tolist()):
-        j = game._index.get(int(key))
-        if j is None:
-            labels = [game.model.nodes[v] for v in rows[i]]
-            raise OptionError(f"blue policy: positions {labels} are not reachable from the "
-                              "start positions")
-        out[i] = j
-    return out
+    """Joint position indices of rows of node indices, as a policy error if unreachable."""
+    try:
+        return game.position_indices(nodes)
+    except StateError as exc:
+        raise PolicyError(f"blue policy: {exc}") from None
+
+
+def _node(model, label: Any, what: str) -> int:
+    """A node index of a label in policy data, as a :class:`PolicyError` if unknown."""
+    try:
+        return model.node_index(label)
+    except ModelError as exc:
+        raise PolicyError(f"{what}: {exc}") from None
+
+
+def _frozen(*arrays: NDArray) -> None:
+    for x in arrays:
+        x.setflags(write=False)
 
 
 # ---------------------------------------------------------------------- blue
@@ -149,26 +139,30 @@ def _position_of(game: JointStateGraph, nodes: NDArray[np.int64]) -> NDArray[np.
 class BluePolicy:
     """A stationary mixed strategy of blue, sparse (CSR) over the flat states of ``game``.
 
+    The constructor validates the arrays and keeps them as given (no copy, no
+    renormalisation); build policies from user data with :func:`blue_policy` or the other
+    builders of this module, which clip and renormalise first.
+
     Attributes
     ----------
     game : JointStateGraph
         The game the strategy is defined on.
-    ptr : ndarray, shape (S + 1,)
-        Entries of flat state ``s = (alpha * K + k) * P + p`` are ``ptr[s]:ptr[s + 1]``.
-    act : ndarray, shape (nnz,)
+    ptr : ndarray of int, shape (S + 1,)
+        Entries of flat state ``s = game.flat_index(alpha, k, p)`` are ``ptr[s]:ptr[s + 1]``.
+    act : ndarray of int, shape (nnz,)
         Global action index (into ``game.act_next``) of each entry; it must be an action of
         the entry's joint position.
-    prob : ndarray, shape (nnz,)
-        Probability of each entry; each state's entries sum to 1 (renormalised on
-        construction when within 1e-6).
-    cost : ndarray, shape (nnz,), optional
-        Stage cost of each entry; defaults to ``game.act_cost[act, k]``.
+    prob : ndarray of float, shape (nnz,)
+        Probability of each entry (>= -1e-6); each state's entries sum to 1 within 1e-6.
+    cost : ndarray of float, shape (nnz,), or None
+        Stage cost of each entry; None means ``game.act_cost[act, k]`` (see
+        :attr:`entry_cost`).
     name : str
         A label used in reports.
 
     Raises
     ------
-    OptionError
+    PolicyError
         If the arrays have the wrong shape, an action does not belong to its state, a
         probability is negative or a state's probabilities do not sum to 1.
     """
@@ -182,47 +176,38 @@ class BluePolicy:
 
     def __post_init__(self) -> None:
         game = self.game
-        S, K, P = game.num_states, game.num_graphs, game.num_positions
-        ptr = np.asarray(self.ptr, dtype=np.int64)
-        act = np.asarray(self.act, dtype=np.int64)
-        prob = np.asarray(self.prob, dtype=np.float64)
+        S = game.num_states
+        ptr, act, prob = self.ptr, self.act, self.prob
+        if not all(isinstance(x, np.ndarray) for x in (ptr, act, prob)):
+            raise PolicyError("blue policy: ptr, act and prob must be numpy arrays (build from "
+                              "lists with adgt.policy.blue_policy)")
         if ptr.shape != (S + 1,) or ptr[0] != 0 or np.any(np.diff(ptr) < 1):
-            raise OptionError(f"blue policy.ptr: expected a CSR pointer of shape ({S + 1},) "
+            raise PolicyError(f"blue policy.ptr: expected a CSR pointer of shape ({S + 1},) "
                               "with at least one entry per state")
         nnz = int(ptr[-1])
         if act.shape != (nnz,) or prob.shape != (nnz,):
-            raise OptionError(f"blue policy.act/prob: expected shape ({nnz},), got "
+            raise PolicyError(f"blue policy.act/prob: expected shape ({nnz},), got "
                               f"{act.shape} and {prob.shape}")
         s_of = np.repeat(np.arange(S), np.diff(ptr))
-        p_of, k_of = s_of % P, (s_of // P) % K
-        if np.any(act < game.act_ptr[p_of]) or np.any(act >= game.act_ptr[p_of + 1]):
-            bad = int(np.flatnonzero((act < game.act_ptr[p_of])
-                                     | (act >= game.act_ptr[p_of + 1]))[0])
-            raise OptionError(f"blue policy.act[{bad}]: action {act[bad]} is not an action of "
-                              f"state {self._label(int(s_of[bad]))}")
+        _, _, p_of = game.split_index(s_of)
+        bad = (act < game.act_ptr[p_of]) | (act >= game.act_ptr[p_of + 1])
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            raise PolicyError(f"blue policy.act[{i}]: action {act[i]} is not an action of "
+                              f"state {game.describe(*game.split_index(int(s_of[i])))}")
         if not np.all(np.isfinite(prob)) or np.any(prob < -_SUM_TOL):
-            raise OptionError("blue policy.prob: probabilities must be finite and >= 0")
-        prob = np.maximum(prob, 0.0)
-        sums = np.add.reduceat(prob, ptr[:-1])
-        if np.any(np.abs(sums - 1.0) > _SUM_TOL):
-            s = int(np.flatnonzero(np.abs(sums - 1.0) > _SUM_TOL)[0])
-            raise OptionError(f"blue policy.prob: probabilities at state {self._label(s)} sum "
-                              f"to {sums[s]:.12g}, not 1")
-        prob = prob / sums[s_of]
-        if self.cost is None:
-            cost = game.act_cost[act, k_of]
-        else:
-            cost = np.asarray(self.cost, dtype=np.float64)
-            if cost.shape != (nnz,) or not np.all(cost >= 0):
-                raise OptionError(f"blue policy.cost: expected {nnz} costs >= 0")
-        for name, value in (("ptr", ptr), ("act", act), ("prob", prob), ("cost", cost)):
-            value.setflags(write=False)
-            object.__setattr__(self, name, value)
-
-    def _label(self, s: int) -> str:
-        P, K = self.game.num_positions, self.game.num_graphs
-        pos, g, a = state_labels(self.game, s // (K * P), (s // P) % K, s % P)
-        return f"(positions {list(pos)}, graph {g}, ammo {a})"
+            raise PolicyError("blue policy.prob: probabilities must be finite and >= 0")
+        sums = np.add.reduceat(np.maximum(prob, 0.0), ptr[:-1])
+        off = np.abs(sums - 1.0) > _SUM_TOL
+        if np.any(off):
+            s = int(np.flatnonzero(off)[0])
+            raise PolicyError(f"blue policy.prob: probabilities at state "
+                              f"{game.describe(*game.split_index(s))} sum to {sums[s]:.12g}, "
+                              "not 1")
+        if self.cost is not None and (not isinstance(self.cost, np.ndarray)
+                                      or self.cost.shape != (nnz,)
+                                      or not np.all(self.cost >= 0)):
+            raise PolicyError(f"blue policy.cost: expected {nnz} costs >= 0")
 
     # ------------------------------------------------------------------ access
     @property
@@ -230,280 +215,337 @@ class BluePolicy:
         """Number of flat states S."""
         return self.ptr.size - 1
 
+    @property
+    def entry_cost(self) -> NDArray[np.float64]:
+        """Stage cost of each entry, shape (nnz,): ``cost``, or ``game.act_cost[act, k]``."""
+        if self.cost is not None:
+            return self.cost
+        _, k_of, _ = self.game.split_index(np.repeat(np.arange(self.num_states),
+                                                     np.diff(self.ptr)))
+        return self.game.act_cost[self.act, k_of]
+
     def at(self, a: int, k: int, p: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Global action indices and probabilities at state indices ``(a, k, p)``."""
-        s = _flat(self.game, a, k, p)
+        s = self.game.flat_index(a, k, p)
         lo, hi = self.ptr[s], self.ptr[s + 1]
         return self.act[lo:hi], self.prob[lo:hi]
 
     def stage_cost(self) -> NDArray[np.float64]:
         """Expected stage cost at every flat state, shape (S,)."""
-        return np.add.reduceat(self.prob * self.cost, self.ptr[:-1])
+        return np.add.reduceat(self.prob * self.entry_cost, self.ptr[:-1])
 
     def is_deterministic(self) -> bool:
         """Whether every state puts all its mass on one action."""
         return bool(np.all(np.diff(self.ptr) == 1))
 
-    def strategy(self, state: Any = None) -> list[dict]:
+    def strategy(self, state: State | None = None) -> list[dict]:
         """The strategy at a state, with labels: ``[{"moves": [[from, to], ...],
-        "probability": q}, ...]`` by decreasing probability (entries below 1e-9 left out)."""
-        a, k, p = state_index(self.game, state)
+        "probability": q}, ...]`` by decreasing probability (see
+        :meth:`JointStateGraph.label_blue`; entries below ``STRATEGY_CUTOFF`` left out)."""
+        a, k, p = self.game.state_index(state)
         acts, probs = self.at(a, k, p)
-        agg: dict[int, float] = {}
+        return self.game.label_blue(p, k, acts, probs)
+
+
+def blue_policy(game: JointStateGraph, ptr: Any, act: Any, prob: Any, cost: Any = None, *,
+                name: str = "user") -> BluePolicy:
+    """A :class:`BluePolicy` from CSR arrays (or lists), clipped and renormalised per state.
+
+    Probabilities in ``[-1e-6, 0)`` become 0 and each state's probabilities are divided by
+    their sum (which must be within 1e-6 of 1); the arrays are copied and made read-only.
+
+    Raises
+    ------
+    PolicyError
+        As :class:`BluePolicy`.
+    """
+    ptr = np.array(ptr, dtype=np.int64)
+    act = np.array(act, dtype=np.int64)
+    prob = np.array(prob, dtype=np.float64)
+    cost = None if cost is None else np.array(cost, dtype=np.float64)
+    BluePolicy(game, ptr, act, prob, cost, name=name)  # validate the data as given
+    prob = np.maximum(prob, 0.0)
+    sums = np.add.reduceat(prob, ptr[:-1])
+    prob = prob / sums[np.repeat(np.arange(ptr.size - 1), np.diff(ptr))]
+    if cost is None:
+        _, k_of, _ = game.split_index(np.repeat(np.arange(ptr.size - 1), np.diff(ptr)))
+        cost = game.act_cost[act, k_of]
+    _frozen(ptr, act, prob, cost)
+    return BluePolicy(game, ptr, act, prob, cost, name=name)
+
+
+def blue_from_entries(game: JointStateGraph, state: NDArray[np.int64], act: NDArray[np.int64],
+                      prob: NDArray[np.float64], cost: NDArray[np.float64] | None = None, *,
+                      name: str = "user") -> BluePolicy:
+    """Blue's strategy from unordered entries ``(flat state, global action, probability[,
+    cost])``.
+
+    Terminal states without entries get their only action (stay at the goal).
+
+    Raises
+    ------
+    PolicyError
+        If a state has no entry, or as :func:`blue_policy`.
+    """
+    state = np.asarray(state, dtype=np.int64)
+    act = np.asarray(act, dtype=np.int64)
+    prob = np.asarray(prob, dtype=np.float64)
+    if cost is None:
+        cost = game.act_cost[act, game.split_index(state)[1]]
+    cost = np.asarray(cost, dtype=np.float64)
+    S = game.num_states
+    have = np.zeros(S, dtype=bool)
+    have[state] = True
+    term = game.flat_index(np.repeat(np.arange(game.num_ammo), game.num_graphs),
+                           np.tile(np.arange(game.num_graphs), game.num_ammo), game.terminal)
+    missing = term[~have[term]]
+    if missing.size:
+        j = int(game.act_ptr[game.terminal])
+        state = np.concatenate([state, missing])
+        act = np.concatenate([act, np.full(missing.size, j)])
+        prob = np.concatenate([prob, np.ones(missing.size)])
+        cost = np.concatenate([cost, np.zeros(missing.size)])
+    order = np.argsort(state, kind="stable")
+    counts = np.bincount(state, minlength=S)
+    if np.any(counts == 0):
+        s = int(np.flatnonzero(counts == 0)[0])
+        raise PolicyError(f"blue policy: no action given at state "
+                          f"{game.state_labels(*game.split_index(s))}")
+    ptr = np.concatenate([[0], np.cumsum(counts)])
+    return blue_policy(game, ptr, act[order], prob[order], cost[order], name=name)
+
+
+def _check_kernel(game: JointStateGraph, kernel: Any) -> NDArray[np.float64]:
+    """The single-robot kernel as shape (K, N, N), validated."""
+    model = game.model
+    K, N = model.num_graphs, model.num_nodes
+    kern = np.asarray(kernel, dtype=np.float64)
+    if kern.shape == (N, N):
+        kern = np.broadcast_to(kern, (K, N, N))
+    if kern.shape != (K, N, N):
+        raise PolicyError(f"kernel: expected shape ({K}, {N}, {N}) or ({N}, {N}), "
+                          f"got {kern.shape}")
+    allowed = np.isfinite(model.W[0])
+    allowed[model.goal] = False
+    allowed[model.goal, model.goal] = True
+    if np.any(kern < -_SUM_TOL) or np.any((kern > _SUM_TOL) & ~allowed[None]):
+        raise PolicyError("kernel: probabilities must be >= 0 and only on edges "
+                          "(a robot at the goal stays there)")
+    rows = kern.sum(axis=2)
+    if np.any(np.abs(rows - 1.0) > _SUM_TOL):
+        k, i = map(int, np.argwhere(np.abs(rows - 1.0) > _SUM_TOL)[0])
+        raise PolicyError(f"kernel[{k}, {i}]: moves of node {model.nodes[i]!r} sum to "
+                          f"{rows[k, i]:.12g}, not 1")
+    return kern
+
+
+def blue_from_robot_kernel(game: JointStateGraph, kernel: NDArray[np.float64], *,
+                           name: str = "per-robot") -> BluePolicy:
+    """Apply a single-robot strategy to every robot independently.
+
+    Parameters
+    ----------
+    game : JointStateGraph
+    kernel : ndarray, shape (K, N, N) or (N, N)
+        ``kernel[k, i, j]``: probability that a robot at node index i on graph k moves to
+        node j (rows sum to 1, mass only on out-neighbours; a robot at the goal stays).
+        The same move rule is used at every ammo level.
+
+    Notes
+    -----
+    The joint action is the product of the robots' moves; its stage cost is the sum of the
+    robots' own edge weights (averaged over the assignments that reach the same joint
+    position in a reduced game).
+    """
+    model = game.model
+    K, N, P, M = model.num_graphs, model.num_nodes, game.num_positions, model.robots
+    kern = _check_kernel(game, kernel)
+    W = model.W
+    lookup = _action_lookup(game)
+    st, ac, pr, co = [], [], [], []
+    for k in range(K):
+        supp = [np.flatnonzero(kern[k, i] > _SUM_TOL) for i in range(N)]
+        for p in range(P):
+            nodes = game.positions[p]
+            choices = [supp[int(v)] for v in nodes]
+            combos = np.array(list(itertools.product(*choices)), dtype=np.int64)
+            combos = combos.reshape(-1, M)
+            q = np.prod(kern[k, nodes[None, :], combos], axis=1)
+            c = W[k, nodes[None, :], combos].sum(axis=1)
+            nxt = _position_of(game, combos)
+            acts = _find_actions(lookup, P, p, nxt)
+            uniq, inv = np.unique(acts, return_inverse=True)
+            qs = np.bincount(inv, weights=q, minlength=uniq.size)
+            cs = np.bincount(inv, weights=q * c, minlength=uniq.size) / qs
+            for a in range(game.num_ammo):
+                st.append(np.full(uniq.size, game.flat_index(a, k, p)))
+                ac.append(uniq)
+                pr.append(qs)
+                co.append(cs)
+    return blue_from_entries(game, np.concatenate(st), np.concatenate(ac),
+                             np.concatenate(pr), np.concatenate(co), name=name)
+
+
+def blue_from_robot_table(game: JointStateGraph, table: Mapping, *,
+                          name: str = "per-robot") -> BluePolicy:
+    """A per-robot strategy from labels, applied to every robot.
+
+    ``table`` maps a node label to the next node label (or to ``{next: probability}``),
+    or maps each graph name to such a mapping (moves that depend on the current graph).
+    Nodes not listed (and the goal) stay put, so every non-goal node needs an entry
+    unless waiting is allowed there.
+
+    Examples
+    --------
+    >>> from adgt import load_model, JointStateGraph
+    >>> game = JointStateGraph.from_model(load_model("models/two-branches.yaml"))
+    >>> pol = blue_from_robot_table(game, {1: 2, 2: 4, 3: 4})
+    >>> pol.strategy()[0]["moves"]
+    [[1, 2]]
+    """
+    model = game.model
+    K, N = model.num_graphs, model.num_nodes
+    per_graph = bool(table) and all(str(key) in map(str, model.graphs)
+                                    and isinstance(v, Mapping) for key, v in table.items())
+    kern = np.zeros((K, N, N))
+    for k in range(K):
+        sub = table
+        if per_graph:
+            sub = next((v for key, v in table.items() if str(key) == str(model.graphs[k])),
+                       {})
+        kern[k, np.arange(N), np.arange(N)] = 1.0
+        for src, dst in sub.items():
+            i = _node(model, src, "table")
+            kern[k, i] = 0.0
+            dist = dst if isinstance(dst, Mapping) else {dst: 1.0}
+            for d, q in dist.items():
+                j = _node(model, d, f"table[{src!r}]")
+                if not np.isfinite(model.W[k, i, j]) or i == model.goal and j != i:
+                    raise PolicyError(f"table[{src!r}]: {src!r} -> {d!r} is not an edge")
+                kern[k, i, j] += float(q)
+        kern[k, model.goal] = 0.0
+        kern[k, model.goal, model.goal] = 1.0
+        stay_bad = (np.diag(kern[k]) > 0) & ~np.isfinite(np.diag(model.W[k]))
+        if stay_bad.any():
+            lab = model.nodes[int(np.flatnonzero(stay_bad)[0])]
+            raise PolicyError(f"table: no move given for node {lab!r}, which has no "
+                              "self-loop to wait on")
+    return blue_from_robot_kernel(game, kern, name=name)
+
+
+def _joint_entry(game: JointStateGraph, lookup, a: int, k: int, p: int, nxt_labels: Any
+                 ) -> tuple[int, float]:
+    """The global action and its stage cost of robots' next nodes given as labels."""
+    model = game.model
+    labels = game.state_labels(a, k, p)
+    nxt_labels = nxt_labels if isinstance(nxt_labels, tuple | list) else (nxt_labels,)
+    if len(nxt_labels) != model.robots:
+        raise PolicyError(f"blue policy at {labels}: expected {model.robots} next "
+                          f"nodes, got {list(nxt_labels)}")
+    nodes = game.positions[p]
+    nxt = np.array([_node(model, x, f"blue policy at {labels}") for x in nxt_labels])
+    c = model.W[k, nodes, nxt]
+    if not np.all(np.isfinite(c)) or np.any((nodes == model.goal) & (nxt != model.goal)):
+        raise PolicyError(f"blue policy at {labels}: moves to {list(nxt_labels)} are not "
+                          "edges")
+    j = _find_actions(lookup, game.num_positions, p, _position_of(game, nxt[None, :]))[0]
+    return int(j), float(c.sum())
+
+
+def blue_from_callable(game: JointStateGraph, f: Callable[..., Any], *,
+                       name: str = "user") -> BluePolicy:
+    """A joint strategy given by a function of the state labels.
+
+    ``f(positions, graph, ammo)`` is called at every non-terminal state, with
+    ``positions`` a tuple of node labels (sorted by node index in a reduced game). It
+    returns the robots' next nodes (a sequence of labels aligned with ``positions``) or a
+    mapping ``{tuple of next nodes: probability}``. The stage cost is that of the given
+    per-robot moves.
+
+    Raises
+    ------
+    PolicyError
+        If a move is not an edge or the probabilities do not sum to 1 (names the state).
+    """
+    lookup = _action_lookup(game)
+    st, ac, pr, co = [], [], [], []
+    for a in range(game.num_ammo):
+        for k in range(game.num_graphs):
+            for p in range(game.num_positions):
+                if p == game.terminal:
+                    continue
+                out = f(*game.state_labels(a, k, p))
+                dist = out if isinstance(out, Mapping) else {tuple(out): 1.0}
+                s = game.flat_index(a, k, p)
+                for nxt_labels, q in dist.items():
+                    j, c = _joint_entry(game, lookup, a, k, p, nxt_labels)
+                    st.append(s)
+                    ac.append(j)
+                    pr.append(float(q))
+                    co.append(c)
+    return blue_from_entries(game, np.array(st, dtype=np.int64), np.array(ac, dtype=np.int64),
+                             np.array(pr), np.array(co), name=name)
+
+
+def blue_from_table(game: JointStateGraph, table: Mapping, *,
+                    default: BluePolicy | None = None, name: str = "table") -> BluePolicy:
+    """A joint strategy from a table ``{(positions, graph, ammo): next nodes or
+    {next nodes: probability}}`` (values as for :func:`blue_from_callable`).
+
+    States missing from the table use ``default``; without one they raise PolicyError.
+    """
+    index = {game.state_index(key): value for key, value in table.items()}
+
+    def f(positions, graph, ammo):
+        key = game.state_index((list(positions), graph, ammo))
+        if key in index:
+            return index[key]
+        if default is None:
+            raise PolicyError(f"blue policy: state {(list(positions), graph, ammo)} is "
+                              "missing from the table (give it or pass default=)")
+        acts, probs = default.at(*key)
+        out: dict = {}
         for j, q in zip(acts.tolist(), probs.tolist(), strict=True):
-            agg[j] = agg.get(j, 0.0) + q
-        nodes = self.game.model.nodes
-        out = []
-        for j, q in sorted(agg.items(), key=lambda t: -t[1]):
-            if q >= _SHOW:
-                moves = [[nodes[u], nodes[v]] for u, v in self.game.moves(p, j, k)]
-                out.append({"moves": moves, "probability": q})
+            mv = tuple(game.model.nodes[v] for _, v in game.moves(key[2], j, key[1]))
+            out[mv] = out.get(mv, 0.0) + q
         return out
 
-    # ------------------------------------------------------------------ constructors
-    @classmethod
-    def from_entries(cls, game: JointStateGraph, state: NDArray[np.int64],
-                     act: NDArray[np.int64], prob: NDArray[np.float64],
-                     cost: NDArray[np.float64] | None = None, *, name: str = "user"
-                     ) -> BluePolicy:
-        """Build from unordered entries ``(flat state, global action, probability[, cost])``.
-
-        Terminal states without entries get their only action (stay at the goal).
-        """
-        state = np.asarray(state, dtype=np.int64)
-        act = np.asarray(act, dtype=np.int64)
-        prob = np.asarray(prob, dtype=np.float64)
-        K, P = game.num_graphs, game.num_positions
-        if cost is None:
-            cost = game.act_cost[act, (state // P) % K]
-        cost = np.asarray(cost, dtype=np.float64)
-        S = game.num_states
-        have = np.zeros(S, dtype=bool)
-        have[state] = True
-        term = np.arange(game.num_ammo * K) * P + game.terminal
-        missing = term[~have[term]]
-        if missing.size:
-            j = int(game.act_ptr[game.terminal])
-            state = np.concatenate([state, missing])
-            act = np.concatenate([act, np.full(missing.size, j)])
-            prob = np.concatenate([prob, np.ones(missing.size)])
-            cost = np.concatenate([cost, np.zeros(missing.size)])
-        order = np.argsort(state, kind="stable")
-        counts = np.bincount(state, minlength=S)
-        if np.any(counts == 0):
-            s = int(np.flatnonzero(counts == 0)[0])
-            lab = state_labels(game, s // (K * P), (s // P) % K, s % P)
-            raise OptionError(f"blue policy: no action given at state {lab}")
-        ptr = np.concatenate([[0], np.cumsum(counts)])
-        return cls(game, ptr, act[order], prob[order], cost[order], name=name)
-
-    @classmethod
-    def from_robot_kernel(cls, game: JointStateGraph, kernel: NDArray[np.float64], *,
-                          name: str = "per-robot") -> BluePolicy:
-        """Apply a single-robot strategy to every robot independently.
-
-        Parameters
-        ----------
-        game : JointStateGraph
-        kernel : ndarray, shape (K, N, N) or (N, N)
-            ``kernel[k, i, j]``: probability that a robot at node index i on graph k moves to
-            node j (rows sum to 1, mass only on out-neighbours; a robot at the goal stays).
-            The same move rule is used at every ammo level.
-
-        Notes
-        -----
-        The joint action is the product of the robots' moves; its stage cost is the sum of the
-        robots' own edge weights (averaged over the assignments that reach the same joint
-        position in a reduced game).
-        """
-        model = game.model
-        K, N, P, M = model.num_graphs, model.num_nodes, game.num_positions, model.robots
-        kern = np.asarray(kernel, dtype=np.float64)
-        if kern.shape == (N, N):
-            kern = np.broadcast_to(kern, (K, N, N))
-        if kern.shape != (K, N, N):
-            raise OptionError(f"kernel: expected shape ({K}, {N}, {N}) or ({N}, {N}), "
-                              f"got {kern.shape}")
-        W = model.W
-        allowed = np.isfinite(W[0])
-        allowed[model.goal] = False
-        allowed[model.goal, model.goal] = True
-        if np.any(kern < -_SUM_TOL) or np.any((kern > _SUM_TOL) & ~allowed[None]):
-            raise OptionError("kernel: probabilities must be >= 0 and only on edges "
-                              "(a robot at the goal stays there)")
-        rows = kern.sum(axis=2)
-        if np.any(np.abs(rows - 1.0) > _SUM_TOL):
-            k, i = map(int, np.argwhere(np.abs(rows - 1.0) > _SUM_TOL)[0])
-            raise OptionError(f"kernel[{k}, {i}]: moves of node {model.nodes[i]!r} sum to "
-                              f"{rows[k, i]:.12g}, not 1")
-        lookup = _action_lookup(game)
-        st, ac, pr, co = [], [], [], []
-        for k in range(K):
-            supp = [np.flatnonzero(kern[k, i] > _SUM_TOL) for i in range(N)]
-            for p in range(P):
-                nodes = game.positions[p]
-                choices = [supp[int(v)] for v in nodes]
-                combos = np.array(list(itertools.product(*choices)), dtype=np.int64)
-                combos = combos.reshape(-1, M)
-                q = np.prod(kern[k, nodes[None, :], combos], axis=1)
-                c = W[k, nodes[None, :], combos].sum(axis=1)
-                nxt = _position_of(game, combos)
-                acts = _find_actions(lookup, P, p, nxt)
-                uniq, inv = np.unique(acts, return_inverse=True)
-                qs = np.bincount(inv, weights=q, minlength=uniq.size)
-                cs = np.bincount(inv, weights=q * c, minlength=uniq.size) / qs
-                for a in range(game.num_ammo):
-                    st.append(np.full(uniq.size, _flat(game, a, k, p)))
-                    ac.append(uniq)
-                    pr.append(qs)
-                    co.append(cs)
-        return cls.from_entries(game, np.concatenate(st), np.concatenate(ac),
-                                np.concatenate(pr), np.concatenate(co), name=name)
-
-    @classmethod
-    def from_robot_table(cls, game: JointStateGraph, table: Mapping, *,
-                         name: str = "per-robot") -> BluePolicy:
-        """A per-robot strategy from labels, applied to every robot.
-
-        ``table`` maps a node label to the next node label (or to ``{next: probability}``),
-        or maps each graph name to such a mapping (moves that depend on the current graph).
-        Nodes not listed (and the goal) stay put, so every non-goal node needs an entry
-        unless waiting is allowed there.
-
-        Examples
-        --------
-        >>> from adgt import load_model, JointStateGraph
-        >>> game = JointStateGraph.from_model(load_model("models/two-branches.yaml"))
-        >>> pol = BluePolicy.from_robot_table(game, {1: 2, 2: 4, 3: 4})
-        >>> pol.strategy()[0]["moves"]
-        [[1, 2]]
-        """
-        model = game.model
-        K, N = model.num_graphs, model.num_nodes
-        per_graph = bool(table) and all(str(key) in map(str, model.graphs)
-                                        and isinstance(v, Mapping) for key, v in table.items())
-        kern = np.zeros((K, N, N))
-        for k in range(K):
-            sub = table
-            if per_graph:
-                sub = next((v for key, v in table.items() if str(key) == str(model.graphs[k])),
-                           {})
-            kern[k, np.arange(N), np.arange(N)] = 1.0
-            for src, dst in sub.items():
-                i = model.node_index(src)
-                kern[k, i] = 0.0
-                dist = dst if isinstance(dst, Mapping) else {dst: 1.0}
-                for d, q in dist.items():
-                    j = model.node_index(d)
-                    if not np.isfinite(model.W[k, i, j]) or i == model.goal and j != i:
-                        raise OptionError(f"table[{src!r}]: {src!r} -> {d!r} is not an edge")
-                    kern[k, i, j] += float(q)
-            kern[k, model.goal] = 0.0
-            kern[k, model.goal, model.goal] = 1.0
-            stay_bad = (np.diag(kern[k]) > 0) & ~np.isfinite(np.diag(model.W[k]))
-            if stay_bad.any():
-                lab = model.nodes[int(np.flatnonzero(stay_bad)[0])]
-                raise OptionError(f"table: no move given for node {lab!r}, which has no "
-                                  "self-loop to wait on")
-        return cls.from_robot_kernel(game, kern, name=name)
-
-    @classmethod
-    def from_callable(cls, game: JointStateGraph, f: Callable[..., Any], *,
-                      name: str = "user") -> BluePolicy:
-        """A joint strategy given by a function of the state labels.
-
-        ``f(positions, graph, ammo)`` is called at every non-terminal state, with
-        ``positions`` a tuple of node labels (sorted by node index in a reduced game). It
-        returns the robots' next nodes (a sequence of labels aligned with ``positions``) or a
-        mapping ``{tuple of next nodes: probability}``. The stage cost is that of the given
-        per-robot moves.
-
-        Raises
-        ------
-        OptionError
-            If a move is not an edge or the probabilities do not sum to 1 (names the state).
-        """
-        model = game.model
-        M, P = model.robots, game.num_positions
-        lookup = _action_lookup(game)
-        W = model.W
-        st, ac, pr, co = [], [], [], []
-        for a in range(game.num_ammo):
-            for k in range(game.num_graphs):
-                for p in range(P):
-                    if p == game.terminal:
-                        continue
-                    labels = state_labels(game, a, k, p)
-                    out = f(*labels)
-                    dist = out if isinstance(out, Mapping) else {tuple(out): 1.0}
-                    s = _flat(game, a, k, p)
-                    for nxt_labels, q in dist.items():
-                        nxt_labels = (nxt_labels if isinstance(nxt_labels, tuple | list)
-                                      else (nxt_labels,))
-                        if len(nxt_labels) != M:
-                            raise OptionError(f"blue policy at {labels}: expected {M} next "
-                                              f"nodes, got {list(nxt_labels)}")
-                        nodes = game.positions[p]
-                        nxt = np.array([model.node_index(x) for x in nxt_labels])
-                        c = W[k, nodes, nxt]
-                        if not np.all(np.isfinite(c)) or np.any(
-                                (nodes == model.goal) & (nxt != model.goal)):
-                            raise OptionError(f"blue policy at {labels}: moves to "
-                                              f"{list(nxt_labels)} are not edges")
-                        j = _find_actions(lookup, P, p, _position_of(game, nxt[None, :]))[0]
-                        st.append(s)
-                        ac.append(j)
-                        pr.append(float(q))
-                        co.append(float(c.sum()))
-        return cls.from_entries(game, np.array(st, dtype=np.int64), np.array(ac, dtype=np.int64),
-                                np.array(pr), np.array(co), name=name)
-
-    @classmethod
-    def from_table(cls, game: JointStateGraph, table: Mapping, *,
-                   default: BluePolicy | None = None, name: str = "table") -> BluePolicy:
-        """A joint strategy from a table ``{(positions, graph, ammo): next nodes or
-        {next nodes: probability}}`` (values as for :meth:`from_callable`).
-
-        States missing from the table use ``default``; without one they raise OptionError.
-        """
-        index = {state_index(game, key): value for key, value in table.items()}
-
-        def f(positions, graph, ammo):
-            key = state_index(game, (list(positions), graph, ammo))
-            if key in index:
-                return index[key]
-            if default is None:
-                raise OptionError(f"blue policy: state {(list(positions), graph, ammo)} is "
-                                  "missing from the table (give it or pass default=)")
-            acts, probs = default.at(*key)
-            out: dict = {}
-            for j, q in zip(acts.tolist(), probs.tolist(), strict=True):
-                mv = tuple(game.model.nodes[v] for _, v in game.moves(key[2], j, key[1]))
-                out[mv] = out.get(mv, 0.0) + q
-            return out
-
-        return cls.from_callable(game, f, name=name)
+    return blue_from_callable(game, f, name=name)
 
 
 # ---------------------------------------------------------------------- red
+def _red_allowed(game: JointStateGraph) -> NDArray[np.bool_]:
+    """``allowed[a, k, k2]``: whether k2 is a move of red in graph k with ammo a."""
+    A1, K = game.num_ammo, game.num_graphs
+    allowed = np.zeros((A1, K, K), dtype=bool)
+    for a in range(A1):
+        for k in range(K):
+            allowed[a, k, list(game.red_rows(k, a))] = True
+    return allowed
+
+
 @dataclass(frozen=True, eq=False)
 class RedPolicy:
     """A stationary mixed strategy of red: the probability of each next graph.
+
+    The constructor validates ``prob`` and keeps it as given; build policies from user data
+    with :func:`red_policy` (or the other builders), which clip and renormalise first.
 
     Attributes
     ----------
     game : JointStateGraph
     prob : ndarray, shape (ammo + 1, K, P, K)
         ``prob[a, k, p, k2]``: probability that red picks graph ``k2`` at state (a, k, p).
-        Mass is allowed only on red's moves ``game.red_rows(k, a)`` (staying when a = 0).
+        Mass (above 1e-6) is allowed only on red's moves ``game.red_rows(k, a)`` (staying
+        when a = 0); rows sum to 1 within 1e-6.
     name : str
         A label used in reports.
 
     Raises
     ------
-    OptionError
+    PolicyError
         For a wrong shape, a negative probability, mass on a forbidden move or rows that do
-        not sum to 1 (within 1e-6; renormalised otherwise).
+        not sum to 1 (within 1e-6).
     """
 
     game: JointStateGraph = field(repr=False)
@@ -513,78 +555,98 @@ class RedPolicy:
     def __post_init__(self) -> None:
         game = self.game
         A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
-        prob = np.array(self.prob, dtype=np.float64)
-        if prob.shape != (A1, K, P, K):
-            raise OptionError(f"red policy.prob: expected shape ({A1}, {K}, {P}, {K}), got "
-                              f"{prob.shape}")
-        if not np.all(np.isfinite(prob)) or np.any(prob < -_SUM_TOL):
-            raise OptionError("red policy.prob: probabilities must be finite and >= 0")
-        prob = np.maximum(prob, 0.0)
-        allowed = np.zeros((A1, K, K), dtype=bool)
-        for a in range(A1):
-            for k in range(K):
-                allowed[a, k, list(game.red_rows(k, a))] = True
-        bad = (prob > _SUM_TOL) & ~allowed[:, :, None, :]
-        if bad.any():
-            a, k, p, k2 = map(int, np.argwhere(bad)[0])
-            raise OptionError(f"red policy.prob: graph {game.model.graphs[k2]!r} is not a move "
-                              f"of red at state {state_labels(game, a, k, p)}")
-        prob = np.where(allowed[:, :, None, :], prob, 0.0)
-        sums = prob.sum(axis=3)
-        if np.any(np.abs(sums - 1.0) > _SUM_TOL):
-            a, k, p = map(int, np.argwhere(np.abs(sums - 1.0) > _SUM_TOL)[0])
-            raise OptionError(f"red policy.prob: probabilities at state "
-                              f"{state_labels(game, a, k, p)} sum to {sums[a, k, p]:.12g}")
-        prob = prob / sums[..., None]
-        prob.setflags(write=False)
-        object.__setattr__(self, "prob", prob)
+        if not isinstance(self.prob, np.ndarray):
+            raise PolicyError("red policy.prob: must be a numpy array (build from lists with "
+                              "adgt.policy.red_policy)")
+        if self.prob.shape != (A1, K, P, K):
+            raise PolicyError(f"red policy.prob: expected shape ({A1}, {K}, {P}, {K}), got "
+                              f"{self.prob.shape}")
+        _red_normalised(game, self.prob)
 
     def at(self, a: int, k: int, p: int) -> NDArray[np.float64]:
         """Probabilities of each next graph at state indices ``(a, k, p)``, shape (K,)."""
         return self.prob[a, k, p]
 
-    def strategy(self, state: Any = None) -> list[dict]:
-        """The strategy at a state: ``[{"graph": name, "probability": q}, ...]`` (q >= 1e-9)."""
-        a, k, p = state_index(self.game, state)
-        return [{"graph": self.game.model.graphs[g], "probability": float(q)}
-                for g, q in enumerate(self.prob[a, k, p]) if q >= _SHOW]
+    def strategy(self, state: State | None = None) -> list[dict]:
+        """The strategy at a state: ``[{"graph": name, "probability": q}, ...]`` (see
+        :meth:`JointStateGraph.label_red`)."""
+        a, k, p = self.game.state_index(state)
+        return self.game.label_red(self.prob[a, k, p])
 
     def is_deterministic(self) -> bool:
         """Whether red picks one graph with probability 1 at every state."""
         return bool(np.all(np.isclose(self.prob.max(axis=3), 1.0)))
 
-    @classmethod
-    def from_callable(cls, game: JointStateGraph, f: Callable[..., Any], *,
+
+def _red_normalised(game: JointStateGraph, prob: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A validated, clipped and renormalised copy of red's probabilities (PolicyError)."""
+    if not np.all(np.isfinite(prob)) or np.any(prob < -_SUM_TOL):
+        raise PolicyError("red policy.prob: probabilities must be finite and >= 0")
+    prob = np.maximum(prob, 0.0)
+    allowed = _red_allowed(game)
+    bad = (prob > _SUM_TOL) & ~allowed[:, :, None, :]
+    if bad.any():
+        a, k, p, k2 = map(int, np.argwhere(bad)[0])
+        raise PolicyError(f"red policy.prob: graph {game.model.graphs[k2]!r} is not a move "
+                          f"of red at state {game.state_labels(a, k, p)}")
+    prob = np.where(allowed[:, :, None, :], prob, 0.0)
+    sums = prob.sum(axis=3)
+    if np.any(np.abs(sums - 1.0) > _SUM_TOL):
+        a, k, p = map(int, np.argwhere(np.abs(sums - 1.0) > _SUM_TOL)[0])
+        raise PolicyError(f"red policy.prob: probabilities at state "
+                          f"{game.state_labels(a, k, p)} sum to {sums[a, k, p]:.12g}")
+    return prob / sums[..., None]
+
+
+def red_policy(game: JointStateGraph, prob: Any, *, name: str = "user") -> RedPolicy:
+    """A :class:`RedPolicy` from probabilities ``(ammo + 1, K, P, K)``, clipped (round-off
+    negatives and mass below 1e-6 on forbidden moves become 0) and renormalised per state.
+
+    Raises
+    ------
+    PolicyError
+        As :class:`RedPolicy`.
+    """
+    prob = np.array(prob, dtype=np.float64)
+    RedPolicy(game, prob, name=name)  # validate the data as given
+    prob = _red_normalised(game, prob)
+    _frozen(prob)
+    return RedPolicy(game, prob, name=name)
+
+
+def red_from_callable(game: JointStateGraph, f: Callable[..., Any], *,
                       name: str = "user") -> RedPolicy:
-        """Red's strategy from ``f(positions, graph, ammo)`` returning a graph name or
-        ``{graph: probability}``; called only where red has a choice (ammo > 0, some blue
-        robot off the goal). Elsewhere red stays."""
-        model = game.model
-        prob = _stay(game)
-        for a in range(1, game.num_ammo):
-            for k in range(game.num_graphs):
-                for p in range(game.num_positions):
-                    if p == game.terminal:
-                        continue
-                    labels = state_labels(game, a, k, p)
-                    out = f(*labels)
-                    dist = out if isinstance(out, Mapping) else {out: 1.0}
-                    prob[a, k, p] = 0.0
-                    for g, q in dist.items():
-                        prob[a, k, p, model.graph_index(g)] += float(q)
-        return cls(game, prob, name=name)
+    """Red's strategy from ``f(positions, graph, ammo)`` returning a graph name or
+    ``{graph: probability}``; called only where red has a choice (ammo > 0, some blue
+    robot off the goal). Elsewhere red stays."""
+    prob = _stay(game)
+    for a in range(1, game.num_ammo):
+        for k in range(game.num_graphs):
+            for p in range(game.num_positions):
+                if p == game.terminal:
+                    continue
+                out = f(*game.state_labels(a, k, p))
+                dist = out if isinstance(out, Mapping) else {out: 1.0}
+                prob[a, k, p] = 0.0
+                for g, q in dist.items():
+                    try:
+                        prob[a, k, p, game.model.graph_index(g)] += float(q)
+                    except ModelError as exc:
+                        raise PolicyError(f"red policy at {game.state_labels(a, k, p)}: "
+                                          f"{exc}") from None
+    return red_policy(game, prob, name=name)
 
-    @classmethod
-    def from_table(cls, game: JointStateGraph, table: Mapping, *, name: str = "table"
+
+def red_from_table(game: JointStateGraph, table: Mapping, *, name: str = "table"
                    ) -> RedPolicy:
-        """Red's strategy from ``{(positions, graph, ammo): graph or {graph: probability}}``;
-        states missing from the table stay on the current graph."""
-        index = {state_index(game, key): value for key, value in table.items()}
+    """Red's strategy from ``{(positions, graph, ammo): graph or {graph: probability}}``;
+    states missing from the table stay on the current graph."""
+    index = {game.state_index(key): value for key, value in table.items()}
 
-        def f(positions, graph, ammo):
-            return index.get(state_index(game, (list(positions), graph, ammo)), graph)
+    def f(positions, graph, ammo):
+        return index.get(game.state_index((list(positions), graph, ammo)), graph)
 
-        return cls.from_callable(game, f, name=name)
+    return red_from_callable(game, f, name=name)
 
 
 def _stay(game: JointStateGraph) -> NDArray[np.float64]:
@@ -616,11 +678,10 @@ def equilibrium_policies(sol: Any) -> tuple[BluePolicy, RedPolicy]:
     ptr = np.asarray(sol.blue_ptr, dtype=np.int64)
     s_of = np.repeat(np.arange(S), np.diff(ptr))
     sums = np.bincount(s_of, weights=prob, minlength=S)
-    blue = BluePolicy.from_entries(game, s_of, sol.blue_act, prob / sums[s_of],
-                                   name="equilibrium")
+    blue = blue_from_entries(game, s_of, sol.blue_act, prob / sums[s_of], name="equilibrium")
     rp = np.maximum(np.asarray(sol.red_prob, dtype=np.float64), 0.0)
     rp = rp / rp.sum(axis=3, keepdims=True)
-    return blue, RedPolicy(game, rp, name="equilibrium")
+    return blue, red_policy(game, rp, name="equilibrium")
 
 
 def _argmin_kernel(model, W: NDArray[np.float64], d: NDArray[np.float64],
@@ -663,7 +724,7 @@ def security_policy(game: JointStateGraph, *, ties: str = "progress") -> BluePol
     """
     model = game.model
     kern = _argmin_kernel(model, model.W, worst_case_distances(model), ties)
-    return BluePolicy.from_robot_kernel(game, kern, name="security")
+    return blue_from_robot_kernel(game, kern, name="security")
 
 
 def naive_policy(game: JointStateGraph, *, ties: str = "progress") -> BluePolicy:
@@ -674,12 +735,12 @@ def naive_policy(game: JointStateGraph, *, ties: str = "progress") -> BluePolicy
     W_min = model.W.min(axis=0)
     d = shortest_distances(model, W_min)
     kern = _argmin_kernel(model, np.broadcast_to(W_min, model.W.shape), d, ties)
-    return BluePolicy.from_robot_kernel(game, kern, name="naive")
+    return blue_from_robot_kernel(game, kern, name="naive")
 
 
 def stay_policy(game: JointStateGraph) -> RedPolicy:
     """Red never switches the graph."""
-    return RedPolicy(game, _stay(game), name="stay")
+    return red_policy(game, _stay(game), name="stay")
 
 
 def red_security_policy(game: JointStateGraph) -> RedPolicy:
@@ -714,4 +775,4 @@ def red_security_policy(game: JointStateGraph) -> RedPolicy:
     prob[:, :, game.terminal, :] = 0.0
     for k in range(K):
         prob[:, k, game.terminal, k] = 1.0
-    return RedPolicy(game, prob, name="security")
+    return red_policy(game, prob, name="security")

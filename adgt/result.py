@@ -1,26 +1,29 @@
-"""The result of solving a game (after QuantEcon's ``DPSolveResult``, typed and frozen)."""
+"""The result of solving a game (after QuantEcon's ``DPSolveResult``, typed and frozen).
+
+The result holds the values (the certified bracket and the paper's bounds) and both players'
+strategies as policy objects (:class:`~adgt.policy.BluePolicy`,
+:class:`~adgt.policy.RedPolicy`, exactly the solver's arrays); states are addressed through
+the game (:meth:`~adgt.state_space.JointStateGraph.state_index`). Text and JSON formatting
+live in :mod:`adgt.report`.
+"""
 
 from __future__ import annotations
 
-import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import AdgtError, ModelError
+from .errors import AdgtError
 from .model import Model
-from .state_space import JointStateGraph
+from .policy import BluePolicy, RedPolicy
+from .report import summary_text
+from .state_space import JointStateGraph, State
 
 __all__ = ["SolveResult", "State", "relative_gap", "strategy_arrays", "value_floor"]
-
-#: A state as labels: (positions, graph, ammo); positions is a node or a list of nodes.
-State = tuple[Any, Any, int]
-
-_SHOW = 1e-9  # strategy entries below this are not reported
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -36,11 +39,16 @@ class SolveResult:
         The certified bracket :math:`L \\le V^* \\le U` at every state.
     bound_lower, bound_upper : ndarray, shape (ammo + 1, K, P)
         The paper's security bounds :math:`\\underline J` and :math:`\\bar J`.
-    red_prob : ndarray, shape (ammo + 1, K, P, K)
-        Red's mixed strategy: probability of each next graph.
-    blue_ptr, blue_act, blue_prob : ndarray
-        Blue's mixed strategy in CSR form over flat states ``(alpha * K + k) * P + p``:
-        global action indices (``game.act_next``) and their probabilities.
+    blue : BluePolicy
+        Blue's mixed strategy :math:`\\sigma_{blue}`, exactly as the solver returned (and
+        certified) it: CSR over flat states ``game.flat_index(alpha, k, p)``.
+    red : RedPolicy
+        Red's mixed strategy :math:`\\sigma_{red}`: probability of each next graph.
+    red_prob, blue_ptr, blue_act, blue_prob : ndarray (read-only properties)
+        Views of the policies' arrays (``red.prob``, ``blue.ptr``, ``blue.act``,
+        ``blue.prob``), kept for the solver and older callers. The constructor and
+        ``dataclasses.replace`` take the strategies under these names (``blue`` and ``red``
+        are built from them and cannot be passed).
     polished : bool
         Whether the bracket was tightened to the players' exact best responses to the
         returned strategies (``v_lower`` = blue's best response to red's strategy,
@@ -57,6 +65,11 @@ class SolveResult:
         Largest relative bracket width over all states.
     history : list of float
         Relative bracket width after each sweep.
+
+    Raises
+    ------
+    PolicyError
+        If the strategy arrays are not strategies of ``game``.
     """
 
     game: JointStateGraph = field(repr=False)
@@ -64,10 +77,12 @@ class SolveResult:
     v_upper: NDArray[np.float64] = field(repr=False)
     bound_lower: NDArray[np.float64] = field(repr=False)
     bound_upper: NDArray[np.float64] = field(repr=False)
-    red_prob: NDArray[np.float64] = field(repr=False)
-    blue_ptr: NDArray[np.int64] = field(repr=False)
-    blue_act: NDArray[np.int64] = field(repr=False)
-    blue_prob: NDArray[np.float64] = field(repr=False)
+    blue: BluePolicy = field(init=False, repr=False)
+    red: RedPolicy = field(init=False, repr=False)
+    red_prob: InitVar[NDArray[np.float64] | None] = None
+    blue_ptr: InitVar[NDArray[np.int64] | None] = None
+    blue_act: InitVar[NDArray[np.int64] | None] = None
+    blue_prob: InitVar[NDArray[np.float64] | None] = None
     num_iter: int
     converged: bool
     gap: float
@@ -81,6 +96,16 @@ class SolveResult:
     stage_stats: dict = field(default_factory=dict)
     polished: bool = False
     best_response_values: tuple | None = field(default=None, repr=False)
+
+    def __post_init__(self, red_prob, blue_ptr, blue_act, blue_prob) -> None:
+        # The one mutation of a frozen result: ``blue`` and ``red`` are derived from the
+        # solver's arrays (init-only, so that ``replace(res, blue_ptr=...)`` keeps working).
+        if any(x is None for x in (red_prob, blue_ptr, blue_act, blue_prob)):
+            raise TypeError("SolveResult: red_prob, blue_ptr, blue_act and blue_prob are "
+                            "required")
+        object.__setattr__(self, "red", RedPolicy(self.game, red_prob, name="equilibrium"))
+        object.__setattr__(self, "blue", BluePolicy(self.game, blue_ptr, blue_act, blue_prob,
+                                                    name="equilibrium"))
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -100,23 +125,8 @@ class SolveResult:
         return self.game.model
 
     def state_index(self, state: State | None = None) -> tuple[int, int, int]:
-        """``(alpha, k, p)`` indices of a state given by labels; ``None`` is the start state."""
-        if state is None:
-            return self.game.start_state
-        if not (isinstance(state, tuple | list) and len(state) == 3):
-            raise ModelError("state: expected (positions, graph, ammo)")
-        positions, graph, ammo = state
-        model = self.model
-        if not isinstance(positions, list | tuple):
-            positions = [positions] * model.robots
-        idx = [model.node_index(x) for x in positions]
-        if len(idx) == 1:
-            idx = idx * model.robots
-        p = self.game.position_index(idx)
-        k = model.graph_index(graph)
-        if not (isinstance(ammo, int) and 0 <= ammo <= model.ammo):
-            raise ModelError(f"state.ammo: must be an integer in [0, {model.ammo}], got {ammo!r}")
-        return (ammo, k, p)
+        """``(alpha, k, p)`` of a state: :meth:`JointStateGraph.state_index` (same rule)."""
+        return self.game.state_index(state)
 
     def interval(self, state: State | None = None) -> tuple[float, float]:
         """The certified bracket ``(L, U)`` of the value at a state."""
@@ -149,37 +159,25 @@ class SolveResult:
 
     # ------------------------------------------------------------------ strategies
     def flat_index(self, a: int, k: int, p: int) -> int:
-        """Flat state index ``(a * K + k) * P + p``."""
-        return (a * self.game.num_graphs + k) * self.game.num_positions + p
+        """Flat state index: :meth:`JointStateGraph.flat_index`."""
+        return self.game.flat_index(a, k, p)
 
     def blue_strategy(self, a: int, k: int, p: int) -> tuple[NDArray[np.int64], NDArray]:
         """Blue's mixed strategy at indices (a, k, p): global action indices and probabilities."""
-        s = self.flat_index(a, k, p)
-        lo, hi = self.blue_ptr[s], self.blue_ptr[s + 1]
-        return self.blue_act[lo:hi], self.blue_prob[lo:hi]
+        return self.blue.at(a, k, p)
 
     def red_strategy(self, a: int, k: int, p: int) -> NDArray[np.float64]:
         """Red's mixed strategy at indices (a, k, p): probability of each next graph."""
-        return self.red_prob[a, k, p]
+        return self.red.at(a, k, p)
 
     def strategies(self, state: State | None = None) -> dict[str, list[dict]]:
         """Both players' mixed strategies at a state, with labels.
 
         Returns ``{"blue": [{"moves": [[from, to], ...], "probability": q}, ...],
-        "red": [{"graph": name, "probability": q}, ...]}``; entries below 1e-9 are left out.
+        "red": [{"graph": name, "probability": q}, ...]}``; entries below
+        :data:`~adgt.state_space.STRATEGY_CUTOFF` are left out.
         """
-        a, k, p = self.state_index(state)
-        model = self.model
-        acts, probs = self.blue_strategy(a, k, p)
-        blue = []
-        for j, q in sorted(zip(acts.tolist(), probs.tolist(), strict=True), key=lambda t: -t[1]):
-            if q < _SHOW:
-                continue
-            moves = [[model.nodes[u], model.nodes[v]] for u, v in self.game.moves(p, j, k)]
-            blue.append({"moves": moves, "probability": q})
-        red = [{"graph": model.graphs[g], "probability": float(q)}
-               for g, q in enumerate(self.red_strategy(a, k, p)) if q >= _SHOW]
-        return {"blue": blue, "red": red}
+        return {"blue": self.blue.strategy(state), "red": self.red.strategy(state)}
 
     def edge_robots(self, state: State | None = None) -> dict[tuple[int, int], float]:
         """Expected number of robots taking each move under blue's strategy at a state.
@@ -225,41 +223,8 @@ class SolveResult:
         }
 
     def summary(self, state: State | None = None) -> str:
-        """A readable multi-line summary at a state (default: the start state)."""
-        d = self.to_dict(state)
-        model = self.model
-        lo, up = d["value_interval"]
-        lines = [f"model:           {d['model']}"]
-        if model.description:
-            lines.append(f"description:     {model.description.strip().splitlines()[0]}")
-        lines += [
-            f"start:           positions {d['start']['positions']}, graph "
-            f"{d['start']['graph']}, ammo {d['start']['ammo']}",
-            f"robots:          {d['robots']}",
-            f"discount:        {_num(d['discount'])}",
-        ]
-        if d["value"] is not None:
-            lines.append(f"value:           {_num(d['value'])}")
-            lines.append(f"value per robot: {_num(d['value_per_robot'])}")
-        else:
-            lines.append("value:           NOT CONVERGED (bracket below did not close)")
-        lines += [
-            f"certified:       [{lo:.12g}, {up:.12g}]  (relative width {_rel(lo, up):.2g})",
-            f"bounds:          J_lower = {_num(d['bounds']['lower'])}, "
-            f"J_upper = {_num(d['bounds']['upper'])}",
-            "blue strategy:",
-        ]
-        for e in d["policy"]["blue"]:
-            mv = ", ".join(f"{u}->{v}" for u, v in e["moves"])
-            lines.append(f"  {e['probability']:.6f}  {mv}")
-        lines.append("red strategy (next graph):")
-        for e in d["policy"]["red"]:
-            lines.append(f"  {e['probability']:.6f}  {e['graph']}")
-        s = d["solver"]
-        lines.append(f"solver:          {s['method']} / {s['backend']}, {s['iterations']} sweeps, "
-                     f"{s['states']} states, {s['joint_actions']} joint actions, "
-                     f"{s['seconds']:.3f} s")
-        return "\n".join(lines)
+        """A readable multi-line summary at a state: :func:`adgt.report.summary_text`."""
+        return summary_text(self.to_dict(state), self.model.description)
 
     def to_html(self, path: str | os.PathLike[str], **options: Any) -> Path:
         """Write the equilibrium explorer, one self-contained HTML page, to ``path``.
@@ -338,11 +303,14 @@ def strategy_arrays(game: JointStateGraph, blocks) -> dict[str, NDArray]:
             "blue_prob": np.concatenate(probs)}
 
 
-def _num(x: float) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "n/a"
-    return f"{x:.10g}"
+def _array_view(player: str, name: str, doc: str) -> property:
+    return property(lambda self: getattr(getattr(self, player), name), doc=doc)
 
 
-def _rel(lo: float, up: float) -> float:
-    return 0.0 if up - lo <= 0 else (up - lo) / max(abs(up), 1e-300)
+# Read-only views with the solver's names, attached after the dataclass is built so that the
+# init-only arguments of the same names keep their ``None`` defaults.
+SolveResult.red_prob = _array_view("red", "prob", "Red's strategy, ``red.prob``, shape "
+                                   "(ammo + 1, K, P, K).")
+SolveResult.blue_ptr = _array_view("blue", "ptr", "Blue's CSR pointer, ``blue.ptr``.")
+SolveResult.blue_act = _array_view("blue", "act", "Blue's global actions, ``blue.act``.")
+SolveResult.blue_prob = _array_view("blue", "prob", "Blue's probabilities, ``blue.prob``.")

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from .errors import AdgtError, ModelError, OptionError
 from .evaluation import markov_chain
 from .model import Model
-from .policy import equilibrium_policies, state_index
+from .policy import equilibrium_policies
 from .state_space import JointStateGraph
 
 __all__ = ["Sensitivity", "sensitivity", "stage_traversals", "with_weight"]
@@ -238,8 +238,8 @@ def _edge_counts(game: JointStateGraph, asg: _Assignments, s: NDArray[np.int64],
                  act: NDArray[np.int64], w: NDArray[np.float64]) -> NDArray[np.float64]:
     """``sum_i w_i n_{uv}(p_i, act_i)`` per (edge, graph of s_i), shape (len(model.edges), K)."""
     model = game.model
-    K, P = game.num_graphs, game.num_positions
-    p, k = s % P, (s // P) % K
+    K = game.num_graphs
+    _, k, p = game.split_index(s)
     asg.need(p)
     eid, _ = _edge_ids(model)
     e = eid[game.positions[p], asg.targets[act, k]]  # (nnz, M)
@@ -258,21 +258,20 @@ def stage_traversals(sol: Any, state: Any = None) -> NDArray[np.float64]:
     ``(len(model.edges), K)``, rows as ``model.edges``.
     """
     game = sol.game
-    a, k, p = state_index(game, state)
+    a, k, p = game.state_index(state)
     blue, _ = equilibrium_policies(sol)
     acts, probs = blue.at(a, k, p)
-    s = np.full(acts.size, sol.flat_index(a, k, p), dtype=np.int64)
+    s = np.full(acts.size, game.flat_index(a, k, p), dtype=np.int64)
     return _edge_counts(game, _Assignments(game), s, acts, probs)
 
 
 def _stage(game: JointStateGraph, V: NDArray[np.float64], s: int):
     """Stage game at flat state s: red's rows, the position's actions, payoffs (rows, cols)."""
-    K, P = game.num_graphs, game.num_positions
     gamma = game.model.discount
-    a, k, p = s // (K * P), (s // P) % K, s % P
+    a, k, p = game.split_index(s)
     rows = game.red_rows(k, a)
     cols = np.arange(game.act_ptr[p], game.act_ptr[p + 1])
-    nxt = np.array([[(a - (r != k)) * K + r] for r in rows]) * P + game.act_next[cols]
+    nxt = np.array([game.flat_index(a - (r != k), r, game.act_next[cols]) for r in rows])
     A = game.act_cost[cols, k][None, :] + gamma * V.ravel()[nxt]
     return a, k, p, rows, cols, nxt, A
 
@@ -286,10 +285,8 @@ def _tight_closure(sol: Any, tie_tol: float):
     than the support, ``(s, k, tight rows, tight cols, next states, x, y)``.
     """
     game = sol.game
-    K, P = game.num_graphs, game.num_positions
     V = sol.v
-    a0, k0, p0 = game.start_state
-    s0 = (a0 * K + k0) * P + p0
+    s0 = game.flat_index(*game.start_state)
     seen = {s0}
     queue = [s0]
     loose = []
@@ -308,7 +305,7 @@ def _tight_closure(sol: Any, tie_tol: float):
         if _loose(A, x, y, tr, tc):
             loose.append((s, k, np.flatnonzero(tr), cols[tc], nxt[np.ix_(tr, tc)], x[tr], y[tc]))
         for t in np.unique(nxt[np.ix_(tr, tc)]).tolist():
-            if t % P != term and t not in seen:
+            if game.split_index(t)[2] != term and t not in seen:
                 seen.add(t)
                 queue.append(t)
     return np.array(sorted(seen), dtype=np.int64), loose
@@ -364,8 +361,8 @@ def _count_matrix(game: JointStateGraph, asg: _Assignments, s: NDArray[np.int64]
                   act: NDArray[np.int64], w: NDArray[np.float64], rows: NDArray[np.int64],
                   n_rows: int) -> sp.csr_matrix:
     """Sparse (n_rows, E K): row ``rows[i]`` gets ``w_i n_{uv}(p_i, act_i)`` in (edge, k_i)."""
-    K, P = game.num_graphs, game.num_positions
-    p, k = s % P, (s // P) % K
+    K = game.num_graphs
+    _, k, p = game.split_index(s)
     asg.need(p)
     eid, _ = _edge_ids(game.model)
     e = eid[game.positions[p], asg.targets[act, k]]
@@ -383,7 +380,7 @@ def _derivatives(sol: Any, tie_tol: float):
     """
     game = sol.game
     model = game.model
-    K, P, S = game.num_graphs, game.num_positions, game.num_states
+    K, S = game.num_graphs, game.num_states
     gamma = model.discount
     EK = len(model.edges) * K
     blue, red = equilibrium_policies(sol)
@@ -391,8 +388,7 @@ def _derivatives(sol: Any, tie_tol: float):
     C, loose = _tight_closure(sol, tie_tol)
     pos = np.full(S, -1, dtype=np.int64)
     pos[C] = np.arange(C.size)
-    a0, k0, p0 = game.start_state
-    s0 = (a0 * K + k0) * P + p0
+    s0 = game.flat_index(*game.start_state)
     A = (sp.identity(C.size, format="csc") - gamma * T[C][:, C]).tocsc()
     try:
         lu = spla.splu(A)
@@ -417,8 +413,8 @@ def _derivatives(sol: Any, tie_tol: float):
     d_gamma = float(mu @ (T[C] @ J))
     ok = np.ones(EK + 1, dtype=bool)
     used = on & (blue.prob > SUPPORT_TOL)
-    for kk in np.unique(((s_of // P) % K)[used][asg.tied[blue.act[used],
-                                                          (s_of[used] // P) % K]]).tolist():
+    k_of = game.split_index(s_of)[1]
+    for kk in np.unique(k_of[used][asg.tied[blue.act[used], k_of[used]]]).tolist():
         ok[kk:EK:K] = False  # a tied assignment on the path: its graph's weights have kinks
     for s, k, rows, tcols, nxt, x, y in loose:
         sp_ = np.full(tcols.size, s, dtype=np.int64)
@@ -426,7 +422,7 @@ def _derivatives(sol: Any, tie_tol: float):
                             np.arange(tcols.size), tcols.size).toarray()
         if asg.tied[tcols, k].any():
             ok[k:EK:K] = False
-        Jn = np.where(nxt % P == game.terminal, 0.0, J[nxt])
+        Jn = np.where(game.split_index(nxt)[2] == game.terminal, 0.0, J[nxt])
         Bw = n_c[None, :, :] + gamma * G[nxt][..., :EK]  # (rows, cols, EK)
         Bg = (Jn + gamma * G[nxt][..., EK])[..., None]
         B = np.concatenate([Bw, Bg], axis=2)
@@ -436,8 +432,9 @@ def _derivatives(sol: Any, tie_tol: float):
         scale = 1e-6 * np.maximum(1.0, np.abs(d))
         good = np.all(np.abs(row - d) <= scale, axis=0) & np.all(np.abs(col - d) <= scale,
                                                                   axis=0)
+        p = game.split_index(s)[2]
         A = _stage(game, sol.v, s)[-1][np.ix_(rows, np.searchsorted(
-            np.arange(game.act_ptr[s % P], game.act_ptr[s % P + 1]), tcols))]
+            np.arange(game.act_ptr[p], game.act_ptr[p + 1]), tcols))]
         for i in np.flatnonzero(~good & ok).tolist():
             good[i] = _saddle(A, B[..., i], x, y, d[i], tie_tol, scale[i])
         ok &= good

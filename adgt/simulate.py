@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import OptionError
-from .policy import BluePolicy, RedPolicy, state_index
+from .errors import OptionError, PolicyError
+from .policy import BluePolicy, RedPolicy
 from .state_space import JointStateGraph
 
 __all__ = ["Trajectory", "MonteCarloSummary", "simulate", "monte_carlo", "DEFAULT_MAX_STEPS"]
@@ -157,7 +157,7 @@ class MonteCarloSummary:
 def _check(game: JointStateGraph, blue: BluePolicy, red: RedPolicy, max_steps: int) -> None:
     for pol in (blue, red):
         if pol.game.num_states != game.num_states or pol.game.model is not game.model:
-            raise OptionError(f"{type(pol).__name__} '{pol.name}': defined on another game")
+            raise PolicyError(f"{type(pol).__name__} '{pol.name}': defined on another game")
     if not (isinstance(max_steps, int | np.integer) and max_steps >= 1):
         raise OptionError(f"max_steps: must be an integer >= 1, got {max_steps!r}")
 
@@ -217,9 +217,8 @@ def simulate(game: JointStateGraph, blue: BluePolicy, red: RedPolicy, *,
     _check(game, blue, red, max_steps)
     rng = np.random.default_rng(seed)
     model = game.model
-    K, P = game.num_graphs, game.num_positions
     gamma = model.discount
-    a, k, p = state_index(game, start)
+    a, k, p = game.state_index(start)
     # robots keep their identity in the table: start from the model's own order
     robots = (list(model.start_positions) if start is None
               else [int(v) for v in game.positions[p]])
@@ -227,15 +226,16 @@ def simulate(game: JointStateGraph, blue: BluePolicy, red: RedPolicy, *,
     pos_l = [tuple(model.nodes[v] for v in robots)]
     graphs, ammo, cost, dcost = [model.graphs[k]], [a], [0.0], [0.0]
     disc = 1.0
+    entry_cost = blue.entry_cost
     for _ in range(max_steps):
         if p == game.terminal:
             break
-        s = (a * K + k) * P + p
+        s = game.flat_index(a, k, p)
         u = rng.random(2)
         e = int(sampler.blue(np.array([s]), u[:1])[0])
         k2 = int(sampler.red(np.array([s]), u[1:])[0])
         j = int(blue.act[e])
-        c = float(blue.cost[e])
+        c = float(entry_cost[e])
         # keep robot identities: give each move to a robot standing on its from-node
         free = list(range(len(robots)))
         new = robots[:]
@@ -288,14 +288,13 @@ def monte_carlo(game: JointStateGraph, blue: BluePolicy, red: RedPolicy, *, runs
     from scipy.stats import norm
 
     rng = np.random.default_rng(seed)
-    K, P = game.num_graphs, game.num_positions
     gamma = game.model.discount
-    a0, k0, p0 = state_index(game, start)
     sampler = _Sampler(game, blue, red)
-    s = np.full(runs, (a0 * K + k0) * P + p0, dtype=np.int64)
+    s = np.full(runs, game.flat_index(*game.state_index(start)), dtype=np.int64)
     total = np.zeros(runs)
     steps = np.zeros(runs, dtype=np.int64)
-    active = np.flatnonzero(s % P != game.terminal)
+    active = np.flatnonzero(game.split_index(s)[2] != game.terminal)
+    entry_cost = blue.entry_cost
     disc = 1.0
     for _ in range(max_steps):
         if active.size == 0:
@@ -304,16 +303,15 @@ def monte_carlo(game: JointStateGraph, blue: BluePolicy, red: RedPolicy, *, runs
         u = rng.random((2, active.size))
         e = sampler.blue(sa, u[0])
         k2 = sampler.red(sa, u[1])
-        total[active] += disc * blue.cost[e]
+        total[active] += disc * entry_cost[e]
         disc *= gamma
-        a = sa // (K * P)
-        k = (sa // P) % K
+        a, k, _ = game.split_index(sa)
         a = a - (k2 != k)
         nxt = game.act_next[blue.act[e]]
-        s[active] = (a * K + k2) * P + nxt
+        s[active] = game.flat_index(a, k2, nxt)
         steps[active] += 1
         active = active[nxt != game.terminal]
-    done = s % P == game.terminal
+    done = game.split_index(s)[2] == game.terminal
     mean = float(total.mean())
     std = float(total.std(ddof=1)) if runs > 1 else 0.0
     stderr = std / math.sqrt(runs)

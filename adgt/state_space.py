@@ -13,6 +13,22 @@ dominated columns of every state's matrix game, and dropping them is exact.
 Actions are stored in CSR form over positions: the actions of ``p`` are
 ``act_ptr[p]:act_ptr[p + 1]``, each with its next position ``act_next`` and its stage cost
 ``act_cost[:, k]`` :math:`= C(s, a) = \\sum_m W^k_{p_m p^+_m}` for every graph k.
+
+State addressing
+----------------
+This module is the one place that turns a state into an index and back; every other module
+asks the :class:`JointStateGraph`:
+
+* labels ``(positions, graph, ammo)`` to indices ``(alpha, k, p)``:
+  :meth:`JointStateGraph.state_index` (one rule for every caller) and back,
+  :meth:`JointStateGraph.state_labels`;
+* indices to the flat state ``s = (alpha * K + k) * P + p`` of the strategies' CSR arrays
+  and of the evaluation's linear systems: :meth:`JointStateGraph.flat_index` and back,
+  :meth:`JointStateGraph.split_index` (both vectorised);
+* node rows to joint positions: :meth:`JointStateGraph.position_index` (one position) and
+  :meth:`JointStateGraph.position_indices` (rows);
+* a mixed strategy at a state to labelled entries: :meth:`JointStateGraph.label_blue` and
+  :meth:`JointStateGraph.label_red`, which leave out entries below :data:`STRATEGY_CUTOFF`.
 """
 
 from __future__ import annotations
@@ -20,14 +36,26 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ModelError
+from .errors import ModelError, StateError
 from .model import Model
 
-__all__ = ["JointStateGraph", "count_joint_game", "count_joint_positions"]
+__all__ = ["STRATEGY_CUTOFF", "JointStateGraph", "State", "count_joint_game",
+           "count_joint_positions"]
+
+#: A state as labels: ``(positions, graph, ammo)``; ``positions`` is one node label per robot,
+#: or a single label for every robot.
+State = tuple[Any, Any, int]
+
+#: Strategy entries with a probability below this are left out of every labelled strategy
+#: (:meth:`JointStateGraph.label_blue`, :meth:`JointStateGraph.label_red`): what
+#: ``SolveResult.strategies``, ``BluePolicy.strategy``, the tables, the explorer and the CLI
+#: show. The JSON export passes its own smaller cut-off to the same functions.
+STRATEGY_CUTOFF = 1e-9
 
 
 @lru_cache(maxsize=256)
@@ -290,18 +318,135 @@ class JointStateGraph:
         """Index of a joint position given as node indices (one per robot)."""
         arr = np.asarray(nodes, dtype=np.int64)
         if arr.shape != (self.model.robots,):
-            raise ModelError(f"positions: expected {self.model.robots} nodes, got {arr.size}")
+            raise StateError(f"positions: expected {self.model.robots} nodes, got {arr.size}")
+        return int(self.position_indices(arr[None, :], what="positions")[0])
+
+    def position_indices(self, rows: NDArray[np.int64], *, what: str = "positions"
+                         ) -> NDArray[np.int64]:
+        """Joint position indices of rows of node indices, shape (R, M) -> (R,).
+
+        Rows are sorted first in a reduced game. ``what`` starts the error message.
+
+        Raises
+        ------
+        StateError
+            Naming the first row that is not a joint position reachable from the start.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
         if self.reduced:
-            arr = np.sort(arr)
-        j = self._index.get(int(self.position_keys(arr)))
-        if j is None:
-            labels = [self.model.nodes[i] for i in arr]
-            raise ModelError(f"positions: {labels} is not reachable from the start positions")
-        return j
+            rows = np.sort(rows, axis=1)
+        keys = self.position_keys(rows)
+        out = np.empty(rows.shape[0], dtype=np.int64)
+        for i, key in enumerate(keys.tolist()):
+            j = self._index.get(int(key))
+            if j is None:
+                labels = [self.model.nodes[v] for v in rows[i]]
+                raise StateError(f"{what}: {labels} is not reachable from the start positions")
+            out[i] = j
+        return out
 
     def position_keys(self, rows: NDArray[np.int64]) -> NDArray[np.int64]:
         """Integer keys of joint positions (rows of node indices, sorted if reduced)."""
         return self._index["_base"](np.asarray(rows, dtype=np.int64))
+
+    # ------------------------------------------------------------------ states
+    def flat_index(self, a: Any, k: Any, p: Any) -> Any:
+        """Flat state index :math:`s = (\\alpha K + k) P + p` (ints or integer arrays)."""
+        return (a * self.num_graphs + k) * self.num_positions + p
+
+    def split_index(self, s: Any) -> tuple[Any, Any, Any]:
+        """The indices ``(alpha, k, p)`` of flat states ``s`` (an int or an integer array)."""
+        K, P = self.num_graphs, self.num_positions
+        return s // (K * P), (s // P) % K, s % P
+
+    def state_index(self, state: State | None = None) -> tuple[int, int, int]:
+        """``(alpha, k, p)`` indices of a state given by labels; ``None`` is the start state.
+
+        Parameters
+        ----------
+        state : tuple or None
+            ``(positions, graph, ammo)``: one node label per robot (a list or tuple) or a
+            single label for every robot, a graph name, and an integer ammo level (a Python
+            or numpy integer) in ``[0, ammo]``. An already indexed state can be passed as
+            ``("index", alpha, k, p)``. This is the one rule of every method that takes a
+            state (results, policies, evaluations, simulations, plots).
+
+        Raises
+        ------
+        StateError
+            Naming the unknown node or graph, the unreachable joint position or the
+            out-of-range ammo.
+        """
+        if state is None:
+            return self.start_state
+        if isinstance(state, tuple) and len(state) == 4 and state[0] == "index":
+            return int(state[1]), int(state[2]), int(state[3])
+        if not (isinstance(state, tuple | list) and len(state) == 3):
+            raise StateError("state: expected (positions, graph, ammo)")
+        positions, graph, ammo = state
+        model = self.model
+        if not isinstance(positions, list | tuple | np.ndarray):
+            positions = [positions]
+        try:
+            idx = [model.node_index(x) for x in positions]
+            k = model.graph_index(graph)
+        except ModelError as exc:
+            raise StateError(str(exc)) from None
+        if len(idx) == 1:
+            idx = idx * model.robots
+        p = self.position_index(idx)
+        if isinstance(ammo, bool) or not (isinstance(ammo, int | np.integer)
+                                          and 0 <= ammo <= model.ammo):
+            raise StateError(f"state.ammo: must be an integer in [0, {model.ammo}], "
+                             f"got {ammo!r}")
+        return int(ammo), k, p
+
+    def state_labels(self, a: int, k: int, p: int) -> tuple[tuple, Any, int]:
+        """The labels ``(positions, graph, ammo)`` of the state with indices ``(a, k, p)``."""
+        model = self.model
+        return (tuple(model.nodes[i] for i in self.positions[p]), model.graphs[k], int(a))
+
+    def describe(self, a: int, k: int, p: int) -> str:
+        """A state for messages: ``(positions [..], graph g, ammo a)``."""
+        pos, g, alpha = self.state_labels(a, k, p)
+        return f"(positions {list(pos)}, graph {g}, ammo {alpha})"
+
+    # ------------------------------------------------------------------ strategies
+    def label_blue(self, p: int, k: int, acts: NDArray[np.int64], probs: NDArray[np.float64],
+                   *, cutoff: float = STRATEGY_CUTOFF, with_next: bool = False) -> list[dict]:
+        """Blue's mixed strategy at joint position ``p`` in graph ``k``, with labels.
+
+        ``acts`` are global action indices, ``probs`` their probabilities (repeated actions
+        are summed). Returns ``[{"moves": [[from, to], ...], "probability": q}, ...]`` by
+        decreasing probability (ties in action order), leaving out ``q < cutoff``; with
+        ``with_next`` each entry starts with ``"next"``, the next joint position's labels.
+        """
+        agg: dict[int, float] = {}
+        for j, q in zip(np.asarray(acts).tolist(), np.asarray(probs).tolist(), strict=True):
+            agg[j] = agg.get(j, 0.0) + q
+        nodes = self.model.nodes
+        out = []
+        for j, q in sorted(agg.items(), key=lambda t: -t[1]):
+            if q < cutoff:
+                continue
+            moves = [[nodes[u], nodes[v]] for u, v in self.moves(p, j, k)]
+            entry = {"moves": moves, "probability": float(q)}
+            if with_next:
+                entry = {"next": [nodes[i] for i in self.positions[int(self.act_next[j])]],
+                         **entry}
+            out.append(entry)
+        return out
+
+    def label_red(self, probs: NDArray[np.float64], *, cutoff: float = STRATEGY_CUTOFF
+                  ) -> list[dict]:
+        """Red's mixed strategy (one probability per next graph), with labels.
+
+        Returns ``[{"graph": name, "probability": q}, ...]`` in graph order, leaving out
+        ``q < cutoff``.
+        """
+        graphs = self.model.graphs
+        return [{"graph": graphs[g], "probability": float(q)}
+                for g, q in enumerate(np.asarray(probs).tolist()) if q >= cutoff]
 
     def red_rows(self, k: int, alpha: int) -> tuple[int, ...]:
         """Red's actions (next graphs) in graph ``k`` with ammo ``alpha``."""

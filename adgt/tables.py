@@ -20,6 +20,7 @@ import numpy as np
 
 from .errors import OptionError
 from .result import SolveResult
+from .state_space import STRATEGY_CUTOFF
 
 __all__ = ["COLUMNS", "state_table", "to_frame", "write_states", "STATE_FORMATS"]
 
@@ -31,7 +32,6 @@ COLUMNS = ("ammo", "graph", "positions", "start", "terminal", "reach_probability
 #: File suffixes :func:`write_states` understands.
 STATE_FORMATS = (".csv", ".parquet")
 
-_SHOW = 1e-9  # strategy entries below this are not listed
 
 
 def _labels(sol: SolveResult) -> list[str]:
@@ -82,10 +82,9 @@ def state_table(sol: SolveResult, *, top: int = 3, reach: bool = True) -> dict[s
                 acts, probs = sol.blue_strategy(a, k, p)
                 order = np.argsort(-probs, kind="stable")
                 blue_entries = [(labels[int(game.act_next[acts[i]])], float(probs[i]))
-                                for i in order if probs[i] >= _SHOW]
-                rp = sol.red_strategy(a, k, p)
-                red_entries = [(model.graphs[g], float(rp[g]))
-                               for g in np.argsort(-rp, kind="stable") if rp[g] >= _SHOW]
+                                for i in order if probs[i] >= STRATEGY_CUTOFF]
+                red_entries = [(e["graph"], e["probability"]) for e in sorted(
+                    game.label_red(sol.red.at(a, k, p)), key=lambda e: -e["probability"])]
                 row = {
                     "ammo": a, "graph": model.graphs[k], "positions": labels[p],
                     "start": (a, k, p) == start, "terminal": p == game.terminal,

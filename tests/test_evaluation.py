@@ -24,10 +24,10 @@ from adgt.evaluation import (
     red_best_response,
 )
 from adgt.policy import (
-    BluePolicy,
-    RedPolicy,
+    blue_from_robot_table,
     equilibrium_policies,
     naive_policy,
+    red_from_callable,
     red_security_policy,
     security_policy,
     stay_policy,
@@ -120,7 +120,7 @@ def test_two_branches_hand_values(two):
     # red's security strategy guarantees J_lower = 6 (Theorem 2)
     assert blue_best_response(game, rsec).value() >= 6.0 - 1e-8
     # a red that always switches to the other graph: 1->3 (4 on g1) then 3->4 on g2 (8)
-    flip = RedPolicy.from_callable(game, lambda pos, k, a: "g2" if k == "g1" else "g1")
+    flip = red_from_callable(game, lambda pos, k, a: "g2" if k == "g1" else "g1")
     br = blue_best_response(game, flip)
     # switching happens at the first step (ammo 1): 1->2 costs 1, then 2->4 on g2 costs 2
     assert br.value() == pytest.approx(1 + 2 * g)
@@ -146,7 +146,7 @@ def undiscounted():
 
 def test_never_reaching_the_goal_costs_inf_not_a_crash(undiscounted):
     game = undiscounted
-    wait = BluePolicy.from_robot_table(game, {1: 1, 2: 4, 3: 4})  # waits at 1 forever
+    wait = blue_from_robot_table(game, {1: 1, 2: 4, 3: 4})  # waits at 1 forever
     ev = evaluate(game, wait, stay_policy(game))
     assert ev.value() == np.inf
     assert ev.probability() == 0.0
@@ -158,7 +158,7 @@ def test_never_reaching_the_goal_costs_inf_not_a_crash(undiscounted):
 def test_mixed_waiting_has_a_finite_geometric_cost(undiscounted):
     game = undiscounted
     # at 1 wait or go to 2 with 1/2 each: J = 1 + J/2 + 8/2 -> J = 10 (red stays)
-    pol = BluePolicy.from_robot_table(game, {1: {1: 0.5, 2: 0.5}, 2: 4, 3: 4})
+    pol = blue_from_robot_table(game, {1: {1: 0.5, 2: 0.5}, 2: 4, 3: 4})
     ev = evaluate(game, pol, stay_policy(game))
     assert ev.value() == pytest.approx(10.0)
     assert ev.probability() == pytest.approx(1.0)
@@ -167,7 +167,7 @@ def test_mixed_waiting_has_a_finite_geometric_cost(undiscounted):
 def test_red_can_trap_a_graph_dependent_blue(undiscounted):
     game = undiscounted
     # blue waits at 1 while the graph is g1 and leaves on g2
-    pol = BluePolicy.from_robot_table(game, {"g1": {1: 1, 2: 4, 3: 4}, "g2": {1: 3, 2: 4, 3: 4}})
+    pol = blue_from_robot_table(game, {"g1": {1: 1, 2: 4, 3: 4}, "g2": {1: 3, 2: 4, 3: 4}})
     br = red_best_response(game, pol)
     assert br.value() == np.inf  # red stays on g1
     assert br.value(([1], "g1", 0)) == np.inf
@@ -184,7 +184,7 @@ def test_red_can_trap_a_graph_dependent_blue(undiscounted):
 def test_partial_goal_probability_with_discount():
     game = JointStateGraph.from_model(adgt.load_model(TWO).with_(discount=0.9))
     # from 1 go to 2 or 3 with 1/2 each; 3 waits forever
-    pol = BluePolicy.from_robot_table(game, {1: {2: 0.5, 3: 0.5}, 2: 4, 3: 3})
+    pol = blue_from_robot_table(game, {1: {2: 0.5, 3: 0.5}, 2: 4, 3: 3})
     with pytest.warns(ModelWarning):
         game.model.check_discount()
     ev = evaluate(game, pol, stay_policy(game))

@@ -8,13 +8,18 @@ import numpy as np
 import pytest
 
 import adgt
-from adgt.errors import ModelError, OptionError
+from adgt.errors import OptionError, PolicyError, StateError
 from adgt.evaluation import evaluate, red_best_response
 from adgt.policy import (
     BluePolicy,
     RedPolicy,
+    blue_from_callable,
+    blue_from_robot_table,
+    blue_from_table,
     equilibrium_policies,
     naive_policy,
+    red_from_callable,
+    red_from_table,
     red_security_policy,
     security_policy,
     state_index,
@@ -156,29 +161,29 @@ def test_red_policy_validation(game):
     a, k, p = state_index(game, ([1], "g1", 0))
     bad = prob.copy()
     bad[a, k, p] = [0.0, 1.0]  # switching without ammo
-    with pytest.raises(OptionError, match="not a move of red"):
+    with pytest.raises(PolicyError, match="not a move of red"):
         RedPolicy(game, bad)
     bad = prob.copy()
     bad[1, 0, p] = [0.5, 0.4]
-    with pytest.raises(OptionError, match="sum to 0.9"):
+    with pytest.raises(PolicyError, match="sum to 0.9"):
         RedPolicy(game, bad)
-    with pytest.raises(OptionError, match="expected shape"):
+    with pytest.raises(PolicyError, match="expected shape"):
         RedPolicy(game, prob[:, :, :1])
     bad = prob.copy()
     bad[1, 0, p] = [1.5, -0.5]
-    with pytest.raises(OptionError, match=">= 0"):
+    with pytest.raises(PolicyError, match=">= 0"):
         RedPolicy(game, bad)
 
 
 def test_blue_policy_validation(game):
     pol = security_policy(game)
-    with pytest.raises(OptionError, match="sum to 0.5"):
+    with pytest.raises(PolicyError, match="sum to 0.5"):
         BluePolicy(game, pol.ptr, pol.act, pol.prob * 0.5)
     wrong = pol.act.copy()
     wrong[0] = game.act_ptr[game.terminal]  # an action of another position
-    with pytest.raises(OptionError, match="is not an action of state"):
+    with pytest.raises(PolicyError, match="is not an action of state"):
         BluePolicy(game, pol.ptr, wrong, pol.prob)
-    with pytest.raises(OptionError, match="ptr"):
+    with pytest.raises(PolicyError, match="ptr"):
         BluePolicy(game, pol.ptr[:-1], pol.act, pol.prob)
 
 
@@ -196,42 +201,42 @@ def test_from_callable_and_tables_reproduce_security(game):
                 j = sec.at(0, k, p)[0][0]
                 sec_moves[(labels, graph)] = tuple(game.model.nodes[v]
                                                    for _, v in game.moves(p, j, k))
-    call = BluePolicy.from_callable(game, f)
+    call = blue_from_callable(game, f)
     np.testing.assert_array_equal(call.act, sec.act)
     np.testing.assert_allclose(call.cost, sec.cost)
-    robot = BluePolicy.from_robot_table(game, {"g1": {1: 2, 2: 4, 3: 4},
+    robot = blue_from_robot_table(game, {"g1": {1: 2, 2: 4, 3: 4},
                                                "g2": {1: 3, 2: 4, 3: 4}})
     np.testing.assert_array_equal(robot.act, sec.act)
-    table = BluePolicy.from_table(game, {((1,), "g1", 1): {(3,): 1.0}}, default=sec)
+    table = blue_from_table(game, {((1,), "g1", 1): {(3,): 1.0}}, default=sec)
     assert table.strategy()[0]["moves"] == [[1, 3]]
     assert table.strategy(([1], "g1", 0))[0]["moves"] == [[1, 2]]
-    with pytest.raises(OptionError, match="missing from the table"):
-        BluePolicy.from_table(game, {(1, "g1", 1): [3]})
+    with pytest.raises(PolicyError, match="missing from the table"):
+        blue_from_table(game, {(1, "g1", 1): [3]})
 
 
 def test_user_policy_errors_name_the_state(game):
-    with pytest.raises(OptionError, match="not edges"):
-        BluePolicy.from_callable(game, lambda pos, g, a: [4])  # 1 -> 4 is no edge
-    with pytest.raises(OptionError, match="sum to"):
-        BluePolicy.from_callable(game, lambda pos, g, a: {(pos[0],): 0.5})
-    with pytest.raises(OptionError, match="not an edge"):
-        BluePolicy.from_robot_table(game, {1: 4})
-    with pytest.raises(ModelError, match="not a node"):
-        BluePolicy.from_robot_table(game, {9: 4})
+    with pytest.raises(PolicyError, match="not edges"):
+        blue_from_callable(game, lambda pos, g, a: [4])  # 1 -> 4 is no edge
+    with pytest.raises(PolicyError, match="sum to"):
+        blue_from_callable(game, lambda pos, g, a: {(pos[0],): 0.5})
+    with pytest.raises(PolicyError, match="not an edge"):
+        blue_from_robot_table(game, {1: 4})
+    with pytest.raises(PolicyError, match="not a node"):
+        blue_from_robot_table(game, {9: 4})
 
 
 def test_red_from_callable_and_table(game):
-    switch = RedPolicy.from_callable(game, lambda pos, g, a: "g2" if g == "g1" else "g1")
+    switch = red_from_callable(game, lambda pos, g, a: "g2" if g == "g1" else "g1")
     assert switch.strategy() == [{"graph": "g2", "probability": 1.0}]
     assert switch.strategy(([1], "g1", 0)) == [{"graph": "g1", "probability": 1.0}]
-    tab = RedPolicy.from_table(game, {((2,), "g1", 1): {"g1": 0.25, "g2": 0.75}})
+    tab = red_from_table(game, {((2,), "g1", 1): {"g1": 0.25, "g2": 0.75}})
     assert [e["probability"] for e in tab.strategy(([2], "g1", 1))] == [0.25, 0.75]
     assert tab.strategy() == [{"graph": "g1", "probability": 1.0}]
 
 
 def test_user_policy_is_evaluated_like_the_same_builtin(game):
     # a red table equal to "never switch" gives the same worst case as stay_policy
-    tab = RedPolicy.from_table(game, {})
+    tab = red_from_table(game, {})
     sec = security_policy(game)
     assert evaluate(game, sec, tab).value() == pytest.approx(evaluate(game, sec,
                                                                       stay_policy(game)).value())
@@ -241,7 +246,64 @@ def test_user_policy_is_evaluated_like_the_same_builtin(game):
 def test_state_index_labels(game):
     assert state_index(game) == game.start_state
     assert state_index(game, (1, "g2", 0)) == (0, 1, game.start)
-    with pytest.raises(ModelError, match="state.ammo"):
+    with pytest.raises(StateError, match="state.ammo"):
         state_index(game, ([1], "g1", 5))
-    with pytest.raises(ModelError, match="graph"):
+    with pytest.raises(StateError, match="graph"):
         state_index(game, ([1], "g9", 0))
+
+
+def test_one_state_index_rule_everywhere(game):
+    """Issue 13: SolveResult.interval and Evaluation.value used to disagree on numpy ints."""
+    sol = adgt.solve(game.model)
+    ev = evaluate(game, *equilibrium_policies(sol))
+    state = ([1], "g1", np.int64(1))
+    want = game.state_index(([1], "g1", 1))
+    assert sol.state_index(state) == state_index(game, state) == want
+    assert sol.interval(state) == sol.interval(([1], "g1", 1))
+    assert ev.value(state) == pytest.approx(ev.value(([1], "g1", 1)))
+    assert sol.state_index((1, "g1", 1)) == sol.state_index(([1], "g1", 1)) == want
+    for bad in (([1], "g1", 9), ([1], "g9", 0), ([99], "g1", 0), "start"):
+        with pytest.raises(StateError):
+            sol.interval(bad)
+        with pytest.raises(StateError):
+            ev.value(bad)
+    assert issubclass(StateError, ValueError) and not issubclass(StateError, adgt.ModelError)
+    assert issubclass(PolicyError, ValueError) and not issubclass(PolicyError, OptionError)
+
+
+def test_flat_index_round_trip(game):
+    s = np.arange(game.num_states)
+    a, k, p = game.split_index(s)
+    assert np.array_equal(game.flat_index(a, k, p), s)
+    assert game.flat_index(*game.split_index(7)) == 7
+    assert game.state_index(game.state_labels(*game.split_index(5))) == game.split_index(5)
+
+
+def test_labelled_strategies_share_one_cutoff(game):
+    from adgt.state_space import STRATEGY_CUTOFF
+
+    sol = adgt.solve(game.model)
+    blue, red = equilibrium_policies(sol)
+    a, k, p = game.start_state
+    assert sol.strategies()["blue"] == blue.strategy() == sol.blue.strategy()
+    assert sol.strategies()["red"] == red.strategy() == game.label_red(sol.red.at(a, k, p))
+    tiny = np.array([0.5 * STRATEGY_CUTOFF, 1 - 0.5 * STRATEGY_CUTOFF])
+    assert [e["graph"] for e in game.label_red(tiny)] == ["g2"]
+    assert len(game.label_red(tiny, cutoff=0.1 * STRATEGY_CUTOFF)) == 2
+
+
+def test_result_holds_policies(game):
+    import dataclasses
+
+    sol = adgt.solve(game.model)
+    assert isinstance(sol.blue, BluePolicy) and isinstance(sol.red, RedPolicy)
+    assert sol.blue_ptr is sol.blue.ptr and sol.blue_act is sol.blue.act
+    assert sol.blue_prob is sol.blue.prob and sol.red_prob is sol.red.prob
+    red = sol.red_prob.copy()
+    again = dataclasses.replace(sol, red_prob=red)
+    assert again.red.prob is red and again.blue_ptr is sol.blue_ptr
+    assert dataclasses.replace(sol, gap=0.0).blue_prob is sol.blue_prob
+    with pytest.raises(ValueError, match="init=False"):
+        dataclasses.replace(sol, blue=sol.blue)
+    with pytest.raises(PolicyError, match="sum to"):
+        dataclasses.replace(sol, blue_prob=0.5 * sol.blue_prob)

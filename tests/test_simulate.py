@@ -12,7 +12,13 @@ import adgt
 from adgt.cli import main
 from adgt.errors import OptionError
 from adgt.evaluation import evaluate, red_best_response
-from adgt.policy import BluePolicy, equilibrium_policies, naive_policy, security_policy, stay_policy
+from adgt.policy import (
+    blue_from_robot_table,
+    equilibrium_policies,
+    naive_policy,
+    security_policy,
+    stay_policy,
+)
 from adgt.simulate import monte_carlo, simulate
 from adgt.state_space import JointStateGraph
 
@@ -106,7 +112,7 @@ def test_monte_carlo_agrees_with_exact_evaluation(mixing, pair):
 
 def test_monte_carlo_geometric_waiting_undiscounted():
     game = JointStateGraph.from_model(adgt.load_model(TWO).with_(discount=1))
-    pol = BluePolicy.from_robot_table(game, {1: {1: 0.5, 2: 0.5}, 2: 4, 3: 4})
+    pol = blue_from_robot_table(game, {1: {1: 0.5, 2: 0.5}, 2: 4, 3: 4})
     mc = monte_carlo(game, pol, stay_policy(game), runs=5000, seed=3)
     assert abs(mc.mean - 10.0) <= 4 * mc.stderr  # exact: 10
     assert mc.mean_steps == pytest.approx(3.0, abs=4 * 1.5 / np.sqrt(5000))  # 1 + 2 waits/2
@@ -114,7 +120,7 @@ def test_monte_carlo_geometric_waiting_undiscounted():
 
 def test_truncated_runs_are_reported():
     game = JointStateGraph.from_model(adgt.load_model(TWO))
-    wait = BluePolicy.from_robot_table(game, {1: 1, 2: 4, 3: 4})
+    wait = blue_from_robot_table(game, {1: 1, 2: 4, 3: 4})
     run = simulate(game, wait, stay_policy(game), seed=0, max_steps=5)
     assert not run.reached_goal and run.num_steps == 5
     assert run.cost[-1] == 5.0
