@@ -20,7 +20,7 @@ from . import __version__
 from .errors import AdgtError, ConvergenceWarning, OptionError
 from .report import evaluation_text, to_json
 
-__all__ = ["main"]
+__all__ = ["build_parser", "library_default", "main"]
 
 EXIT_OK, EXIT_UNCERTIFIED, EXIT_USAGE = 0, 1, 2
 
@@ -58,18 +58,29 @@ def _add_model_options(p: argparse.ArgumentParser, what: str = "path of a YAML m
     p.add_argument("--discount", type=_discount, help="override discount ('auto' or (0, 1])")
 
 
+def library_default(func: Callable[..., Any], name: str) -> Any:
+    """The default of keyword ``name`` of a library function: the CLI never restates one."""
+    import inspect
+
+    return inspect.signature(func).parameters[name].default
+
+
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
     from .matrix_game import SOLVERS
-    from .shapley import METHODS
+    from .shapley import METHODS, solve
 
-    p.add_argument("--method", choices=METHODS, default="layered",
-                   help="layered (ammo sub-games, default) or full value iteration")
-    p.add_argument("--solver", choices=SOLVERS, default=SOLVERS[0],
-                   help="stage-game backend: exact (vectorised simplex, default), "
-                        "clarabel or highs (cvxpy)")
-    p.add_argument("--tol", type=float, default=1e-7,
-                   help="relative width of the certified bracket (default 1e-7)")
-    p.add_argument("--max-iter", type=int, default=10_000, help="maximum sweeps")
+    method, solver = library_default(solve, "method"), library_default(solve, "solver")
+    tol, max_iter = library_default(solve, "tol"), library_default(solve, "max_iter")
+    p.add_argument("--method", choices=METHODS, default=method,
+                   help=f"layered (ammo sub-games) or full value iteration (default {method})")
+    p.add_argument("--solver", choices=SOLVERS, default=solver,
+                   help="stage-game backend: exact (vectorised simplex), clarabel or highs "
+                        f"(cvxpy) (default {solver})")
+    p.add_argument("--tol", type=float, default=tol,
+                   help="relative width of the certified bracket (default "
+                        f"{tol:g})".replace("e-0", "e-"))
+    p.add_argument("--max-iter", type=int, default=max_iter,
+                   help=f"maximum sweeps (default {max_iter})")
     p.add_argument("--distinguishable", action="store_true",
                    help="do not merge states that differ only by a permutation of robots")
     p.add_argument("--workers", type=_nonneg_int, default=1,
@@ -379,7 +390,10 @@ def _add_simulate(sub) -> None:
     p.add_argument("--seed", type=int, required=True, help="seed of the random generator")
     p.add_argument("--runs", type=int, default=1, help="number of runs (default 1: print "
                    "the trajectory; N > 1: Monte Carlo summary)")
-    p.add_argument("--max-steps", type=int, default=10_000, help="cap on the steps of a run")
+    from .simulate import DEFAULT_MAX_STEPS
+
+    p.add_argument("--max-steps", type=int, default=DEFAULT_MAX_STEPS,
+                   help=f"cap on the steps of a run (default {DEFAULT_MAX_STEPS})")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -424,10 +438,16 @@ def _add_random(sub) -> None:
                    help="er: also write the edges leaving the goal and the nodes that cannot "
                    "reach it (with prune_unreachable: true); the model is the same")
     p.add_argument("--seed", type=_nonneg_int, default=None, help="random seed (integer)")
-    p.add_argument("--edge-probability", type=float, default=0.5,
-                   help="probability of each ordered pair being an edge (default 0.5)")
-    p.add_argument("--weights", type=float, nargs="+", default=[2, 4, 8],
-                   help="weights permuted over the graphs on each edge (default 2 4 8)")
+    from .generators import random_model
+
+    edge_p = library_default(random_model, "edge_probability")
+    weights = [int(w) if float(w).is_integer() else w
+               for w in library_default(random_model, "weights")]
+    p.add_argument("--edge-probability", type=float, default=edge_p,
+                   help=f"probability of each ordered pair being an edge (default {edge_p:g})")
+    p.add_argument("--weights", type=float, nargs="+", default=weights,
+                   help="weights permuted over the graphs on each edge (default "
+                        f"{' '.join(map(str, weights))})")
     p.add_argument("--graphs", type=_nonneg_int, default=None,
                    help="number of graphs K (default: one per weight)")
     p.add_argument("--ammo", type=_nonneg_int, default=None,
@@ -635,7 +655,7 @@ def _cmd_draw(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- report
 def _add_report(sub) -> None:
-    from .explorer import MAX_STATES
+    from .explorer import MAX_STATES, page_data
 
     p = sub.add_parser("report", help="write the equilibrium explorer: one self-contained "
                        "HTML page (state picker, strategies, plays, value against ammo)")
@@ -643,9 +663,13 @@ def _add_report(sub) -> None:
                        "adgt export --format json)")
     _add_solver_options(p)
     p.add_argument("--out", required=True, metavar="FILE", help="output HTML file")
-    p.add_argument("--seeds", type=_nonneg_int, nargs="+", default=[0, 1, 2, 3, 4],
-                   help="seeds of the sampled equilibrium plays embedded (default 0 1 2 3 4)")
-    p.add_argument("--max-steps", type=int, default=200, help="cap on the steps of each play")
+    seeds = list(library_default(page_data, "seeds"))
+    max_steps = library_default(page_data, "max_steps")
+    p.add_argument("--seeds", type=_nonneg_int, nargs="+", default=seeds,
+                   help="seeds of the sampled equilibrium plays embedded (default "
+                        f"{' '.join(map(str, seeds))})")
+    p.add_argument("--max-steps", type=int, default=max_steps,
+                   help=f"cap on the steps of each play (default {max_steps})")
     p.add_argument("--all-states", action="store_true",
                    help="embed every state, not only those reachable under the equilibrium")
     p.add_argument("--max-states", type=int, default=None,

@@ -2,7 +2,7 @@
 
 Fixed strategies (paper, eq. expectedOutcome). A pair of stationary strategies
 :math:`(\\pi_{blue}, \\pi_{red})` turns the game into a Markov chain on the flat states
-``s = (alpha * K + k) * P + p``: blue's action and red's next graph are drawn independently,
+``s = game.flat_index(alpha, k, p)``: blue's action and red's next graph are drawn independently,
 so :math:`T_{ss'} = \\sum_{p^+, k^+} \\pi_{blue}(p^+|s)\\,\\pi_{red}(k^+|s)` over the pairs that
 lead to :math:`s' = (p^+, k^+, \\alpha - [k^+ \\ne k])`, and the expected discounted cost is the
 solution of :math:`(I - \\gamma T) J = c` with :math:`c(s) = \\sum_{p^+} \\pi_{blue}(p^+|s)
@@ -31,6 +31,17 @@ Blue's policy iteration starts from the security strategy, which is proper, and 
 
 Exploitability of a solve is ``red_best_response(blue*) - blue_best_response(red*)`` at the
 start state; the solver's certificate bounds it by the width of the value bracket.
+
+Conventions (the whole analysis layer: this module, :mod:`adgt.simulate`,
+:mod:`adgt.sensitivity`, :mod:`adgt.tables`, :mod:`adgt.explorer`, :mod:`adgt.plots`): a
+function of *given strategies* takes the :class:`~adgt.state_space.JointStateGraph` first, then
+``blue``, ``red`` (:func:`evaluate`, :func:`markov_chain`, :func:`reach_probabilities`, the
+best responses, :func:`adgt.simulate.simulate`); a function of *a solve's equilibrium* takes the
+:class:`~adgt.result.SolveResult` first (:func:`exploitability`, :func:`check_equilibrium`,
+:func:`adgt.sensitivity.sensitivity`, :func:`adgt.tables.state_table`). Arrays of per-state
+values are called ``values`` (``Evaluation.values``, ``BestResponse.values``), shape
+``(ammo + 1, K, P)``; a state is given by labels as accepted by
+:meth:`~adgt.state_space.JointStateGraph.state_index`; results export with ``to_dict()``.
 
 References
 ----------
@@ -98,9 +109,11 @@ class Evaluation:
     Attributes
     ----------
     game : JointStateGraph
-    cost : ndarray, shape (ammo + 1, K, P)
-        Expected discounted cost; ``inf`` where it is infinite (:math:`\\gamma = 1` and the goal
-        is missed with positive probability).
+    values : ndarray, shape (ammo + 1, K, P)
+        Expected discounted cost :math:`J(s, \\sigma_{blue}, \\sigma_{red})`; ``inf`` where it
+        is infinite (:math:`\\gamma = 1` and the goal is missed with positive probability).
+        (``values`` is the one name of a value array, as in :class:`BestResponse`; ``cost``
+        is kept as a read-only alias.)
     goal_probability : ndarray, shape (ammo + 1, K, P)
         Probability that every robot eventually reaches the goal.
     blue, red : str
@@ -108,14 +121,19 @@ class Evaluation:
     """
 
     game: JointStateGraph = field(repr=False)
-    cost: NDArray[np.float64] = field(repr=False)
+    values: NDArray[np.float64] = field(repr=False)
     goal_probability: NDArray[np.float64] = field(repr=False)
     blue: str = "user"
     red: str = "user"
 
+    @property
+    def cost(self) -> NDArray[np.float64]:
+        """Alias of :attr:`values` (the expected discounted cost at every state)."""
+        return self.values
+
     def value(self, state: Any = None) -> float:
         """Expected cost at a state (labels ``(positions, graph, ammo)``; None = start)."""
-        return float(self.cost[self.game.state_index(state)])
+        return float(self.values[self.game.state_index(state)])
 
     def probability(self, state: Any = None) -> float:
         """Probability of reaching the goal from a state (None = start)."""
@@ -171,6 +189,12 @@ class BestResponse:
     def value(self, state: Any = None) -> float:
         """Best-response value at a state (labels; None = start state)."""
         return float(self.values[self.game.state_index(state)])
+
+    def to_dict(self, state: Any = None) -> dict:
+        """JSON-safe summary at a state (default: the start state)."""
+        return {"player": self.player, "value": _json_float(self.value(state)),
+                "strategy": self.policy.strategy(state), "num_iter": int(self.num_iter),
+                "residual": float(self.residual), "converged": bool(self.converged)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -378,7 +402,7 @@ def evaluate(game: JointStateGraph, blue: BluePolicy, red: RedPolicy) -> Evaluat
     if transient.any():
         h[transient] = np.clip(_solve_on(T, np.zeros(S), transient, h, 1.0), 0.0, 1.0)
     shape = (game.num_ammo, game.num_graphs, game.num_positions)
-    return Evaluation(game=game, cost=J.reshape(shape), goal_probability=h.reshape(shape),
+    return Evaluation(game=game, values=J.reshape(shape), goal_probability=h.reshape(shape),
                       blue=blue.name, red=red.name)
 
 

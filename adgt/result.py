@@ -197,7 +197,11 @@ class SolveResult:
 
     # ------------------------------------------------------------------ reports
     def to_dict(self, state: State | None = None) -> dict:
-        """JSON-safe summary at a state (default: the start state), as ``adgt solve --json``."""
+        """JSON-safe summary at a state (default: the start state).
+
+        ``adgt solve --json`` prints exactly these keys, plus ``exploitability`` and
+        ``goal_probability`` when the equilibrium check runs (not with ``--no-check``).
+        """
         model = self.model
         a, k, p = self.state_index(state)
         lo, up = float(self.v_lower[a, k, p]), float(self.v_upper[a, k, p])

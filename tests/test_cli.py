@@ -106,3 +106,46 @@ def test_console_script_runs():
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "valid model 'two-branches'" in proc.stdout
+
+
+def test_solver_option_defaults_come_from_the_library():
+    """Issue 13: the CLI reads --method/--solver/--tol/--max-iter defaults from adgt.solve."""
+    import inspect
+
+    import adgt
+    from adgt.cli import build_parser
+    from adgt.explorer import page_data
+    from adgt.generators import random_model
+    from adgt.simulate import DEFAULT_MAX_STEPS
+
+    sig = inspect.signature(adgt.solve).parameters
+    parser = build_parser()
+    for cmd in ("solve", "evaluate", "simulate", "draw", "report", "sensitivity"):
+        args = parser.parse_args([cmd, TWO] + (["--seed", "0"] if cmd == "simulate" else [])
+                                 + (["--out", "x.png"] if cmd in ("draw",) else [])
+                                 + (["--out", "x.html"] if cmd == "report" else []))
+        assert args.method == sig["method"].default
+        assert args.solver == sig["solver"].default
+        assert args.tol == sig["tol"].default
+        assert args.max_iter == sig["max_iter"].default
+    assert parser.parse_args(["simulate", TWO, "--seed", "0"]).max_steps == DEFAULT_MAX_STEPS
+    rep = parser.parse_args(["report", TWO, "--out", "x.html"])
+    page = inspect.signature(page_data).parameters
+    assert rep.seeds == list(page["seeds"].default)
+    assert rep.max_steps == page["max_steps"].default
+    rnd = parser.parse_args(["random", "--nodes", "5"])
+    gen = inspect.signature(random_model).parameters
+    assert rnd.edge_probability == gen["edge_probability"].default
+    assert rnd.weights == list(gen["weights"].default)
+
+
+def test_solve_json_keys_are_to_dict(capsys):
+    """Issue 13: ``adgt solve --json`` prints SolveResult.to_dict() plus the check's two keys."""
+    import adgt
+
+    assert main(["solve", TWO, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    want = adgt.solve(adgt.load_model(TWO)).to_dict()
+    assert set(data) == set(want) | {"exploitability", "goal_probability"}
+    assert main(["solve", TWO, "--json", "--no-check"]) == 0
+    assert set(json.loads(capsys.readouterr().out)) == set(want)

@@ -244,9 +244,9 @@ def test_lookup_errors():
 
 def test_state_errors():
     sol = adgt.solve(adgt.Model.from_dict(BASE))
-    with pytest.raises(adgt.ModelError, match=r"state: expected \(positions, graph, ammo\)"):
+    with pytest.raises(adgt.StateError, match=r"state: expected \(positions, graph, ammo\)"):
         sol.interval((1, "g1"))
-    with pytest.raises(adgt.ModelError, match=r"state.ammo: must be an integer in \[0, 1\]"):
+    with pytest.raises(adgt.StateError, match=r"state.ammo: must be an integer in \[0, 1\]"):
         sol.interval((1, "g1", 5))
 
 

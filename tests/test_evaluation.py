@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 import adgt
 from adgt.bounds import ammo_zero_values, lower_bound, upper_bound
 from adgt.cli import main
-from adgt.errors import ModelWarning, OptionError
+from adgt.errors import ModelWarning, OptionError, PolicyError
 from adgt.evaluation import (
     blue_best_response,
     check_equilibrium,
@@ -352,7 +352,7 @@ def test_named_policies_errors(two):
 def test_policies_of_another_game_are_refused(two):
     _, game = two
     other = JointStateGraph.from_model(adgt.load_model(TWO).with_(ammo=2))
-    with pytest.raises(OptionError, match="another game"):
+    with pytest.raises(PolicyError, match="another game"):
         evaluate(game, security_policy(other), stay_policy(game))
 
 
@@ -416,3 +416,18 @@ def test_property_best_responses_bracket_fixed_strategies(seed, n, robots, ammo)
     np.testing.assert_allclose(blue_best_response(game, stay).values,
                                np.broadcast_to(ammo_zero_values(game), (ammo + 1,) + J_up.shape),
                                rtol=1e-10, atol=1e-10)
+
+
+def test_vocabulary_values_and_to_dict(two):
+    """Issue 13: one name for value arrays (``values``) and ``to_dict`` on every result."""
+    _, game = two
+    sec = security_policy(game)
+    ev = evaluate(game, sec, stay_policy(game))
+    assert ev.cost is ev.values
+    br = red_best_response(game, sec)
+    d = br.to_dict()
+    assert d["player"] == "red" and d["value"] == pytest.approx(br.value())
+    assert d["strategy"] == br.policy.strategy()
+    for name in ("SOLVERS", "EquilibriumCheck", "METHODS", "check_equilibrium", "StateError",
+                 "PolicyError"):
+        assert name in adgt.__all__ and hasattr(adgt, name)
