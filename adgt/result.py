@@ -218,7 +218,7 @@ class SolveResult:
             "converged": self.converged,
             "bounds": {"lower": float(self.bound_lower[a, k, p]),
                        "upper": float(self.bound_upper[a, k, p])},
-            "policy": self.strategies((nodes, model.graphs[k], a)),
+            "policy": self.strategies(("index", a, k, p)),
             "solver": {"method": self.method, "backend": self.solver,
                        "iterations": self.num_iter, "seconds": self.wall_time_s,
                        "tolerance": self.tol, "relative_gap": self.gap,
