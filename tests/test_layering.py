@@ -35,7 +35,8 @@ LAYERS: list[list[str]] = [
     ["model"],                                            # the validated scenario
     ["scenario", "convert", "generators", "state_space"],  # models in and out; the joint graph
     ["bounds", "resources", "certify", "fast_games"],     # bounds, sizes, certificates, kernels
-    ["matrix_game", "result", "policy"],                  # stage games, results, strategies
+    ["matrix_game", "policy"],                            # stage games, strategies
+    ["result"],                                           # the result holds the strategies
     ["evaluation", "simulate"],                           # strategies evaluated and played
     ["shapley", "tables"],                                # the solver; state tables
     ["sensitivity"],                                      # derivatives of the value
