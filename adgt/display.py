@@ -28,14 +28,13 @@ def _table(rows: list[tuple[str, Any]]) -> str:
 
 def _picture(make) -> str:
     """An inline PNG of the figure ``make()`` returns; empty without matplotlib."""
-    try:
-        import matplotlib
+    import importlib.util
 
-        matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
-    except ImportError:
+    if importlib.util.find_spec("matplotlib") is None:
         return ""
-    fig = make()
+    fig = make()  # adgt.plots picks Agg unless the user chose a backend
+    import matplotlib.pyplot as plt
+
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=60, bbox_inches="tight")
     plt.close(fig)
