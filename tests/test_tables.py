@@ -120,3 +120,13 @@ def test_notebook_html():
 
     big = grid_model(7, 7, seed=0)  # 49 nodes: text only
     assert "<img" not in big._repr_html_() and "49" in big._repr_html_()
+
+
+def test_notebook_html_without_matplotlib(monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "matplotlib" else real(name, *a))
+    page = adgt.load_model(TWO)._repr_html_()
+    assert "<table>" in page and "<img" not in page
