@@ -7,9 +7,9 @@ import subprocess
 import sys
 
 import pytest
-from conftest import MODELS
 
 from adgt.cli import main
+from conftest import MODELS
 
 TWO = str(MODELS / "two-branches.yaml")
 

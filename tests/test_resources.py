@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import MODELS, tiny_random_model
 
 import adgt
 from adgt import resources
@@ -23,6 +22,7 @@ from adgt.resources import (
     parse_bytes,
 )
 from adgt.state_space import JointStateGraph
+from conftest import MODELS, tiny_random_model
 
 TWO = str(Path(__file__).resolve().parents[1] / "models" / "two-branches.yaml")
 

@@ -8,13 +8,13 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import MODELS, tiny_random_model
 
 import adgt
 from adgt.cli import main
 from adgt.evaluation import _chain, reach_probabilities
 from adgt.policy import equilibrium_policies, naive_policy, red_security_policy
 from adgt.tables import COLUMNS, state_table
+from conftest import MODELS, tiny_random_model
 
 TWO = MODELS / "two-branches.yaml"
 
