@@ -27,7 +27,7 @@ from .evaluation import (
     red_best_response,
 )
 from .generators import random_model
-from .matrix_game import MatrixGameSolution, solve_matrix_game
+from .matrix_games import MatrixGameSolution, solve_matrix_game
 from .model import AUTO_DISCOUNT, Model
 from .policy import (
     BluePolicy,

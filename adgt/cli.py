@@ -59,7 +59,7 @@ def _add_model_options(p: argparse.ArgumentParser, what: str = "path of a YAML m
 
 
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
-    from .matrix_game import SOLVERS
+    from .matrix_games import SOLVERS
     from .shapley import METHODS
 
     p.add_argument("--method", choices=METHODS, default="layered",

@@ -40,7 +40,7 @@ import math
 import time
 import warnings
 from concurrent.futures import Executor
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,34 +55,19 @@ from .certify import (
     verify_bracket,
 )
 from .errors import ConvergenceWarning, OptionError, SolverError
-from .matrix_game import SOLVERS, BlockSolver, _segment_argmin
+from .matrix_games import SOLVERS, BlockSolver, WarmStart
+from .matrix_games.exact import _segment_argmin, undominated_mask
 from .model import Model
+from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket
 from .resources import check_resources
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
+from .stage_games import stage_payoffs
 from .state_space import JointStateGraph
 
-__all__ = ["solve", "METHODS", "bellman_operator", "stage_payoffs", "undominated_columns",
-           "polish_bracket", "POLISH_MAX_CHOICES"]
+__all__ = ["solve", "METHODS", "bellman_operator", "undominated_columns", "POLISH_MAX_CHOICES"]
 
 #: Canonical method names accepted by ``solve(method=...)``.
 METHODS = ("layered", "full")
-
-
-def stage_payoffs(game: JointStateGraph, V: NDArray[np.float64], k: int,
-                  alpha: int, cols: slice | None = None) -> NDArray[np.float64]:
-    """The Q matrices of every position in graph ``k`` with ammo ``alpha``.
-
-    Returns an array of shape (m, A): row i is red's i-th move ``game.red_rows(k, alpha)[i]``,
-    the columns are all blue actions (CSR over positions by ``game.act_ptr``), or only the
-    actions ``cols`` (a slice of the CSR columns).
-    """
-    gamma = game.model.discount
-    rows = game.red_rows(k, alpha)
-    Vrows = np.stack([V[alpha if r == k else alpha - 1, r] for r in rows])  # (m, P)
-    cols = slice(None) if cols is None else cols
-    Q = gamma * np.take(Vrows, game.act_next[cols], axis=1)
-    Q += game.act_cost[cols, k]  # in place keeps Q C-ordered (row reductions stay fast)
-    return Q
 
 
 #: Prune a sub-game again when its widest bracket has shrunk by this factor since the last time.
@@ -123,8 +108,8 @@ def bellman_operator(game: JointStateGraph, V: NDArray[np.float64], *,
     up = np.zeros_like(V)
     for a in range(game.num_ammo):
         for k in range(game.num_graphs):
-            low, upp, *_ = bs.solve(stage_payoffs(game, V, k, a), game.act_ptr, None)
-            lo[a, k], up[a, k] = low, upp
+            sol = bs.solve(stage_payoffs(game, V, k, a), game.act_ptr)
+            lo[a, k], up[a, k] = sol.lower, sol.upper
     return 0.5 * (lo + up), lo, up
 
 
@@ -142,8 +127,9 @@ class _Block:
         # vector per block would need (ammo + 1) K A floats (4.4 GB at 26 M joint actions)
         self.num_actions = game.num_actions
         self.set_pure(blue0)  # security action guarantees T_y U0 <= U0
-        self.sup_lo: list | None = None
-        self.sup_up: list | None = None
+        #: Warm starts of the lower and upper iterate's stage games, per position chunk.
+        self.sup_lo: list[WarmStart | None] | None = None
+        self.sup_up: list[WarmStart | None] | None = None
         self.iterations = 0
         #: Undominated columns (bool over all actions), or None for all of them.
         self.keep: NDArray[np.bool_] | None = None
@@ -195,14 +181,14 @@ class _Block:
                 sups = getattr(self, name)
                 if sups is None or sups[c] is None:
                     continue
-                if not isinstance(sups[c], np.ndarray) or c not in old:
+                if sups[c].bases is None or c not in old:
                     sups[c] = None
                     continue
                 c0, c1 = int(ptr[p0]), int(ptr[p1])
                 cptr = ptr[p0:p1 + 1] - c0
                 idx_old, qptr_old = old[c]
                 idx_new, qptr_new = self.kept_columns(c, c0, c1, cptr)
-                basis = sups[c]
+                basis = sups[c].bases
                 blue = basis >= 0
                 glob = idx_old[np.where(blue, qptr_old[:-1, None] + basis, 0)]
                 at = np.minimum(np.searchsorted(idx_new, glob), idx_new.size - 1)
@@ -212,7 +198,7 @@ class _Block:
                 new = np.where(blue, local, basis)
                 m = basis.shape[1]
                 new[lost] = -np.arange(1, m + 1)
-                sups[c] = new
+                sups[c] = WarmStart(bases=new)
 
     def kept_columns(self, c: int, c0: int, c1: int, cptr: NDArray[np.int64]):
         """Global indices of the kept columns of chunk c and their CSR pointer (cached)."""
@@ -235,22 +221,19 @@ def undominated_columns(game: JointStateGraph, L: NDArray[np.float64], U: NDArra
     by b in :math:`\mathcal Q(V^*)`, so the restricted operator has the same fixed point,
     maps lower bounds to lower bounds and upper to upper, and red's guarantee against the
     kept columns extends to the dropped ones (each is worse for blue than b in every row).
-    The reference column b is always kept. Returns a boolean mask over all actions.
+    The reference column b is always kept, and the comparison has a margin of
+    :math:`10^{-9}\max(1, |\mathcal Q(U)_{rb}|)` (the round-off of the bounds themselves).
+    Returns a boolean mask over all actions; the rule runs compiled
+    (:func:`~adgt.matrix_games.exact.undominated_mask`; no arithmetic beyond the margin, so it
+    is bit-identical to the numpy formula it replaced).
     """
     ptr = game.act_ptr
     keep = np.ones(game.num_actions, dtype=bool)
     for p0, p1 in _position_chunks(game):
         c0, c1 = int(ptr[p0]), int(ptr[p1])
-        sizes = np.diff(ptr[p0:p1 + 1])
-        starts = ptr[p0:p1] - c0
         QL = stage_payoffs(game, L, k, alpha, slice(c0, c1))
         QU = stage_payoffs(game, U, k, alpha, slice(c0, c1))
-        worst = QU.max(axis=0)
-        ref = _segment_argmin(worst, np.concatenate([starts, [c1 - c0]]))
-        Qref = np.repeat(QU[:, ref], sizes, axis=1)
-        margin = 1e-9 * np.maximum(1.0, np.abs(Qref))  # round-off of the bounds themselves
-        keep[c0:c1] = ~np.all(Qref + margin < QL, axis=0)
-        keep[c0 + ref] = True
+        keep[c0:c1] = undominated_mask(QL, QU, ptr[p0:p1 + 1] - c0)
     return keep
 
 
@@ -283,13 +266,15 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
         else:
             cols, qptr = block.kept_columns(c, c0, c1, cptr)
         QL = stage_payoffs(game, L, k, a, cols)
-        lowL, _, xL, _, block.sup_lo[c] = bs.solve(QL, qptr, block.sup_lo[c], where)
+        solL = bs.solve(QL, qptr, block.sup_lo[c], where)
         del QL
+        block.sup_lo[c] = solL.warm
+        lowL, xL = solL.lower, solL.x
         QU = stage_payoffs(game, U, k, a, cols)
-        _, upU, _, yU, block.sup_up[c] = bs.solve(
-            QU, qptr, block.sup_up[c], where,
-            extra_supports=block.sup_lo[c] if isinstance(block.sup_lo[c], list) else None)
+        solU = bs.solve(QU, qptr, block.sup_up[c], where, extra_supports=solL.warm.supports)
         del QU
+        block.sup_up[c] = solU.warm
+        upU, yU = solU.upper, solU.y
         # outward rounding: lowL / upU are floating-point sums of non-negative terms; make
         # them rigorous bounds of the exact stage values for the exactly normalised x and y
         # (with 4x the roundings: the slack left at each state then also covers the margin
@@ -449,6 +434,39 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     SolverError
         When a stage game cannot be solved, or the bounds cross (a defect, never clamped).
     """
+    _check_options(method, solver, tol, max_iter)
+    check_resources(model, reduce=reduce, game=game)  # refuse before building (issue 7)
+    model.check_discount()
+    t0 = time.perf_counter()
+    if game is None:
+        game = JointStateGraph.from_model(model, reduce=reduce)
+    t_build = time.perf_counter() - t0
+    start = _start(game, method, solver)
+    if polish is None:
+        polish = game.num_actions * game.num_graphs * game.num_ammo <= POLISH_MAX_CHOICES
+    if method == "layered":
+        run = _layered(game, start, tol, max_iter, prune, solver, polish, executor)
+    else:
+        run = _full(game, start, tol, max_iter, polish)
+    res = _assemble(game, start, run, method, solver, tol, max_iter, t_build)
+    if polish:
+        res = polish_bracket(res, rounds=3 if run.converged else STRATEGY_ITERATION_ROUNDS)
+    t1 = time.perf_counter()
+    res = _final_verification(res, start.L0, start.U0, start.strategies)
+    stats = {**res.stage_stats, "verification_seconds": run.verify_seconds
+             + time.perf_counter() - t1}
+    res = replace(res, wall_time_s=time.perf_counter() - t0, stage_stats=stats)
+    if not res.converged:
+        lo, up = res.interval()
+        warnings.warn(
+            f"the certified bracket did not close (method {method}, {run.sweeps} sweeps"
+            f"{'' if stats['verified'] else ', verification failed'}): start-state value in "
+            f"[{lo!r}, {up!r}]", ConvergenceWarning, stacklevel=2)
+    return res
+
+
+def _check_options(method: str, solver: str, tol: float, max_iter: int) -> None:
+    """Raise OptionError for an unknown method or solver, or a bad tolerance or limit."""
     if method not in METHODS:
         raise OptionError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if solver not in SOLVERS:
@@ -457,118 +475,144 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         raise OptionError(f"tol: must be a number in (0, 1), got {tol!r}")
     if not (isinstance(max_iter, int) and max_iter >= 1):
         raise OptionError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
-    check_resources(model, reduce=reduce, game=game)  # refuse before building (issue 7)
-    model.check_discount()
-    t0 = time.perf_counter()
-    if game is None:
-        game = JointStateGraph.from_model(model, reduce=reduce)
-    t_build = time.perf_counter() - t0
+
+
+@dataclass
+class _Start:
+    """The verified starting point of both methods.
+
+    ``U0`` is a super-solution proved for blue's security strategy (``T_y0 U0 <= U0``),
+    ``L0 = 0`` a sub-solution for red's "never switch" (costs are >= 0); ``strategies`` are
+    the result arrays of those strategies, ``blocks`` the iterate state per (ammo, graph).
+    """
+
+    blocks: dict[tuple[int, int], _Block]
+    bs: BlockSolver
+    L0: NDArray[np.float64]
+    U0: NDArray[np.float64]
+    strategies: dict
+    J_lo: NDArray[np.float64]
+    J_up: NDArray[np.float64]
+
+
+@dataclass
+class _Run:
+    """What an iteration method returns: the bracket, the blocks' strategies and counters."""
+
+    L: NDArray[np.float64]
+    U: NDArray[np.float64]
+    blocks: dict[tuple[int, int], _Block]
+    sweeps: int = 0
+    history: list[float] = field(default_factory=list)
+    converged: bool = True
+    kept: int = 0
+    verify_seconds: float = 0.0
+
+
+def _start(game: JointStateGraph, method: str, solver: str) -> _Start:
+    """Blocks with blue's security strategy and the verified starting bracket [L0, U0]."""
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
-    floor = value_floor(model)
     J_up = upper_bound(game)
     J_lo = lower_bound(game)
-    Dbar = worst_case_distances(model)[game.positions].sum(axis=1)
+    Dbar = worst_case_distances(game.model)[game.positions].sum(axis=1)
     # blue's security action per (k, p): argmin C_k + D_bar(p+)
     # (float ties, e.g. 2e-9 + 2e9 == 2e9, go to the action closer to the goal)
     sec = np.stack([_segment_argmin(game.act_cost[:, k] + Dbar[game.act_next], game.act_ptr,
                                     tiebreak=Dbar[game.act_next]) for k in range(K)])
     bs = BlockSolver(solver)
     blocks = {(a, k): _Block(game, k, a, sec[k]) for a in range(A1) for k in range(K)}
-    start_strategies = _strategies(game, blocks)
+    strat = _strategies(game, blocks)
     # a verified super-solution for the security strategy: U0 with T_y0 U0 <= U0
     U0 = np.broadcast_to(J_up if method == "layered" else Dbar, (A1, K, P)).copy()
     U0[:, :, game.terminal] = 0.0
-    U0, ok = inflate_upper(game, U0, start_strategies["blue_ptr"], start_strategies["blue_act"],
-                           start_strategies["blue_prob"])
+    U0, ok = inflate_upper(game, U0, strat["blue_ptr"], strat["blue_act"], strat["blue_prob"])
     if not ok.all():
         raise SolverError("could not prove the starting upper bound (blue security strategy) at "
                           + _state_name(game, np.argwhere(~ok)[0]))
-    if polish is None:
-        polish = game.num_actions * K * A1 <= POLISH_MAX_CHOICES
     L0 = np.zeros((A1, K, P))  # T_x 0 >= 0 for red's "never switch": costs are >= 0
-    history: list[float] = []
-    converged = True
-    sweeps = 0
-    kept = 0
-    t_verify = 0.0
+    return _Start(blocks, bs, L0, U0, strat, J_lo, J_up)
 
-    if method == "layered":
-        L, U = L0.copy(), U0.copy()
-        t1 = time.perf_counter()
-        _install_ammo_zero(game, blocks, L, U)  # verified discounted shortest paths, or [0, U0]
-        t_verify += time.perf_counter() - t1
-        for a in range(A1):
-            if a > 0:
-                L[a] = L[0]  # T_stay L[0] >= L[0] holds at every layer (the same inequality)
-            target = tol * (a + 1) / A1
-            if executor is None or K == 1:
-                outcomes = [_iterate_subgame(game, blocks[(a, k)], bs, L, U, target, max_iter,
-                                             prune and a > 0, solver, floor, polish)
-                            for k in range(K)]
-            else:
-                # the K sub-games of a layer only read layer a - 1 and themselves
-                futures = [executor.submit(_subgame_task, game, blocks[(a, k)], L, U, target,
-                                           max_iter, prune and a > 0, solver, floor, polish)
-                           for k in range(K)]
-                outcomes = []
-                for k, fut in enumerate(futures):
-                    Lk, Uk, blk, out, stats = fut.result()
-                    L[a, k], U[a, k], blocks[(a, k)] = Lk, Uk, blk
-                    bs.stats.merge(stats)
-                    outcomes.append(out)
-            for n_sweeps, hist, ok_, n_kept in outcomes:  # in k order: same as serial
-                sweeps += n_sweeps
-                history.extend(hist)
-                converged &= ok_
-                kept += n_kept
-    else:
-        L, U = L0.copy(), U0.copy()
-        while True:
-            g = float(relative_gap(L, U, floor).max())
-            if g <= tol:
-                break
-            if sweeps >= max_iter:
-                converged = False
-                break
-            Lold, Uold = L, U
-            L, U = L.copy(), U.copy()
-            for blk in blocks.values():  # Jacobi sweep: read the old iterate, write the new
-                _step(game, blk, bs, Lold, Uold, L, U)
-            sweeps += 1
-            history.append(float(relative_gap(L, U, floor).max()))
-            if np.array_equal(Lold, L) and np.array_equal(Uold, U):
-                converged = False
-                break
-            if polish and _stalls(history, tol, max_iter - sweeps):
-                converged = False
-                break
-    _check_crossing(game, L, U)
-    res = SolveResult.from_blocks(
-        game=game, v_lower=L, v_upper=U, blocks=blocks, bound_lower=J_lo,
-        bound_upper=np.broadcast_to(J_up, (A1, K, P)).copy(), num_iter=sweeps,
-        converged=converged, method=method, solver=solver, tol=tol, max_iter=max_iter,
-        wall_time_s=0.0, build_time_s=t_build, history=history,
-        stage_stats={**bs.stats.as_dict(), "kept_columns": kept,
-                     "value_iteration_converged": converged},
-    )
-    if polish:
-        res = polish_bracket(res, rounds=3 if converged else STRATEGY_ITERATION_ROUNDS)
+
+def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, prune: bool,
+             solver: str, polish: bool, executor: Executor | None) -> _Run:
+    """The sub-game decomposition: exact ammo level 0, then K sub-games per level."""
+    A1, K = game.num_ammo, game.num_graphs
+    floor = value_floor(game.model)
+    blocks, bs = start.blocks, start.bs
+    run = _Run(start.L0.copy(), start.U0.copy(), blocks)
+    L, U = run.L, run.U
     t1 = time.perf_counter()
-    res = _final_verification(res, L0, U0, start_strategies)
-    t_verify += time.perf_counter() - t1
-    stats = {**res.stage_stats, "verification_seconds": t_verify}
-    res = replace(res, wall_time_s=time.perf_counter() - t0, stage_stats=stats)
-    if not res.converged:
-        lo, up = res.interval()
-        warnings.warn(
-            f"the certified bracket did not close (method {method}, {sweeps} sweeps"
-            f"{'' if stats['verified'] else ', verification failed'}): start-state value in "
-            f"[{lo!r}, {up!r}]", ConvergenceWarning, stacklevel=2)
-    return res
+    _install_ammo_zero(game, blocks, L, U)  # verified discounted shortest paths, or [0, U0]
+    run.verify_seconds += time.perf_counter() - t1
+    for a in range(A1):
+        if a > 0:
+            L[a] = L[0]  # T_stay L[0] >= L[0] holds at every layer (the same inequality)
+        target = tol * (a + 1) / A1
+        if executor is None or K == 1:
+            outcomes = [_iterate_subgame(game, blocks[(a, k)], bs, L, U, target, max_iter,
+                                         prune and a > 0, solver, floor, polish)
+                        for k in range(K)]
+        else:
+            # the K sub-games of a layer only read layer a - 1 and themselves
+            futures = [executor.submit(_subgame_task, game, blocks[(a, k)], L, U, target,
+                                       max_iter, prune and a > 0, solver, floor, polish)
+                       for k in range(K)]
+            outcomes = []
+            for k, fut in enumerate(futures):
+                Lk, Uk, blk, out, stats = fut.result()
+                L[a, k], U[a, k], blocks[(a, k)] = Lk, Uk, blk
+                bs.stats.merge(stats)
+                outcomes.append(out)
+        for n_sweeps, hist, ok_, n_kept in outcomes:  # in k order: same as serial
+            run.sweeps += n_sweeps
+            run.history.extend(hist)
+            run.converged &= ok_
+            run.kept += n_kept
+    return run
 
 
-#: Strategy-iteration rounds of :func:`polish_bracket` when value iteration did not close.
-STRATEGY_ITERATION_ROUNDS = 30
+def _full(game: JointStateGraph, start: _Start, tol: float, max_iter: int,
+          polish: bool) -> _Run:
+    """Jacobi value iteration on the whole game (an independent check of the layered one)."""
+    floor = value_floor(game.model)
+    run = _Run(start.L0.copy(), start.U0.copy(), start.blocks)
+    L, U = run.L, run.U
+    while True:
+        g = float(relative_gap(L, U, floor).max())
+        if g <= tol:
+            break
+        if run.sweeps >= max_iter:
+            run.converged = False
+            break
+        Lold, Uold = L, U
+        L, U = L.copy(), U.copy()
+        for blk in start.blocks.values():  # Jacobi sweep: read the old iterate, write the new
+            _step(game, blk, start.bs, Lold, Uold, L, U)
+        run.sweeps += 1
+        run.history.append(float(relative_gap(L, U, floor).max()))
+        if np.array_equal(Lold, L) and np.array_equal(Uold, U):
+            run.converged = False
+            break
+        if polish and _stalls(run.history, tol, max_iter - run.sweeps):
+            run.converged = False
+            break
+    run.L, run.U = L, U
+    return run
+
+
+def _assemble(game: JointStateGraph, start: _Start, run: _Run, method: str, solver: str,
+              tol: float, max_iter: int, t_build: float) -> SolveResult:
+    """The result of an iteration method (bounds checked for crossing, never clamped)."""
+    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
+    _check_crossing(game, run.L, run.U)
+    return SolveResult.from_blocks(
+        game=game, v_lower=run.L, v_upper=run.U, blocks=run.blocks, bound_lower=start.J_lo,
+        bound_upper=np.broadcast_to(start.J_up, (A1, K, P)).copy(), num_iter=run.sweeps,
+        converged=run.converged, method=method, solver=solver, tol=tol, max_iter=max_iter,
+        wall_time_s=0.0, build_time_s=t_build, history=run.history,
+        stage_stats={**start.bs.stats.as_dict(), "kept_columns": run.kept,
+                     "value_iteration_converged": run.converged},
+    )
 
 
 def _state_name(game: JointStateGraph, idx) -> str:
@@ -619,149 +663,6 @@ def _install_ammo_zero(game: JointStateGraph, blocks: dict, L: NDArray, U: NDArr
         return
     for k in range(K):  # keep the security strategy that proves U0
         blocks[(0, k)].set_pure(old[k])
-
-
-def _stage_strategies(res: SolveResult, V: NDArray[np.float64]) -> dict:
-    """Both players' stage-game strategies at the values V, over all columns (exact backend)."""
-    game = res.game
-    bs = BlockSolver("exact")
-
-    def blocks():
-        for a in range(game.num_ammo):
-            for k in range(game.num_graphs):
-                _, _, x, y, _ = bs.solve(stage_payoffs(game, V, k, a), game.act_ptr, None)
-                yield game.red_rows(k, a), x, y
-
-    return strategy_arrays(game, blocks())
-
-
-#: Policy iteration of the polish switches action on any improvement above this (relative):
-#: a few units of round-off, so that near-ties (e.g. waiting at 1e-9 per step) are resolved.
-BEST_RESPONSE_TOL = 1e-15
-
-
-def _best_responses(res: SolveResult, strategies: dict):
-    """``(J^min_x, J^max_y)`` of the given strategies (exact MDP solutions), or None."""
-    from .evaluation import blue_best_response, red_best_response  # evaluation -> policy
-    from .policy import equilibrium_policies
-
-    blue, red = equilibrium_policies(replace(res, **strategies))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        try:
-            rbr = red_best_response(res.game, blue, tol=BEST_RESPONSE_TOL)
-            bbr = blue_best_response(res.game, red, tol=BEST_RESPONSE_TOL)
-        except SolverError:
-            return None
-    return bbr.values, rbr.values
-
-
-def _merge_blue(old: dict, new: dict, take: NDArray[np.bool_]) -> dict:
-    """Blue CSR strategy taking ``new`` at the flat states ``take`` and ``old`` elsewhere."""
-    n_old, n_new = np.diff(old["blue_ptr"]), np.diff(new["blue_ptr"])
-    counts = np.where(take, n_new, n_old)
-    ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    sel_old = np.repeat(~take, n_old)
-    sel_new = np.repeat(take, n_new)
-    state_old = np.repeat(np.arange(take.size), n_old)[sel_old]
-    state_new = np.repeat(np.arange(take.size), n_new)[sel_new]
-    state = np.concatenate([state_old, state_new])
-    order = np.argsort(state, kind="stable")
-    act = np.concatenate([old["blue_act"][sel_old], new["blue_act"][sel_new]])[order]
-    prob = np.concatenate([old["blue_prob"][sel_old], new["blue_prob"][sel_new]])[order]
-    return {"blue_ptr": ptr, "blue_act": act, "blue_prob": prob}
-
-
-def _current(res: SolveResult) -> dict:
-    return {"red_prob": res.red_prob, "blue_ptr": res.blue_ptr, "blue_act": res.blue_act,
-            "blue_prob": res.blue_prob}
-
-
-def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tuple | None:
-    """Combine a candidate (strategies and their best-response values) with the bracket.
-
-    The candidate's values are lowered/raised until proved for its own strategies
-    (:func:`~adgt.certify.inflate_lower`, :func:`~adgt.certify.inflate_upper`); then, state by
-    state, the better of the old and the new bound is kept together with the strategy that
-    proves it, and the combination is verified as a whole. Returns ``(L, U, strategies,
-    whole)`` or None when nothing was proved (``whole``: the candidate won everywhere).
-    """
-    game = res.game
-    lo, up = values
-    lo = np.where(np.isfinite(lo), lo, 0.0)
-    lo[:, :, game.terminal] = 0.0
-    up = up.copy()
-    up[:, :, game.terminal] = 0.0
-    Lc, lok = inflate_lower(game, lo, cand["red_prob"])
-    finite = np.all(np.isfinite(up))
-    Uc, uok = (inflate_upper(game, up, cand["blue_ptr"], cand["blue_act"], cand["blue_prob"])
-               if finite else (up, np.zeros(up.shape, dtype=bool)))
-    useL, useU = lok.all(), uok.all()
-    if not (useL or useU):
-        return None
-    takeL = (Lc > L) if useL else np.zeros(L.shape, dtype=bool)
-    takeU = (Uc < U) if useU else np.zeros(U.shape, dtype=bool)
-    if not (takeL.any() or takeU.any()):
-        return None
-    newL = np.where(takeL, Lc, L)
-    newU = np.where(takeU, Uc, U)
-    red = np.where(takeL[..., None], cand["red_prob"], cur["red_prob"])
-    blue = _merge_blue(cur, cand, takeU.ravel())
-    strat = {"red_prob": red, **blue}
-    ver = verify_bracket(game, newL, newU, red, blue["blue_ptr"], blue["blue_act"],
-                         blue["blue_prob"])
-    if not ver.ok or np.any(newL > newU):
-        return None
-    whole = bool(takeL.all() and takeU.all())
-    return newL, newU, strat, whole
-
-
-def polish_bracket(res: SolveResult, *, rounds: int = 3) -> SolveResult:
-    """Tighten a certified bracket with exact best responses and strategy iteration.
-
-    For *any* stationary blue strategy y, red's best-response value :math:`J^{max}_y` bounds
-    :math:`V^*` from above, and for any red strategy x blue's best response :math:`J^{min}_x`
-    bounds it from below; both are MDP solutions (policy iteration with sparse linear
-    solves, :mod:`adgt.evaluation`). Round 0 uses the returned strategies, so the bracket
-    becomes their exploitability. Each further round is a Hoffman-Karp step on both sides:
-    red's stage-game strategies at L and blue's at U, then the other player's exact best
-    response. Every candidate is floating point, so it enters the bracket only after
-    :mod:`adgt.certify` has proved it (lowered/raised by the round-off it needs); a candidate
-    that cannot be proved is rejected and the previous bracket kept.
-    """
-    floor = value_floor(res.model)
-    L, U = res.v_lower, res.v_upper
-    cur = _current(res)
-    polished, raw = False, None
-    for r in range(rounds + 1):
-        gap = float(relative_gap(L, U, floor).max())
-        if r > 0 and gap <= 1e-15:
-            break
-        if r == 0:
-            cand = cur
-        else:
-            red = _stage_strategies(res, L)["red_prob"]
-            blue = _stage_strategies(res, U)
-            cand = {"red_prob": red, "blue_ptr": blue["blue_ptr"], "blue_act": blue["blue_act"],
-                    "blue_prob": blue["blue_prob"]}
-        values = _best_responses(res, cand)
-        if values is None:
-            break
-        out = _try_candidate(res, L, U, cur, cand, values)
-        if out is None:
-            if r > 0:
-                break
-            continue
-        L, U, cur, whole = out
-        polished = True
-        raw = values if (r == 0 or whole) else None
-        if r > 0 and float(relative_gap(L, U, floor).max()) > (1 - 1e-3) * gap:
-            break  # no longer closing
-    if not polished:
-        return res
-    gap = float(relative_gap(L, U, floor).max())
-    return replace(res, v_lower=L, v_upper=U, **cur, gap=gap, polished=True,
-                   best_response_values=raw)
 
 
 def _final_verification(res: SolveResult, L0, U0, start: dict) -> SolveResult:

@@ -374,7 +374,7 @@ def _build_study(spec: Any, base_dir: Path, quick: bool,  # noqa: C901 - a linea
         problems.append(f"solve: must be a mapping with keys among {', '.join(_SOLVE_KEYS)}, "
                         f"got {solve_opts!r}")
         solve_opts = {}
-    from .matrix_game import SOLVERS
+    from .matrix_games import SOLVERS
     from .shapley import METHODS
 
     if solve_opts.get("method", "layered") not in METHODS:

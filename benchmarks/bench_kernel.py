@@ -9,7 +9,7 @@ Three measurements, both kernels in the same run (medians of ``--repeat`` interl
    (the bases the solver really passed). Reported in microseconds per stage game.
 2. **adgt.solve** on ``bench_scaling.py --one 10 4 5`` (tol 1e-6), in-process, once per kernel
    per repeat (the numpy kernel is selected by replacing ``ExactBlockSolver`` in
-   ``adgt.matrix_game`` for the run: there is no option for it, by design).
+   ``adgt.matrix_games.block`` for the run: there is no option for it, by design).
 3. **First call** of the compiled kernels in a fresh interpreter (numba import, compile or
    cache load, one small solve, pruning and certificate call), with an empty
    ``NUMBA_CACHE_DIR`` (cold) and again with the cache that run wrote (warm).
@@ -42,15 +42,15 @@ from bench_scaling import run_one  # noqa: E402
 from instances import paper_model  # noqa: E402
 
 import adgt  # noqa: E402
-from adgt import fast_games, matrix_game  # noqa: E402
-from adgt.fast_games import ExactBlockSolver  # noqa: E402
+from adgt.matrix_games import block, exact  # noqa: E402
+from adgt.matrix_games.exact import ExactBlockSolver  # noqa: E402
 
 KERNELS = ("numpy", "numba")  # baseline first
 FIRST_CALL = """
 import time
 t0, c0 = time.perf_counter(), time.process_time()
 import numpy as np
-from adgt.fast_games import ExactBlockSolver, block_bounds, undominated_mask
+from adgt.matrix_games.exact import ExactBlockSolver, block_bounds, undominated_mask
 Q = np.array([[9.0, 6.0, 1.0], [3.0, 12.0, 2.0]])
 ptr = np.array([0, 3])
 res = ExactBlockSolver().solve(Q, ptr)
@@ -107,15 +107,15 @@ def time_blocks(calls: list[tuple], kernel: str, warm: bool) -> tuple[float, flo
 
 def time_solve(kernel: str) -> dict:
     """``run_one(10, 4, 5)`` of bench_scaling with one kernel."""
-    original = matrix_game.ExactBlockSolver
-    matrix_game.ExactBlockSolver = functools.partial(original, kernel=kernel)
+    original = block.ExactBlockSolver
+    block.ExactBlockSolver = functools.partial(original, kernel=kernel)
     try:
         c0 = time.process_time()
         row = run_one(10, 4, 5, 0, 1e-6, "exact")
         row["cpu_s"] = time.process_time() - c0  # includes drawing the instance
         return row
     finally:
-        matrix_game.ExactBlockSolver = original
+        block.ExactBlockSolver = original
 
 
 def first_call(cache_dir: str) -> tuple[float, float]:
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = sorted({Q.shape[0] for Q, _, _ in calls})
     print(f"recorded {len(calls)} blocks, {games:,} stage games ({warm_games:,} with a warm "
           f"basis), {cols:,} columns, rows {rows}", flush=True)
-    fast_games.ExactBlockSolver().solve(*calls[0][:2])  # compile/load outside the timing
+    exact.ExactBlockSolver().solve(*calls[0][:2])  # compile/load outside the timing
     times: dict[tuple[str, bool], list[tuple[float, float]]] = {}
     for _ in range(args.repeat):
         for warm in (False, True):

@@ -1,4 +1,4 @@
-"""The vectorised exact backend (adgt.fast_games) against scipy's LP and the cvxpy backends."""
+"""The vectorised exact backend (adgt.matrix_games.exact) against scipy LP and the cvxpy LPs."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from conftest import lp_value
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from adgt.fast_games import KERNELS, ExactBlockSolver, solve_game_exact
-from adgt.matrix_game import solve_matrix_game
+from adgt.matrix_games import solve_matrix_game
+from adgt.matrix_games.exact import KERNELS, ExactBlockSolver, solve_game_exact
 
 TOL = 1e-9  # agreement with the LP references
 CERT = 1e-12  # certificate of the exact backend, relative to max |Q|

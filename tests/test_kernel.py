@@ -1,4 +1,4 @@
-"""The compiled stage-game kernels (adgt._kernels) against scipy's LP and the numpy reference."""
+"""The compiled kernels (adgt.matrix_games._kernels) against scipy LP and the numpy reference."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from conftest import lp_value
 
-from adgt import fast_games
 from adgt.errors import OptionError
-from adgt.fast_games import ExactBlockSolver, block_bounds, undominated_mask
+from adgt.matrix_games import exact
+from adgt.matrix_games.exact import ExactBlockSolver, block_bounds, undominated_mask
 
 REL = 1e-9  # values and certificates, relative to max(1, max |Q|) of the game
 
@@ -96,7 +96,7 @@ def test_kernel_equals_numpy_reference(m, kind):
         np.testing.assert_allclose(fast.y, ref.y, atol=1e-10)
 
 
-@pytest.mark.parametrize("kernel", fast_games.KERNELS)
+@pytest.mark.parametrize("kernel", exact.KERNELS)
 def test_warm_start_round_trips(kernel):
     rng = np.random.default_rng(5)
     solver = ExactBlockSolver(kernel=kernel)
@@ -148,7 +148,7 @@ def test_unknown_kernel_is_an_option_error():
 
 def test_fast_games_doctests():
     """The examples of solve_game_exact, ExactBlockSolver and undominated_mask still hold."""
-    result = doctest.testmod(fast_games, extraglobs={"np": np})
+    result = doctest.testmod(exact, extraglobs={"np": np})
     assert result.attempted >= 3 and result.failed == 0
 
 
@@ -213,3 +213,45 @@ def test_kernels_reject_bad_csr_pointers():
             undominated_mask(Q, Q, np.array(ptr))
     with pytest.raises(ValueError, match="basis"):
         ExactBlockSolver().solve(Q, np.array([0, 4]), np.zeros((2, 2), dtype=np.int64))
+
+
+def certificate_sums_numpy(Q, ptr, x, y):
+    """The numpy formulas the solver used before it called block_bounds."""
+    col_vals = np.einsum("ia,ai->a", Q, np.repeat(x, np.diff(ptr), axis=0))
+    lower = np.minimum.reduceat(col_vals, ptr[:-1])
+    upper = np.add.reduceat(Q * y[None, :], ptr[:-1], axis=1).max(axis=0)
+    return lower, upper
+
+
+@pytest.mark.parametrize("width", [10, 200, 3000, 30000])
+def test_block_bounds_bit_identical_to_numpy(width):
+    """The solver's numbers rest on the certificate sums: the kernel sums in numpy's order."""
+    rng = np.random.default_rng(width)
+    for _ in range(20):
+        m = int(rng.integers(1, 9))
+        ptr = np.r_[0, np.cumsum(rng.integers(1, width, size=int(rng.integers(1, 12))))]
+        Q = rng.random((m, ptr[-1])) * rng.choice([1.0, 1e3, 1e9])
+        x = rng.random((ptr.size - 1, m))
+        x /= x.sum(axis=1, keepdims=True)
+        y = rng.random(ptr[-1]) * (rng.random(ptr[-1]) < 0.5)
+        for got, want in zip(block_bounds(Q, ptr, x, y), certificate_sums_numpy(Q, ptr, x, y),
+                             strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_undominated_mask_bit_identical_to_numpy():
+    """The pruning kernel gives the mask of the numpy formula shapley used before it."""
+    from adgt.matrix_games.exact import _segment_argmin
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        m = int(rng.integers(1, 5))
+        sizes = rng.integers(1, 300, size=20)
+        ptr = np.r_[0, np.cumsum(sizes)]
+        QU = rng.random((m, ptr[-1])) * rng.choice([1.0, 1e3, 1e9])
+        QL = QU - rng.random(QU.shape) * rng.choice([0.1, 1.0, 100.0])
+        ref = _segment_argmin(QU.max(axis=0), ptr)
+        Qref = np.repeat(QU[:, ref], sizes, axis=1)
+        want = ~np.all(Qref + 1e-9 * np.maximum(1.0, np.abs(Qref)) < QL, axis=0)
+        want[ref] = True
+        np.testing.assert_array_equal(undominated_mask(QL, QU, ptr), want)

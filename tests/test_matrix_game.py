@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import adgt
-from adgt import matrix_game as mg
+from adgt import matrix_games as mg
 from adgt.errors import OptionError, SolverError
 
 TOL = 1e-9
@@ -89,7 +89,8 @@ def test_exact_backend_falls_back_to_lp_when_not_ok(monkeypatch):
     bs = mg.BlockSolver("exact")
     bs._exact.max_pivots = 0  # no pivot allowed: every cold game is "not ok"
     Q = np.concatenate([Q_REF, np.array([[1.0, 0.0], [0.0, 1.0]])], axis=1)
-    lower, upper, x, y, _ = bs.solve(Q, np.array([0, 2, 4]), None)
+    sol = bs.solve(Q, np.array([0, 2, 4]), None)
+    lower, upper, x, y = sol.lower, sol.upper, sol.x, sol.y
     np.testing.assert_allclose(lower, [7.5, 0.5], atol=1e-8)
     np.testing.assert_allclose(upper, [7.5, 0.5], atol=1e-8)
     assert bs.stats.lp_solves == 2
@@ -113,12 +114,14 @@ def test_block_solver_strategies_are_distributions(solver):
     ptr = np.r_[0, np.cumsum(sizes)]
     Q = rng.integers(0, 3, size=(3, ptr[-1])).astype(float)
     bs = mg.BlockSolver(solver)
-    lower, upper, x, y, sup = bs.solve(Q, ptr, None)
+    sol = bs.solve(Q, ptr, None)
+    lower, upper, x, y, sup = sol.lower, sol.upper, sol.x, sol.y, sol.warm
     assert np.all(upper - lower <= 1e-8)
     assert x.min() >= 0 and y.min() >= 0
     np.testing.assert_allclose(x.sum(axis=1), 1.0)
     np.testing.assert_allclose(np.add.reduceat(y, ptr[:-1]), 1.0)
     # second call warm-starts from what the first returned
-    lower2, upper2, *_ = bs.solve(Q, ptr, sup)
+    sol2 = bs.solve(Q, ptr, sup)
+    lower2 = sol2.lower
     np.testing.assert_allclose(lower2, lower, atol=1e-8)
     assert bs.stats.support_hits > 0

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 import adgt
 from adgt.bounds import worst_case_distances
-from adgt.matrix_game import SOLVERS, solve_matrix_game
+from adgt.matrix_games import SOLVERS, solve_matrix_game
 
 pytestmark = pytest.mark.filterwarnings("ignore::adgt.ModelWarning")
 

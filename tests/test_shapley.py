@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 import adgt
 from adgt.bounds import discounted_distances, shortest_distances
-from adgt.shapley import stage_payoffs
+from adgt.stage_games import stage_payoffs
 
 TOL = 1e-7
 

@@ -1,15 +1,15 @@
 """Compiled (numba) kernels of the stage-game hot loop: the per-game simplex and the pruning.
 
-Private module behind :mod:`adgt.fast_games`: every kernel loops over the games of a CSR block
-(game g owns columns ``ptr[g]:ptr[g + 1]`` of a dense (m, A) payoff array), one game per
+Private module behind :mod:`adgt.matrix_games.exact`: every kernel loops over the games of a
+CSR block (game g owns columns ``ptr[g]:ptr[g + 1]`` of a dense (m, A) payoff array), one game per
 iteration, with work arrays allocated once per call (none per game). The functions are compiled
 on first use and cached on disk (``cache=True``; the cache directory is ``__pycache__`` beside
 this file, or ``NUMBA_CACHE_DIR`` when set). They release the GIL (``nogil=True``), so threads
 over independent blocks run in parallel.
 
-The simplex is the same method as the NumPy reference ``fast_games._solve_numpy`` (see the
-:mod:`adgt.fast_games` docstring for the LP): Karlin's scaling to entries in [1, 2], warm start
-from the previous basis where it is still primal feasible, Dantzig's rule while pivots make
+The simplex is the same method as the NumPy reference ``exact._solve_numpy`` (see the
+:mod:`adgt.matrix_games.exact` docstring for the LP): Karlin's scaling to entries in [1, 2], warm
+start from the previous basis where it is still primal feasible, Dantzig's rule while pivots make
 progress and Bland's rule on a degenerate run, a fresh Gauss-Jordan inverse of the m x m basis
 every pivot (no product-form drift), x from the simplex multipliers and y from the basic solution.
 """
@@ -19,13 +19,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: Reduced-cost optimality tolerance in the scaled problem (same as ``fast_games._EPS_D``).
+#: Reduced-cost optimality tolerance in the scaled problem (same as ``exact._EPS_D``).
 EPS_D = 1e-12
 #: Smallest pivot element accepted in the ratio test.
 EPS_PIV = 1e-11
 #: Relative tolerance of ties in the ratio test.
 EPS_TIE = 1e-12
-#: Basis matrices with ``|det| <= DET_MIN`` count as singular (as ``fast_games._factor``).
+#: Basis matrices with ``|det| <= DET_MIN`` count as singular (as ``exact._factor``).
 DET_MIN = 1e-13
 
 
@@ -143,11 +143,17 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
         Pivot limit per game.
     x : float64 (G, m); y : float64 (A,), zero on entry; out_basis : int64 (G, m);
     ok : bool (G,); scale : float64 (G,)
-        Outputs (see ``fast_games.ExactBlockResult``).
+        Outputs (see ``exact.ExactBlockResult``).
 
     Returns
     -------
     (pivots, warm_hits) : (int, int)
+
+    Notes
+    -----
+    Longer than 80 lines on purpose: the per-game loop (scaling, warm-basis check, pivots,
+    read-off) is one compilation unit over work arrays allocated once per call, and it mirrors
+    the NumPy reference ``exact._solve_chunk`` step by step, which is how the two are reviewed.
     """
     m = Q.shape[0]
     G = ptr.size - 1
@@ -353,12 +359,55 @@ def undominated(QL, QU, ptr, keep):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def bounds(Q, ptr, x, y, lower, upper):  # pragma: no cover - compiled
-    r"""Certificate sums of every game, in place: :math:`\min_j (x^TQ)_j` and :math:`\max_i (Qy)_i`.
+def _pairwise_sum(a, lo, n):  # pragma: no cover - compiled
+    """``sum(a[lo:lo + n])`` in NumPy's pairwise order (``pairwise_sum`` of its float add loop).
 
-    ``Q`` float64 (m, A), ``x`` (G, m), ``y`` (A,), ``lower``, ``upper`` (G,).
+    Eight running sums over blocks of up to 128 entries, halving (at multiples of 8) above;
+    the same order as ``np.add.reduce`` on contiguous float64, so the certificate sums of
+    :func:`bounds` are bit-identical to the NumPy formula they replace.
+    """
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        i = 8
+        while i < n - n % 8:
+            r0 += a[lo + i]
+            r1 += a[lo + i + 1]
+            r2 += a[lo + i + 2]
+            r3 += a[lo + i + 3]
+            r4 += a[lo + i + 4]
+            r5 += a[lo + i + 5]
+            r6 += a[lo + i + 6]
+            r7 += a[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[lo + i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
+
+
+@njit(cache=True, nogil=True)
+def bounds(Q, ptr, x, y, lower, upper):  # pragma: no cover - compiled
+    r"""Certificate sums of every game, in place: :math:`\min_j (x^TQ)_j`, :math:`\max_i (Qy)_i`.
+
+    ``Q`` float64 (m, A), ``x`` (G, m), ``y`` (A,), ``lower``, ``upper`` (G,). Both are
+    floating-point sums of the products (the contract of the outward rounding in
+    ``adgt.shapley._step``), in the order of the NumPy formulas they replaced (kept in
+    ``tests/test_kernel.py``, which compares them bit for bit): :math:`x^TQ` row by row,
+    :math:`Qy` as ``np.add.reduceat`` sums (the first product, plus the pairwise sum of the
+    others).
     """
     m = Q.shape[0]
+    prod = np.empty(Q.shape[1])
     for g in range(ptr.size - 1):
         a = ptr[g]
         e = ptr[g + 1]
@@ -370,9 +419,11 @@ def bounds(Q, ptr, x, y, lower, upper):  # pragma: no cover - compiled
             lo = min(lo, s)
         hi = -np.inf
         for i in range(m):
-            s = 0.0
             for j in range(a, e):
-                s += Q[i, j] * y[j]
+                prod[j] = Q[i, j] * y[j]
+            s = prod[a]
+            if e - a > 1:
+                s += _pairwise_sum(prod, a + 1, e - a - 1)
             hi = max(hi, s)
         lower[g] = lo
         upper[g] = hi

@@ -3,9 +3,9 @@
 The stage games of the adversarial graph-traversal game have few rows (red's moves, at most K,
 typically 2-3) and many columns (blue's joint moves, up to ~1000), and a whole ammo/graph block
 of them is solved at once. This module solves every game of such a block by a revised simplex
-method: by default the compiled per-game kernel of :mod:`adgt._kernels` (numba, one game per loop
-iteration), or, as a reference for the tests, the same method batched over the games in numpy
-(``ExactBlockSolver(kernel="numpy")``).
+method: by default the compiled per-game kernel of :mod:`adgt.matrix_games._kernels` (numba, one
+game per loop iteration), or, as a reference for the tests, the same method batched over the
+games in numpy (``ExactBlockSolver(kernel="numpy")``).
 
 LP. For a payoff matrix :math:`Q \\in \\mathbb R^{m \\times n}` (red rows maximise, blue columns
 minimise) shift and scale it to :math:`Q' = (Q - \\min Q)/(\\max Q - \\min Q) + 1 \\ge 1`, which
@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import OptionError
+from ..errors import OptionError
 
 __all__ = ["ExactBlockSolver", "ExactBlockResult", "solve_game_exact", "undominated_mask",
            "block_bounds"]
@@ -111,9 +111,10 @@ class ExactBlockSolver:
     chunk_columns : int
         Target number of padded columns per dense chunk (``kernel="numpy"`` only).
     kernel : {"numba", "numpy"}
-        ``"numba"`` (default): the compiled per-game simplex of :mod:`adgt._kernels`, compiled
-        on first use and cached on disk (``NUMBA_CACHE_DIR``). ``"numpy"``: the same method
-        batched over the games in numpy, kept as the reference implementation for the tests.
+        ``"numba"`` (default): the compiled per-game simplex of
+        :mod:`adgt.matrix_games._kernels`, compiled on first use and cached on disk
+        (``NUMBA_CACHE_DIR``). ``"numpy"``: the same method batched over the games in numpy,
+        kept as the reference implementation for the tests.
 
     Notes
     -----
@@ -260,7 +261,7 @@ def undominated_mask(QL: NDArray[np.float64], QU: NDArray[np.float64],
     the lower and upper iterate, column j of game g is dropped when
     :math:`\mathcal Q(L)_{rj} > \mathcal Q(U)_{rb} + 10^{-9}\max(1, |\mathcal Q(U)_{rb}|)`
     in every row r, for the column b that minimises :math:`\max_r \mathcal Q(U)_{rb}` (first
-    on ties), which is always kept (the rule of ``adgt.shapley.undominated_columns``).
+    on ties), which is always kept (the rule of :func:`adgt.shapley.undominated_columns`).
 
     Parameters
     ----------
@@ -390,12 +391,23 @@ def solve_game_exact(Q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArr
 
 
 # ---------------------------------------------------------------------- internals
-def _segment_argmin(values: NDArray[np.float64], ptr: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Global index of the first minimum of each CSR segment."""
+def _segment_argmin(values: NDArray[np.float64], ptr: NDArray[np.int64],
+                    tiebreak: NDArray[np.float64] | None = None) -> NDArray[np.int64]:
+    """Global index of the minimum of each CSR segment.
+
+    Ties go to the smallest ``tiebreak`` (e.g. the distance still to go, so that a float tie
+    between waiting and moving, ``2e-9 + 2e9 == 2e9``, is broken towards progress), then to
+    the first one.
+    """
     G = ptr.size - 1
     mins = np.minimum.reduceat(values, ptr[:-1])
     game_of_col = np.repeat(np.arange(G), np.diff(ptr))
-    idx = np.flatnonzero(values <= mins[game_of_col])
+    is_min = values <= mins[game_of_col]
+    if tiebreak is not None:
+        second = np.where(is_min, tiebreak, np.inf)
+        best2 = np.minimum.reduceat(second, ptr[:-1])
+        is_min &= second <= best2[game_of_col]
+    idx = np.flatnonzero(is_min)
     first = np.unique(game_of_col[idx], return_index=True)[1]
     return idx[first]
 
@@ -408,6 +420,11 @@ def _solve_chunk(S: NDArray[np.float64], sizes: NDArray[np.int64],
     repeat its column 0. Variables are numbered ``0..n-1`` (blue columns w) then ``n..n+m-1``
     (slacks); Bland's rule uses this order. A padding column is a copy of column 0, so when a
     rule picks it (its reduced cost may round differently) column 0 enters instead.
+
+    Longer than 80 lines on purpose: it is the reference the compiled kernel
+    (``_kernels.solve_block``) is checked against, kept as one readable transcription of the
+    simplex (initial bases, pivot rounds, read-off) rather than split into helpers that would
+    pass a dozen batched arrays around.
     """
     G, m, n = S.shape
     rows = np.arange(m)

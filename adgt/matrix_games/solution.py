@@ -1,0 +1,105 @@
+"""The solution objects that every matrix-game backend returns, and the certificate.
+
+For a payoff matrix :math:`\\mathcal Q \\in \\mathbb R^{m \\times n}` (red picks a row and
+maximises, blue a column and minimises) and any mixed x and y,
+:math:`\\min_b (x^T\\mathcal Q)_b \\le \\mathrm{val}(\\mathcal Q) \\le \\max_r (\\mathcal Q y)_r`,
+so ``gap = max(Q y) - min(x^T Q)`` bounds both players' error, exactly and cheaply in numpy
+(:func:`certify`). One game is a :class:`MatrixGameSolution`; a CSR block of games (all
+sharing the m rows) is a :class:`BlockSolution`, whatever backend solved it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["MatrixGameSolution", "BlockSolution", "WarmStart", "certify", "SOLVERS",
+           "CVXPY_SOLVERS", "OPTIMAL", "OPTIMAL_INACCURATE"]
+
+OPTIMAL = "optimal"
+OPTIMAL_INACCURATE = "optimal_inaccurate"
+#: Canonical backend names accepted by ``solver=`` (the first is the default).
+SOLVERS = ("exact", "clarabel", "highs")
+#: The backends that go through cvxpy.
+CVXPY_SOLVERS = ("clarabel", "highs")
+
+#: A square equilibrium support of one game: (rows, local columns), or None.
+Support = tuple[tuple[int, ...], tuple[int, ...]] | None
+
+
+@dataclass(frozen=True)
+class MatrixGameSolution:
+    """Solution of one matrix game.
+
+    Attributes
+    ----------
+    value : float
+        Game value (midpoint of the certificate interval).
+    row_strategy : ndarray, shape (m,)
+        Red's mixed strategy x (maximiser).
+    col_strategy : ndarray, shape (n,)
+        Blue's mixed strategy y (minimiser).
+    status : str
+        ``"optimal"`` or ``"optimal_inaccurate"``.
+    gap : float
+        Certificate ``max(Q y) - min(x^T Q) >= 0``.
+    """
+
+    value: float
+    row_strategy: NDArray[np.float64]
+    col_strategy: NDArray[np.float64]
+    status: str
+    gap: float
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """What a block solve leaves for the next solve of the same block layout.
+
+    Attributes
+    ----------
+    bases : ndarray of int, shape (G, m), optional
+        The exact backend's optimal simplex bases (local encoding of
+        :class:`~adgt.matrix_games.exact.ExactBlockResult`).
+    supports : list, optional
+        The cvxpy backends' square equilibrium supports per game: ``(rows, cols)`` with local
+        column indices, or None where the game had no square support.
+    """
+
+    bases: NDArray[np.int64] | None = None
+    supports: list[Support] | None = None
+
+
+@dataclass(frozen=True)
+class BlockSolution:
+    """Solution of a CSR block of G games sharing m rows (game g owns columns ``ptr[g]:ptr[g+1]``).
+
+    Attributes
+    ----------
+    lower, upper : ndarray, shape (G,)
+        Certificate sums ``min(x^T Q)`` and ``max(Q y)`` of each game: floating-point sums of
+        products of the payoffs with the strategies, bounds of the value up to that round-off.
+    x : ndarray, shape (G, m)
+        Red's strategies.
+    y : ndarray, shape (A,)
+        Blue's strategies over the CSR columns (each game's slice sums to 1).
+    warm : WarmStart
+        Pass it back as ``warm=`` to warm-start the next solve of the same block.
+    """
+
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    warm: WarmStart
+
+
+def certify(Q: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64],
+            status: str = OPTIMAL) -> MatrixGameSolution:
+    """Build a :class:`MatrixGameSolution` whose value and gap come from the certificate."""
+    lower = float((x @ Q).min())
+    upper = float((Q @ y).max())
+    return MatrixGameSolution(value=0.5 * (lower + upper), row_strategy=x, col_strategy=y,
+                              status=status, gap=max(upper - lower, 0.0))

@@ -1,0 +1,177 @@
+"""Bracket polish: exact best responses and strategy iteration on a certified bracket.
+
+For *any* stationary blue strategy y, red's best-response value :math:`J^{max}_y` bounds
+:math:`V^*` from above, and for any red strategy x blue's best response :math:`J^{min}_x`
+bounds it from below; both are MDP solutions (:mod:`adgt.evaluation`). :func:`polish_bracket`
+starts from the strategies value iteration returned and takes Hoffman-Karp steps on both
+sides (red's stage-game strategies at L, blue's at U, then the other player's exact best
+response). Every candidate is floating point, so it enters the bracket only after
+:mod:`adgt.certify` has proved it (lowered/raised by the round-off it needs).
+
+References
+----------
+A. J. Hoffman and R. M. Karp, "On nonterminating stochastic games", Management Sci. 12(5), 1966.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .certify import inflate_lower, inflate_upper, verify_bracket
+from .errors import ConvergenceWarning, SolverError
+from .matrix_games import BlockSolver
+from .result import SolveResult, relative_gap, strategy_arrays, value_floor
+from .stage_games import stage_payoffs
+
+__all__ = ["polish_bracket", "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
+
+#: Strategy-iteration rounds of :func:`polish_bracket` when value iteration did not close.
+STRATEGY_ITERATION_ROUNDS = 30
+
+
+
+def _stage_strategies(res: SolveResult, V: NDArray[np.float64]) -> dict:
+    """Both players' stage-game strategies at the values V, over all columns (exact backend)."""
+    game = res.game
+    bs = BlockSolver("exact")
+
+    def blocks():
+        for a in range(game.num_ammo):
+            for k in range(game.num_graphs):
+                sol = bs.solve(stage_payoffs(game, V, k, a), game.act_ptr)
+                yield game.red_rows(k, a), sol.x, sol.y
+
+    return strategy_arrays(game, blocks())
+
+
+#: Policy iteration of the polish switches action on any improvement above this (relative):
+#: a few units of round-off, so that near-ties (e.g. waiting at 1e-9 per step) are resolved.
+BEST_RESPONSE_TOL = 1e-15
+
+
+def _best_responses(res: SolveResult, strategies: dict):
+    """``(J^min_x, J^max_y)`` of the given strategies (exact MDP solutions), or None."""
+    from .evaluation import blue_best_response, red_best_response  # evaluation -> policy
+    from .policy import equilibrium_policies
+
+    blue, red = equilibrium_policies(replace(res, **strategies))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        try:
+            rbr = red_best_response(res.game, blue, tol=BEST_RESPONSE_TOL)
+            bbr = blue_best_response(res.game, red, tol=BEST_RESPONSE_TOL)
+        except SolverError:
+            return None
+    return bbr.values, rbr.values
+
+
+def _merge_blue(old: dict, new: dict, take: NDArray[np.bool_]) -> dict:
+    """Blue CSR strategy taking ``new`` at the flat states ``take`` and ``old`` elsewhere."""
+    n_old, n_new = np.diff(old["blue_ptr"]), np.diff(new["blue_ptr"])
+    counts = np.where(take, n_new, n_old)
+    ptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    sel_old = np.repeat(~take, n_old)
+    sel_new = np.repeat(take, n_new)
+    state_old = np.repeat(np.arange(take.size), n_old)[sel_old]
+    state_new = np.repeat(np.arange(take.size), n_new)[sel_new]
+    state = np.concatenate([state_old, state_new])
+    order = np.argsort(state, kind="stable")
+    act = np.concatenate([old["blue_act"][sel_old], new["blue_act"][sel_new]])[order]
+    prob = np.concatenate([old["blue_prob"][sel_old], new["blue_prob"][sel_new]])[order]
+    return {"blue_ptr": ptr, "blue_act": act, "blue_prob": prob}
+
+
+def _current(res: SolveResult) -> dict:
+    return {"red_prob": res.red_prob, "blue_ptr": res.blue_ptr, "blue_act": res.blue_act,
+            "blue_prob": res.blue_prob}
+
+
+def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tuple | None:
+    """Combine a candidate (strategies and their best-response values) with the bracket.
+
+    The candidate's values are lowered/raised until proved for its own strategies
+    (:func:`~adgt.certify.inflate_lower`, :func:`~adgt.certify.inflate_upper`); then, state by
+    state, the better of the old and the new bound is kept together with the strategy that
+    proves it, and the combination is verified as a whole. Returns ``(L, U, strategies,
+    whole)`` or None when nothing was proved (``whole``: the candidate won everywhere).
+    """
+    game = res.game
+    lo, up = values
+    lo = np.where(np.isfinite(lo), lo, 0.0)
+    lo[:, :, game.terminal] = 0.0
+    up = up.copy()
+    up[:, :, game.terminal] = 0.0
+    Lc, lok = inflate_lower(game, lo, cand["red_prob"])
+    finite = np.all(np.isfinite(up))
+    Uc, uok = (inflate_upper(game, up, cand["blue_ptr"], cand["blue_act"], cand["blue_prob"])
+               if finite else (up, np.zeros(up.shape, dtype=bool)))
+    useL, useU = lok.all(), uok.all()
+    if not (useL or useU):
+        return None
+    takeL = (Lc > L) if useL else np.zeros(L.shape, dtype=bool)
+    takeU = (Uc < U) if useU else np.zeros(U.shape, dtype=bool)
+    if not (takeL.any() or takeU.any()):
+        return None
+    newL = np.where(takeL, Lc, L)
+    newU = np.where(takeU, Uc, U)
+    red = np.where(takeL[..., None], cand["red_prob"], cur["red_prob"])
+    blue = _merge_blue(cur, cand, takeU.ravel())
+    strat = {"red_prob": red, **blue}
+    ver = verify_bracket(game, newL, newU, red, blue["blue_ptr"], blue["blue_act"],
+                         blue["blue_prob"])
+    if not ver.ok or np.any(newL > newU):
+        return None
+    whole = bool(takeL.all() and takeU.all())
+    return newL, newU, strat, whole
+
+
+def polish_bracket(res: SolveResult, *, rounds: int = 3) -> SolveResult:
+    """Tighten a certified bracket with exact best responses and strategy iteration.
+
+    For *any* stationary blue strategy y, red's best-response value :math:`J^{max}_y` bounds
+    :math:`V^*` from above, and for any red strategy x blue's best response :math:`J^{min}_x`
+    bounds it from below; both are MDP solutions (policy iteration with sparse linear
+    solves, :mod:`adgt.evaluation`). Round 0 uses the returned strategies, so the bracket
+    becomes their exploitability. Each further round is a Hoffman-Karp step on both sides:
+    red's stage-game strategies at L and blue's at U, then the other player's exact best
+    response. Every candidate is floating point, so it enters the bracket only after
+    :mod:`adgt.certify` has proved it (lowered/raised by the round-off it needs); a candidate
+    that cannot be proved is rejected and the previous bracket kept.
+    """
+    floor = value_floor(res.model)
+    L, U = res.v_lower, res.v_upper
+    cur = _current(res)
+    polished, raw = False, None
+    for r in range(rounds + 1):
+        gap = float(relative_gap(L, U, floor).max())
+        if r > 0 and gap <= 1e-15:
+            break
+        if r == 0:
+            cand = cur
+        else:
+            red = _stage_strategies(res, L)["red_prob"]
+            blue = _stage_strategies(res, U)
+            cand = {"red_prob": red, "blue_ptr": blue["blue_ptr"], "blue_act": blue["blue_act"],
+                    "blue_prob": blue["blue_prob"]}
+        values = _best_responses(res, cand)
+        if values is None:
+            break
+        out = _try_candidate(res, L, U, cur, cand, values)
+        if out is None:
+            if r > 0:
+                break
+            continue
+        L, U, cur, whole = out
+        polished = True
+        raw = values if (r == 0 or whole) else None
+        if r > 0 and float(relative_gap(L, U, floor).max()) > (1 - 1e-3) * gap:
+            break  # no longer closing
+    if not polished:
+        return res
+    gap = float(relative_gap(L, U, floor).max())
+    return replace(res, v_lower=L, v_upper=U, **cur, gap=gap, polished=True,
+                   best_response_values=raw)

@@ -1,0 +1,38 @@
+"""The stage games of the Shapley operator: the payoff matrices Q(s) of a (graph, ammo) block.
+
+In state :math:`s = (p, k, \\alpha)` red picks a row :math:`k^+ \\in A_{red}(s)` and blue a
+column :math:`p^+ \\in A_{blue}(s)` of
+
+.. math:: \\mathcal Q_{k^+ p^+}(s) = C_k(p, p^+) + \\gamma\\, V(p^+, k^+, \\alpha - [k^+ \\ne k])
+
+(paper, Sec. IV). All positions of graph k with ammo :math:`\\alpha` share the rows, so their
+stage games form one CSR block (columns grouped per position by ``game.act_ptr``), which
+:class:`~adgt.matrix_games.BlockSolver` solves at once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .state_space import JointStateGraph
+
+__all__ = ["stage_payoffs"]
+
+
+def stage_payoffs(game: JointStateGraph, V: NDArray[np.float64], k: int,
+                  alpha: int, cols: slice | NDArray[np.int64] | None = None
+                  ) -> NDArray[np.float64]:
+    """The Q matrices of every position in graph ``k`` with ammo ``alpha``.
+
+    Returns an array of shape (m, A): row i is red's i-th move ``game.red_rows(k, alpha)[i]``,
+    the columns are all blue actions (CSR over positions by ``game.act_ptr``), or only the
+    actions ``cols`` (a slice or an index array of the CSR columns).
+    """
+    gamma = game.model.discount
+    rows = game.red_rows(k, alpha)
+    Vrows = np.stack([V[alpha if r == k else alpha - 1, r] for r in rows])  # (m, P)
+    cols = slice(None) if cols is None else cols
+    Q = gamma * np.take(Vrows, game.act_next[cols], axis=1)
+    Q += game.act_cost[cols, k]  # in place keeps Q C-ordered (row reductions stay fast)
+    return Q
