@@ -33,7 +33,6 @@ __all__ = ["polish_bracket", "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
 STRATEGY_ITERATION_ROUNDS = 30
 
 
-
 def _stage_strategies(res: SolveResult, V: NDArray[np.float64]) -> dict:
     """Both players' stage-game strategies at the values V, over all columns (exact backend)."""
     game = res.game

@@ -389,9 +389,10 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         Ammo-layered sub-game decomposition (default) or value iteration on the full game.
     solver : {"exact", "clarabel", "highs"}
         Stage-game backend: ``"exact"`` (default) is the vectorised batched simplex of
-        :mod:`adgt.fast_games`, warm-started from the previous sweep's bases; ``"clarabel"``
-        and ``"highs"`` solve the stage games as cvxpy problems. Either way a game that fails
-        is retried with another backend before a :class:`~adgt.errors.SolverError` is raised.
+        :mod:`adgt.matrix_games.exact`, warm-started from the previous sweep's bases;
+        ``"clarabel"`` and ``"highs"`` solve the stage games as cvxpy problems. Either way a
+        game that fails is retried with another backend before a
+        :class:`~adgt.errors.SolverError` is raised.
     tol : float
         Width of the certified bracket at which to stop: ``U - L <= tol * max(U, floor)`` at
         every state, with ``floor`` the smallest positive weight of the model
