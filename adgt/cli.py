@@ -66,7 +66,7 @@ def library_default(func: Callable[..., Any], name: str) -> Any:
 
 
 def _add_solver_options(p: argparse.ArgumentParser) -> None:
-    from .matrix_game import SOLVERS
+    from .matrix_games import SOLVERS
     from .shapley import METHODS, solve
 
     method, solver = library_default(solve, "method"), library_default(solve, "solver")

@@ -31,13 +31,16 @@ API = ROOT / "docs" / "api.md"
 
 #: Lowest layer first. A module may import the modules of the layers below its own.
 LAYERS: list[list[str]] = [
-    ["errors", "_values", "_kernels", "report"],          # no adgt imports
+    ["errors", "_values", "report",                       # no adgt imports
+     "matrix_games._kernels", "matrix_games.solution"],
     ["model"],                                            # the validated scenario
     ["scenario", "convert", "generators", "state_space"],  # models in and out; the joint graph
-    ["bounds", "resources", "certify", "fast_games"],     # bounds, sizes, certificates, kernels
-    ["matrix_game", "policy"],                            # stage games, strategies
-    ["result"],                                           # the result holds the strategies
+    ["bounds", "resources", "certify", "stage_games",     # bounds, sizes, certificates, Q
+     "matrix_games.exact", "matrix_games.lp", "matrix_games.support"],  # stage-game backends
+    ["matrix_games.block", "policy"],                     # the block driver; strategies
+    ["matrix_games", "result"],                           # the backends' API; the result
     ["evaluation", "simulate"],                           # strategies evaluated and played
+    ["polish"],                                           # best responses, strategy iteration
     ["shapley", "tables"],                                # the solver; state tables
     ["sensitivity"],                                      # derivatives of the value
     ["plots", "export"],                                  # figures and exchange formats
@@ -196,12 +199,16 @@ def diagram_layers() -> list[list[str]]:
     text = API.read_text(encoding="utf-8")
     block = re.search(r"<!-- layers -->\n+```text\n(.*?)```", text, re.S)
     assert block, "docs/api.md: the layering diagram (```text after <!-- layers -->) is missing"
-    rows = []
+    rows, pending = [], ""
     for line in block.group(1).splitlines():
         line = line.strip()
         if not line or set(line) <= set("│▲ "):
             continue
-        names = re.split(r"\s{2,}", line)[0]
+        names = pending + re.split(r"\s{2,}", line)[0]
+        if names.rstrip().endswith("·"):  # a long row continues on the next line
+            pending = names.rstrip() + " "
+            continue
+        pending = ""
         rows.append([n.strip() for n in names.split("·")])
     return rows[::-1]
 

@@ -12,13 +12,13 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import lp_value
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import adgt
 from adgt.bounds import worst_case_distances
-from adgt.matrix_game import SOLVERS, solve_matrix_game
+from adgt.matrix_games import SOLVERS, solve_matrix_game
+from conftest import lp_value
 
 pytestmark = pytest.mark.filterwarnings("ignore::adgt.ModelWarning")
 

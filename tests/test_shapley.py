@@ -6,13 +6,13 @@ import warnings
 
 import numpy as np
 import pytest
-from conftest import tiny_random_model
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import adgt
 from adgt.bounds import discounted_distances, shortest_distances
-from adgt.shapley import stage_payoffs
+from adgt.stage_games import stage_payoffs
+from conftest import tiny_random_model
 
 TOL = 1e-7
 

@@ -372,7 +372,7 @@ def _parse_metrics(metrics: Any, problems: list[str]) -> list[str]:
 
 
 def _parse_solve(solve: Any, problems: list[str]) -> dict:
-    from ..matrix_game import SOLVERS
+    from ..matrix_games import SOLVERS
     from ..shapley import METHODS
 
     if not isinstance(solve, Mapping) or any(k not in SOLVE_KEYS for k in solve):
