@@ -258,8 +258,8 @@ def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArra
     cost_all = game.act_cost
     for a in layers:
         for k in range(K):
-            b = a * K + k
-            seg = np.ascontiguousarray(blue_ptr[b * P:(b + 1) * P + 1])
+            s0 = game.flat_index(a, k, 0)  # the block's states are s0 .. s0 + P - 1
+            seg = np.ascontiguousarray(blue_ptr[s0:s0 + P + 1])
             miss = np.zeros(P)
             per = np.zeros(P)
             Vrows = np.stack([U[a if r == k else a - 1, r] for r in game.red_rows(k, a)])
@@ -301,7 +301,7 @@ def _structure(game: JointStateGraph, L, U, red_prob, blue_ptr, blue_act, blue_p
         return problems
     if not np.all(blue_prob >= 0) or np.any(np.add.reduceat(blue_prob, blue_ptr[:-1]) <= 0):
         problems.append("blue's strategy is not a distribution at some state")
-    pos = np.repeat(np.arange(A1 * K * P), np.diff(blue_ptr)) % P
+    pos = game.split_index(np.repeat(np.arange(A1 * K * P), np.diff(blue_ptr)))[2]
     if np.any((blue_act < game.act_ptr[pos]) | (blue_act >= game.act_ptr[pos + 1])):
         problems.append("blue's strategy uses an action of another position")
     return problems
@@ -419,9 +419,9 @@ def steps_to_goal(game: JointStateGraph, blue_ptr, blue_act, blue_prob, *,
         new = np.empty_like(H)
         for a in range(A1):
             for k in range(K):
-                b = a * K + k
-                lo, hi = int(blue_ptr[b * P]), int(blue_ptr[(b + 1) * P])
-                seg = blue_ptr[b * P:(b + 1) * P] - lo
+                s0 = game.flat_index(a, k, 0)
+                lo, hi = int(blue_ptr[s0]), int(blue_ptr[s0 + P])
+                seg = blue_ptr[s0:s0 + P] - lo
                 act, q = blue_act[lo:hi], blue_prob[lo:hi]
                 best = np.full(P, -np.inf)
                 for r in game.red_rows(k, a):

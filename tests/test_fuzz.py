@@ -123,12 +123,14 @@ def mutated_specs(draw):
         path = draw(st.sampled_from(paths))
         parent = _get(spec, path[:-1])
         key = path[-1]
+        # (drawn values are copied: HOSTILE holds shared lists and dicts, which a later "dup"
+        # mutation would otherwise append to, changing the strategy between runs)
         if kind == "set":
-            parent[key] = draw(VALUE)
+            parent[key] = copy.deepcopy(draw(VALUE))
         elif kind == "delete":
             del parent[key]
         elif kind == "add" and isinstance(parent, dict):
-            parent[draw(st.sampled_from(KEYS))] = draw(VALUE)
+            parent[draw(st.sampled_from(KEYS))] = copy.deepcopy(draw(VALUE))
         elif kind == "dup" and isinstance(parent, list):
             parent.append(copy.deepcopy(parent[key]))
     return spec
