@@ -154,8 +154,8 @@ def _lower_kernel(ptr, nxt, cost, Vs, Vrows, X, omg, n, miss_out, need_out):  # 
                 if xr > 0 and B > 0:
                     nz = True
             margin = np.nextafter(E * coef, np.inf) + absolute if nz else 0.0
-            if margin > S:
-                d = margin - S
+            if not margin <= S:  # (a NaN fails too)
+                d = margin - S if margin > S else np.inf
                 worst = max(worst, d)
                 need = max(need, d / C if C > 0 else np.inf)
         miss_out[p] = worst
@@ -196,7 +196,8 @@ def _upper_kernel(seg, act, q, pos_of, nxt, cost, Vs, Vrows, omg, n0, miss_out,
                 if q[e] > 0 and B > 0:
                     nz = True
             margin = np.nextafter(E * coef, np.inf) + (n + 4) * absolute_base if nz else 0.0
-            worst = max(worst, S + margin)
+            t = S + margin
+            worst = max(worst, t) if t == t else np.inf  # (a NaN fails)
         if worst > 0:
             miss_out[p] = worst
             need_out[p] = worst / paid if paid > 0 else np.inf
@@ -284,8 +285,8 @@ def _structure(game: JointStateGraph, L, U, red_prob, blue_ptr, blue_act, blue_p
         problems.append("the goal state's bracket is not [0, 0]")
     if not (np.all(np.isfinite(L)) and np.all(L >= 0)):
         problems.append("the lower bound is not finite and non-negative")
-    if np.any(np.isnan(U)):
-        problems.append("the upper bound has NaN entries")
+    if not np.all(np.isfinite(U)):  # (the residual check must never compare a NaN)
+        problems.append("the upper bound is not finite")
     if not np.all(red_prob >= 0):
         problems.append("red's strategy has negative entries")
     allowed = np.zeros((A1, K, K), dtype=bool)
