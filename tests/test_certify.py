@@ -75,7 +75,7 @@ def test_inflation_repairs_a_rounded_candidate():
     L, lok = certify.inflate_lower(sol.game, lo, sol.red_prob)
     U, uok = certify.inflate_upper(sol.game, up, sol.blue_ptr, sol.blue_act, sol.blue_prob)
     assert lok.all() and uok.all()
-    assert np.all(L <= lo) and np.all(U >= up)
+    assert np.all(lo >= L) and np.all(up <= U)
     assert _verify(sol, L=L, U=U).ok
 
 
