@@ -40,7 +40,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from .state_space import JointStateGraph
@@ -120,87 +119,11 @@ def _one_minus_gamma(gamma: float) -> tuple[float, int]:
     return 1.0 - gamma, 0 if 0.5 <= gamma <= 1.0 else 1
 
 
-@njit(cache=True, nogil=True)
-def _lower_kernel(ptr, nxt, cost, Vs, Vrows, X, omg, n, miss_out, need_out):  # pragma: no cover
-    """Per position: worst deficit of ``sum_r x_r R_rj`` against its rounding margin.
+def _kernels():
+    """The compiled residual loops (numba is imported on the first check, not with adgt)."""
+    from . import _certify_kernels
 
-    The same operations, in the same order per term as the module notes describe:
-    ``R = (C - t2) + t3``, ``B = C + t2 + |t3|`` with ``t2 = (1 - gamma) V(n)``,
-    ``t3 = V(n) - V(s)`` (numba keeps IEEE semantics: no fast-math, so no reassociation).
-    """
-    P = ptr.size - 1
-    m = Vrows.shape[0]
-    coef = (2 * n + 4) * UNIT_ROUNDOFF
-    absolute = (n + 4) * 16 * _TINY
-    for p in range(P):
-        vs = Vs[p]
-        worst = 0.0
-        need = 0.0
-        for c in range(ptr[p], ptr[p + 1]):
-            C = cost[c]
-            j = nxt[c]
-            S = 0.0
-            E = 0.0
-            nz = False
-            for i in range(m):
-                xr = X[p, i]
-                vn = Vrows[i, j]
-                t2 = omg * vn
-                t3 = vn - vs
-                R = (C - t2) + t3
-                B = C + t2 + abs(t3)
-                S += xr * R
-                E += xr * B
-                if xr > 0 and B > 0:
-                    nz = True
-            margin = np.nextafter(E * coef, np.inf) + absolute if nz else 0.0
-            if not margin <= S:  # (a NaN fails too)
-                d = margin - S if margin > S else np.inf
-                worst = max(worst, d)
-                need = max(need, d / C if C > 0 else np.inf)
-        miss_out[p] = worst
-        need_out[p] = need
-
-
-@njit(cache=True, nogil=True)
-def _upper_kernel(seg, act, q, pos_of, nxt, cost, Vs, Vrows, omg, n0, miss_out,
-                  need_out):  # pragma: no cover
-    """Per position with a blue strategy: worst excess of ``sum_j y_j R_rj`` over the rows."""
-    P = seg.size - 1
-    m = Vrows.shape[0]
-    absolute_base = 16 * _TINY
-    for p in range(P):
-        lo, hi = seg[p], seg[p + 1]
-        if hi == lo:
-            continue
-        vs = Vs[pos_of[p]]
-        n = n0 + (hi - lo)
-        coef = (2 * n + 4) * UNIT_ROUNDOFF
-        paid = 0.0
-        for e in range(lo, hi):
-            paid += q[e] * cost[act[e]]
-        worst = -np.inf
-        for i in range(m):
-            S = 0.0
-            E = 0.0
-            nz = False
-            for e in range(lo, hi):
-                C = cost[act[e]]
-                vn = Vrows[i, nxt[act[e]]]
-                t2 = omg * vn
-                t3 = vn - vs
-                R = (C - t2) + t3
-                B = C + t2 + abs(t3)
-                S += q[e] * R
-                E += q[e] * B
-                if q[e] > 0 and B > 0:
-                    nz = True
-            margin = np.nextafter(E * coef, np.inf) + (n + 4) * absolute_base if nz else 0.0
-            t = S + margin
-            worst = max(worst, t) if t == t else np.inf  # (a NaN fails)
-        if worst > 0:
-            miss_out[p] = worst
-            need_out[p] = worst / paid if paid > 0 else np.inf
+    return _certify_kernels
 
 
 def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArray[np.float64],
@@ -229,8 +152,8 @@ def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArra
             n = cost_roundings(game) + r_omg + 4 + m
             X = np.ascontiguousarray(red_prob[a, k][:, list(rows)])  # (P, m)
             Vrows = np.stack([L[a if r == k else a - 1, r] for r in rows])
-            _lower_kernel(ptr, nxt, np.ascontiguousarray(cost[:, k]), L[a, k], Vrows, X, omg, n,
-                          miss, per)
+            _kernels().lower(ptr, nxt, np.ascontiguousarray(cost[:, k]), L[a, k], Vrows, X, omg,
+                             n, UNIT_ROUNDOFF, _TINY, miss, per)
             ok[a, k] = miss <= 0
             deficit[a, k] = miss
             need[a, k] = per
@@ -264,9 +187,9 @@ def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArra
             miss = np.zeros(P)
             per = np.zeros(P)
             Vrows = np.stack([U[a if r == k else a - 1, r] for r in game.red_rows(k, a)])
-            _upper_kernel(seg, blue_act, blue_prob, np.arange(P), game.act_next,
-                          np.ascontiguousarray(cost_all[:, k]), U[a, k], Vrows, omg,
-                          cost_roundings(game) + r_omg + 4, miss, per)
+            _kernels().upper(seg, blue_act, blue_prob, np.arange(P), game.act_next,
+                             np.ascontiguousarray(cost_all[:, k]), U[a, k], Vrows, omg,
+                             cost_roundings(game) + r_omg + 4, UNIT_ROUNDOFF, _TINY, miss, per)
             ok[a, k] = miss <= 0
             excess[a, k] = miss
             need[a, k] = per
