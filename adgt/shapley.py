@@ -375,6 +375,9 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
           polish: bool | None = None, executor: Executor | None = None) -> SolveResult:
     """Solve the game: certified value bracket and equilibrium strategies at every state.
 
+    Over 80 lines only through this docstring, which documents every option; the body is a
+    short dispatcher (check, build, run one method, polish, verify, warn).
+
     Parameters
     ----------
     model : Model
@@ -608,7 +611,7 @@ def _assemble(game: JointStateGraph, start: _Start, run: _Run, method: str, solv
         bound_upper=np.broadcast_to(start.J_up, (A1, K, P)).copy(), num_iter=run.sweeps,
         converged=run.converged, method=method, solver=solver, tol=tol, max_iter=max_iter,
         wall_time_s=0.0, build_time_s=t_build, history=run.history,
-        stage_stats={**start.bs.stats.as_dict(), "kept_columns": run.kept,
+        stage_stats={**start.bs.stats.to_dict(), "kept_columns": run.kept,
                      "value_iteration_converged": run.converged},
     )
 

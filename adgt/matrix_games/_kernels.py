@@ -154,6 +154,8 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
     Longer than 80 lines on purpose: the per-game loop (scaling, warm-basis check, pivots,
     read-off) is one compilation unit over work arrays allocated once per call, and it mirrors
     the NumPy reference ``exact._solve_chunk`` step by step, which is how the two are reviewed.
+    It is kept whole so that numba compiles one frame that keeps its work arrays and scalars in
+    registers, instead of calls that pass a dozen arrays per pivot.
     """
     m = Q.shape[0]
     G = ptr.size - 1

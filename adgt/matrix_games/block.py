@@ -103,7 +103,7 @@ class BlockStats:
             mine, theirs = getattr(self, f.name), getattr(other, f.name)
             setattr(self, f.name, max(mine, theirs) if f.name == "max_gap" else mine + theirs)
 
-    def as_dict(self) -> dict:
+    def to_dict(self) -> dict:
         """JSON-safe counters."""
         return {"games": self.games, "support_hits": self.support_hits,
                 "lp_solves": self.lp_solves, "purified": self.purified,

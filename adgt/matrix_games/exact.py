@@ -424,7 +424,8 @@ def _solve_chunk(S: NDArray[np.float64], sizes: NDArray[np.int64],
     Longer than 80 lines on purpose: it is the reference the compiled kernel
     (``_kernels.solve_block``) is checked against, kept as one readable transcription of the
     simplex (initial bases, pivot rounds, read-off) rather than split into helpers that would
-    pass a dozen batched arrays around.
+    pass a dozen batched arrays around; it mirrors the compiled loop step by step, so a
+    helper here would have no counterpart there.
     """
     G, m, n = S.shape
     rows = np.arange(m)
