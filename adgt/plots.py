@@ -137,14 +137,28 @@ def _layout(model: Model, layout: str, seed: int) -> tuple[dict[int, tuple], dic
         raise OptionError(f"layout: unknown layout {layout!r}; choose one of {', '.join(LAYOUTS)}")
     G = _digraph(model)
     if layout == "spring":
-        raw = nx.spring_layout(G, seed=seed)
-        xy = np.array([raw[n] for n in G.nodes], dtype=float).reshape(-1, 2)
-        if len(xy) > 1:  # rescale so that neighbouring nodes sit about 1.4 units apart
-            dist = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2)
-            np.fill_diagonal(dist, np.inf)
-            xy *= 1.4 / max(float(np.median(dist.min(axis=1))), 1e-9)
-        return {int(n): (float(x), float(y)) for n, (x, y) in zip(G.nodes, xy, strict=True)}, {}
+        return _spring_positions(G, seed), {}
+    layer = _node_columns(model, G)
+    H, chains = _with_placeholders(G, layer)
+    ys = _column_heights(H, layer)
+    pos = {n: (float(layer[n]), ys[n]) for n in G.nodes}
+    return pos, _bend_points(chains, layer, ys)
 
+
+def _spring_positions(G: nx.DiGraph, seed: int) -> dict[int, tuple]:
+    """Spring layout rescaled so that neighbouring nodes sit about 1.4 units apart."""
+    raw = nx.spring_layout(G, seed=seed)
+    xy = np.array([raw[n] for n in G.nodes], dtype=float).reshape(-1, 2)
+    if len(xy) > 1:
+        dist = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2)
+        np.fill_diagonal(dist, np.inf)
+        xy *= 1.4 / max(float(np.median(dist.min(axis=1))), 1e-9)
+    return {int(n): (float(x), float(y)) for n, (x, y) in zip(G.nodes, xy, strict=True)}
+
+
+def _node_columns(model: Model, G: nx.DiGraph) -> dict[Any, int]:
+    """Column of every node: longest-path layering (hops from the start with cycles), the
+    goal last, unreachable nodes by their distance to the goal."""
     starts = sorted(set(model.start_positions))
     if nx.is_directed_acyclic_graph(G):
         # longest-path layering: every edge points to a later column
@@ -164,8 +178,12 @@ def _layout(model: Model, layout: str, seed: int) -> tuple[dict[int, tuple], dic
             layer[n] = min(hop[n], last - 1)
         else:  # unreachable from the start: place it by its distance to the goal
             layer[n] = max(0, last - to_goal.get(n, last))
+    return layer
 
-    # placeholder ("dummy") nodes on edges spanning several columns
+
+def _with_placeholders(G: nx.DiGraph, layer: dict[Any, int]) -> tuple[nx.DiGraph, dict]:
+    """``G`` with placeholder ("dummy") nodes on edges spanning several columns (their columns
+    are added to ``layer``), and each long edge's chain of placeholders."""
     H = nx.DiGraph()
     H.add_nodes_from(G.nodes)
     chains: dict[tuple, list] = {}
@@ -178,6 +196,11 @@ def _layout(model: Model, layout: str, seed: int) -> tuple[dict[int, tuple], dic
             chains[(u, v)] = chain
         else:
             H.add_edge(u, v)
+    return H, chains
+
+
+def _column_heights(H: nx.DiGraph, layer: dict[Any, int]) -> dict[Any, float]:
+    """Height of every node of ``H`` in its column, ordered by the barycentre heuristic."""
     columns: dict[int, list] = {}
     for n in sorted(H.nodes, key=lambda n: (isinstance(n, tuple), str(n) if isinstance(n, tuple)
                                             else n)):
@@ -205,7 +228,11 @@ def _layout(model: Model, layout: str, seed: int) -> tuple[dict[int, tuple], dic
             keyed = sorted(col, key=lambda n: (bary(n), str(n)))
             col[:] = keyed
             place()
-    pos = {n: (float(layer[n]), ys[n]) for n in G.nodes}
+    return ys
+
+
+def _bend_points(chains: dict, layer: dict[Any, int], ys: dict[Any, float]) -> dict[tuple, tuple]:
+    """The point each long edge's curve passes through: its middle placeholder."""
     bends = {}
     for e, chain in chains.items():
         mid = chain[len(chain) // 2] if len(chain) % 2 else None
@@ -214,7 +241,7 @@ def _layout(model: Model, layout: str, seed: int) -> tuple[dict[int, tuple], dic
         else:  # even number of placeholders: between the two middle ones
             a, b = chain[len(chain) // 2 - 1], chain[len(chain) // 2]
             bends[e] = ((layer[a] + layer[b]) / 2.0, (ys[a] + ys[b]) / 2.0)
-    return pos, bends
+    return bends
 
 
 # ---------------------------------------------------------------------------- drawing helpers
@@ -461,6 +488,28 @@ def _scale_bar(fig: Figure, scale: _Scale, axes: Sequence[Axes]) -> None:
 
 
 # ---------------------------------------------------------------------------- draw_model
+def _model_figure(model: Model, pos: Mapping) -> tuple[Figure, list[Axes]]:
+    """A new figure for :func:`draw_model`: one panel per graph, then red's action graph (one
+    row, or a grid when a row would be wider than 20 inches); unused cells switched off."""
+    plt = _plt()
+    K = model.num_graphs
+    w, h = _panel_size(pos, model)
+    red_w = 3.4
+    if K * w + red_w <= 20.0:  # one row: the K graphs, then red's action graph
+        fig, grid = plt.subplots(1, K + 1, figsize=(K * w + red_w, h + 1.4),
+                                 layout="constrained", squeeze=False,
+                                 gridspec_kw={"width_ratios": [w] * K + [red_w]})
+    else:  # a grid, red's action graph in the last cell
+        ncols = min(K + 1, max(2, int(18.0 // w)))
+        nrows = math.ceil((K + 1) / ncols)
+        fig, grid = plt.subplots(nrows, ncols, figsize=(w * ncols, (h + 0.9) * nrows + 0.5),
+                                 layout="constrained", squeeze=False)
+    axes = list(grid.flat)
+    for extra in axes[K + 1:]:
+        extra.set_axis_off()
+    return fig, axes
+
+
 def draw_model(model: Model, ax: Axes | Sequence[Axes] | None = None, *,
                layout: str = "layered", seed: int = 0, graph: str | int | None = None) -> Figure:
     """Draw a model: its K graphs side by side, and red's action graph.
@@ -499,7 +548,6 @@ def draw_model(model: Model, ax: Axes | Sequence[Axes] | None = None, *,
     >>> len(fig.axes) >= 3    # two graphs, red's action graph (and the weight scale)
     True
     """
-    plt = _plt()
     pos, bends = _layout(model, layout, seed)
     scale = _scale(model)
     K = model.num_graphs
@@ -510,20 +558,7 @@ def draw_model(model: Model, ax: Axes | Sequence[Axes] | None = None, *,
                     bends=bends)
         return ax.figure
     if ax is None:
-        w, h = _panel_size(pos, model)
-        red_w = 3.4
-        if K * w + red_w <= 20.0:  # one row: the K graphs, then red's action graph
-            fig, grid = plt.subplots(1, K + 1, figsize=(K * w + red_w, h + 1.4),
-                                     layout="constrained", squeeze=False,
-                                     gridspec_kw={"width_ratios": [w] * K + [red_w]})
-        else:  # a grid, red's action graph in the last cell
-            ncols = min(K + 1, max(2, int(18.0 // w)))
-            nrows = math.ceil((K + 1) / ncols)
-            fig, grid = plt.subplots(nrows, ncols, figsize=(w * ncols, (h + 0.9) * nrows + 0.5),
-                                     layout="constrained", squeeze=False)
-        axes = list(grid.flat)
-        for extra in axes[K + 1:]:
-            extra.set_axis_off()
+        fig, axes = _model_figure(model, pos)
     else:
         axes = list(ax)
         if len(axes) != K + 1:
@@ -554,6 +589,66 @@ def _blue_edge_mass(sol: SolveResult, state) -> tuple[Counter, list[tuple[float,
         moves = ", ".join(f"{u}->{v}" if u != v else f"{u} waits" for u, v in entry["moves"])
         lines.append((q, moves))
     return mass, lines
+
+
+def _draw_blue_moves(ax: Axes, model: Model, k: int, pos: dict, bends: Mapping, *,
+                     scale: _Scale, nodes: list[int], mass: Counter) -> None:
+    """Blue's panel of :func:`draw_policy`: graph k faded, an arrow per edge with the expected
+    number of robots on it, the waits next to their nodes, and the robots' badges."""
+    fills = {i: _START_FILL for i in set(nodes) if i != model.goal}
+    boxes = _draw_graph(ax, model, k, pos, scale=scale, faded=True, fills=fills,
+                        show_waits=False, bends=bends)
+    moves = [(u, v) for (u, v) in mass if u != v]
+    if moves:
+        _arrows(ax, pos, boxes, moves, colors=[_BLUE] * len(moves),
+                widths=[1.5 + 4.5 * min(mass[e] / max(model.robots, 1), 1.0) for e in moves],
+                labels={e: f"{mass[e]:.3g}" for e in moves}, curved=_curved(model),
+                fontsize=9, label_color=_BLUE, label_at=0.45, zorder=3.5, bends=bends,
+                label_side=-1.0)
+    for (u, v), q in mass.items():
+        if u == v and u != model.goal:  # robots at the goal stay there for free
+            x, y = pos[u]
+            ax.annotate(f"wait {q:.3g}", (x, y), xytext=(0, -16), textcoords="offset points",
+                        ha="center", va="top", fontsize=8.5, color=_BLUE, fontweight="bold",
+                        zorder=6)
+    _robot_badges(ax, model, pos, nodes)
+    what = "probability of each move" if model.robots == 1 else \
+        "expected number of robots on each move"
+    ax.set_title(f"blue on {model.graphs[k]}: {what}", fontsize=10)
+
+
+def _draw_red_choice(ax_red: Axes, sol: SolveResult, a: int, k: int, p: int) -> None:
+    """Red's panel of :func:`draw_policy`: a bar per next graph with its probability."""
+    model = sol.model
+    red = sol.red_strategy(a, k, p)
+    names = [f"{g} (stay)" if j == k else str(g) for j, g in enumerate(model.graphs)]
+    colors = ["#fdecea" if j != k else "#e0e0e0" for j in range(model.num_graphs)]
+    bars = ax_red.barh(range(len(names)), red, color=colors, edgecolor=_RED)
+    ax_red.set_yticks(range(len(names)), names, fontsize=8.5)
+    ax_red.invert_yaxis()
+    ax_red.set_xlim(0, 1.18)
+    ax_red.set_xlabel("probability", fontsize=8)
+    ax_red.tick_params(axis="x", labelsize=7)
+    for b, q in zip(bars, red, strict=True):
+        ax_red.text(b.get_width() + 0.02, b.get_y() + b.get_height() / 2, f"{q:.3g}",
+                    va="center", fontsize=8.5)
+    allowed = sol.game.red_rows(k, a)
+    ax_red.set_title(f"red: next graph (now {model.graphs[k]}, ammo {a};\n"
+                     f"{len(allowed)} choice(s) allowed)", fontsize=10)
+    for side in ("top", "right"):
+        ax_red.spines[side].set_visible(False)
+
+
+def _draw_move_list(ax_txt: Axes, lines: list[tuple[float, str]], max_moves: int) -> None:
+    """The text panel of :func:`draw_policy`: blue's most likely joint moves."""
+    ax_txt.set_axis_off()
+    shown = lines[:max_moves]
+    body = "\n".join(f"{q:6.3f}  {m}" for q, m in shown)
+    if len(lines) > len(shown):
+        rest = sum(q for q, _ in lines[len(shown):])
+        body += f"\n{rest:6.3f}  ({len(lines) - len(shown)} more joint moves)"
+    ax_txt.text(0.0, 1.0, "blue's joint moves:\n" + body, va="top", ha="left",
+                family="monospace", fontsize=8, transform=ax_txt.transAxes)
 
 
 def draw_policy(sol: SolveResult, state=None, *, layout: str = "layered", seed: int = 0,
@@ -605,54 +700,9 @@ def draw_policy(sol: SolveResult, state=None, *, layout: str = "layered", seed: 
     ax_red = fig.add_subplot(gs[0, 1])
     ax_txt = fig.add_subplot(gs[1, 1])
 
-    fills = {i: _START_FILL for i in set(nodes) if i != model.goal}
-    boxes = _draw_graph(ax, model, k, pos, scale=scale, faded=True, fills=fills,
-                        show_waits=False, bends=bends)
-    moves = [(u, v) for (u, v) in mass if u != v]
-    if moves:
-        _arrows(ax, pos, boxes, moves, colors=[_BLUE] * len(moves),
-                widths=[1.5 + 4.5 * min(mass[e] / max(model.robots, 1), 1.0) for e in moves],
-                labels={e: f"{mass[e]:.3g}" for e in moves}, curved=_curved(model),
-                fontsize=9, label_color=_BLUE, label_at=0.45, zorder=3.5, bends=bends,
-                label_side=-1.0)
-    for (u, v), q in mass.items():
-        if u == v and u != model.goal:  # robots at the goal stay there for free
-            x, y = pos[u]
-            ax.annotate(f"wait {q:.3g}", (x, y), xytext=(0, -16), textcoords="offset points",
-                        ha="center", va="top", fontsize=8.5, color=_BLUE, fontweight="bold",
-                        zorder=6)
-    _robot_badges(ax, model, pos, nodes)
-    what = "probability of each move" if model.robots == 1 else \
-        "expected number of robots on each move"
-    ax.set_title(f"blue on {model.graphs[k]}: {what}", fontsize=10)
-
-    red = sol.red_strategy(a, k, p)
-    names = [f"{g} (stay)" if j == k else str(g) for j, g in enumerate(model.graphs)]
-    colors = ["#fdecea" if j != k else "#e0e0e0" for j in range(model.num_graphs)]
-    bars = ax_red.barh(range(len(names)), red, color=colors, edgecolor=_RED)
-    ax_red.set_yticks(range(len(names)), names, fontsize=8.5)
-    ax_red.invert_yaxis()
-    ax_red.set_xlim(0, 1.18)
-    ax_red.set_xlabel("probability", fontsize=8)
-    ax_red.tick_params(axis="x", labelsize=7)
-    for b, q in zip(bars, red, strict=True):
-        ax_red.text(b.get_width() + 0.02, b.get_y() + b.get_height() / 2, f"{q:.3g}",
-                    va="center", fontsize=8.5)
-    allowed = sol.game.red_rows(k, a)
-    ax_red.set_title(f"red: next graph (now {model.graphs[k]}, ammo {a};\n"
-                     f"{len(allowed)} choice(s) allowed)", fontsize=10)
-    for side in ("top", "right"):
-        ax_red.spines[side].set_visible(False)
-
-    ax_txt.set_axis_off()
-    shown = lines[:max_moves]
-    body = "\n".join(f"{q:6.3f}  {m}" for q, m in shown)
-    if len(lines) > len(shown):
-        rest = sum(q for q, _ in lines[len(shown):])
-        body += f"\n{rest:6.3f}  ({len(lines) - len(shown)} more joint moves)"
-    ax_txt.text(0.0, 1.0, "blue's joint moves:\n" + body, va="top", ha="left",
-                family="monospace", fontsize=8, transform=ax_txt.transAxes)
-
+    _draw_blue_moves(ax, model, k, pos, bends, scale=scale, nodes=nodes, mass=mass)
+    _draw_red_choice(ax_red, sol, a, k, p)
+    _draw_move_list(ax_txt, lines, max_moves)
     lo, up = sol.interval((labels, model.graphs[k], a))
     value = f"value {0.5 * (lo + up):.6g}" if sol.converged else \
         f"value in [{lo:.6g}, {up:.6g}] (not converged)"
@@ -664,6 +714,54 @@ def draw_policy(sol: SolveResult, state=None, *, layout: str = "layered", seed: 
 
 
 # ---------------------------------------------------------------------------- sensitivity
+def _draw_tornado(ax: Axes, sens: Any, rows: list, order: list[tuple[int, int]]) -> None:
+    """Tornado panel of :func:`draw_sensitivity`: a bar per (edge, graph) in ``order``."""
+    vals = sens.gradient[tuple(np.array(order).T)] if order else np.zeros(0)
+    names = [f"{r['from']}->{r['to']} ({r['graph']})" if r["from"] != r["to"]
+             else f"{r['from']} waits ({r['graph']})" for r in rows]
+    bars = ax.barh(range(len(rows)), vals, color=_BLUE, alpha=0.8)
+    for b, (e, k) in zip(bars, order, strict=True):
+        if not sens.differentiable[e, k]:
+            b.set_hatch("//")
+            b.set_alpha(0.45)
+        if sens.directional is not None:
+            lo, hi = sens.directional[e, k]
+            y = b.get_y() + b.get_height() / 2
+            ax.plot([min(lo, hi), max(lo, hi)], [y, y], color="black", lw=2)
+    ax.set_yticks(range(len(rows)), names, fontsize=8)
+    ax.invert_yaxis()
+    ax.axvline(0, color="#888888", lw=0.8)
+    ax.set_xlabel("dV/dW (expected discounted traversals)", fontsize=8)
+    ax.set_title(f"largest gradients{'' if sens.unique else ' (hatched: possible kink)'}",
+                 fontsize=10)
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+
+
+def _draw_gradient_graph(axk: Axes, sens: Any, k: int, pos: dict, bends: Mapping, *,
+                         scale: _Scale, gmax: float) -> None:
+    """Graph panel k of :func:`draw_sensitivity`: blue arrows as wide as the gradient."""
+    model = sens.game.model
+    boxes = _draw_graph(axk, model, k, pos, scale=scale, faded=True, show_waits=False,
+                        fills=_start_fills(model), bends=bends)
+    mass = {(int(u), int(v)): float(g) for (u, v), g in
+            zip(sens.edges.tolist(), sens.gradient[:, k], strict=True) if g > 1e-9}
+    moves = [e for e in mass if e[0] != e[1]]
+    if moves:
+        _arrows(axk, pos, boxes, moves, colors=[_BLUE] * len(moves),
+                widths=[0.8 + 5.0 * mass[e] / gmax for e in moves],
+                labels={e: f"{mass[e]:.3g}" for e in moves}, curved=_curved(model),
+                fontsize=8.5, label_color=_BLUE, label_at=0.45, zorder=3.5, bends=bends,
+                label_side=-1.0)
+    for (u, v), g in mass.items():
+        if u == v:
+            x, y = pos[u]
+            axk.annotate(f"wait {g:.3g}", (x, y), xytext=(0, -16),
+                         textcoords="offset points", ha="center", va="top", fontsize=8,
+                         color=_BLUE, fontweight="bold", zorder=6)
+    axk.set_title(f"dV/dW on {model.graphs[k]}", fontsize=10)
+
+
 def draw_sensitivity(sens: Any, *, top: int = 12, layout: str = "layered",
                      seed: int = 0) -> Figure:
     """Draw a sensitivity analysis: a tornado of the largest gradients and the gradient as
@@ -704,48 +802,12 @@ def draw_sensitivity(sens: Any, *, top: int = 12, layout: str = "layered",
                      layout="constrained")
     gs = fig.add_gridspec(1, K + 1, width_ratios=[1.3] + [w / 4.0] * K)
     ax = fig.add_subplot(gs[0, 0])
-    vals = sens.gradient[tuple(np.array(order).T)] if order else np.zeros(0)
-    names = [f"{r['from']}->{r['to']} ({r['graph']})" if r["from"] != r["to"]
-             else f"{r['from']} waits ({r['graph']})" for r in rows]
-    bars = ax.barh(range(len(rows)), vals, color=_BLUE, alpha=0.8)
-    for b, (e, k) in zip(bars, order, strict=True):
-        if not sens.differentiable[e, k]:
-            b.set_hatch("//")
-            b.set_alpha(0.45)
-        if sens.directional is not None:
-            lo, hi = sens.directional[e, k]
-            y = b.get_y() + b.get_height() / 2
-            ax.plot([min(lo, hi), max(lo, hi)], [y, y], color="black", lw=2)
-    ax.set_yticks(range(len(rows)), names, fontsize=8)
-    ax.invert_yaxis()
-    ax.axvline(0, color="#888888", lw=0.8)
-    ax.set_xlabel("dV/dW (expected discounted traversals)", fontsize=8)
-    ax.set_title(f"largest gradients{'' if sens.unique else ' (hatched: possible kink)'}",
-                 fontsize=10)
-    for side in ("top", "right"):
-        ax.spines[side].set_visible(False)
+    _draw_tornado(ax, sens, rows, order)
     scale = _scale(model)
     gmax = float(np.abs(sens.gradient).max()) or 1.0
     for k in range(K):
         axk = fig.add_subplot(gs[0, k + 1])
-        boxes = _draw_graph(axk, model, k, pos, scale=scale, faded=True, show_waits=False,
-                            fills=_start_fills(model), bends=bends)
-        mass = {(int(u), int(v)): float(g) for (u, v), g in
-                zip(sens.edges.tolist(), sens.gradient[:, k], strict=True) if g > 1e-9}
-        moves = [e for e in mass if e[0] != e[1]]
-        if moves:
-            _arrows(axk, pos, boxes, moves, colors=[_BLUE] * len(moves),
-                    widths=[0.8 + 5.0 * mass[e] / gmax for e in moves],
-                    labels={e: f"{mass[e]:.3g}" for e in moves}, curved=_curved(model),
-                    fontsize=8.5, label_color=_BLUE, label_at=0.45, zorder=3.5, bends=bends,
-                    label_side=-1.0)
-        for (u, v), g in mass.items():
-            if u == v:
-                x, y = pos[u]
-                axk.annotate(f"wait {g:.3g}", (x, y), xytext=(0, -16),
-                             textcoords="offset points", ha="center", va="top", fontsize=8,
-                             color=_BLUE, fontweight="bold", zorder=6)
-        axk.set_title(f"dV/dW on {model.graphs[k]}", fontsize=10)
+        _draw_gradient_graph(axk, sens, k, pos, bends, scale=scale, gmax=gmax)
     _suptitle(fig, f"{model.name}: sensitivity of the value {sens.value:.6g} "
               f"(dV/dgamma {sens.d_discount:.4g})")
     return fig
@@ -848,6 +910,43 @@ def _moves_between(model: Model, before: Sequence, after: Sequence) -> Counter:
     return Counter((model.node_index(u), model.node_index(v)) for u, v in pairs)
 
 
+def _draw_step(ax: Axes, model: Model, steps: list[TrajectoryStep], i: int, pos: dict,
+               bends: Mapping, *, scale: _Scale) -> None:
+    """Panel of :func:`draw_trajectory` for step i: the graph of the step, the last two moves
+    (solid, then dotted), who waited, the robots and red's ammo."""
+    st = steps[i]
+    k = model.graph_index(st.graph)
+    nodes = [model.node_index(x) for x in st.positions]
+    boxes = _draw_graph(ax, model, k, pos, scale=scale, faded=True, show_waits=False,
+                        fills={v: _START_FILL for v in set(nodes) if v != model.goal},
+                        bends=bends)
+    for back, style in ((2, "dotted"), (1, "solid")):
+        if i - back < 0:
+            continue
+        mv = _moves_between(model, steps[i - back].positions,
+                            steps[i - back + 1].positions)
+        edges = [e for e in mv if e[0] != e[1]]
+        if edges:
+            _arrows(ax, pos, boxes, edges, colors=[_BLUE] * len(edges),
+                    widths=[1.6 + 1.8 * (mv[e] - 1) + (0.6 if style == "solid" else 0)
+                            for e in edges],
+                    labels={e: f"x{mv[e]}" for e in edges if mv[e] > 1} or None,
+                    curved=_curved(model), style=style, label_color=_BLUE,
+                    label_at=0.32, zorder=3.5, bends=bends)
+    if i >= 1:
+        stayed = _moves_between(model, steps[i - 1].positions, st.positions)
+        for (u, v), c in stayed.items():
+            if u == v and u != model.goal:
+                x, y = pos[u]
+                ax.annotate("waited" if c == 1 else f"{c} waited", (x, y), xytext=(0, -14),
+                            textcoords="offset points", ha="center", va="top", fontsize=8,
+                            color=_BLUE, fontweight="bold", zorder=6)
+    _robot_badges(ax, model, pos, nodes)
+    chevrons = "\u25b2" * st.ammo + "\u25b3" * max(model.ammo - st.ammo, 0)
+    ax.set_title(f"t = {st.t}: graph {st.graph}, cost so far {st.cost:g}\n"
+                 f"red ammo {chevrons} ({st.ammo})", fontsize=10)
+
+
 def draw_trajectory(model: Model, trajectory: Any, *, times: Sequence[int] | None = None,
                     layout: str = "layered", seed: int = 0, ncols: int | None = None) -> Figure:
     """Draw a play: robot positions, graph, ammo and cost at a few time steps.
@@ -901,38 +1000,7 @@ def draw_trajectory(model: Model, trajectory: Any, *, times: Sequence[int] | Non
         if j >= n:
             ax.set_axis_off()
             continue
-        i = idx[j]
-        st = steps[i]
-        k = model.graph_index(st.graph)
-        nodes = [model.node_index(x) for x in st.positions]
-        boxes = _draw_graph(ax, model, k, pos, scale=scale, faded=True, show_waits=False,
-                            fills={v: _START_FILL for v in set(nodes) if v != model.goal},
-                            bends=bends)
-        for back, style in ((2, "dotted"), (1, "solid")):
-            if i - back < 0:
-                continue
-            mv = _moves_between(model, steps[i - back].positions,
-                                steps[i - back + 1].positions)
-            edges = [e for e in mv if e[0] != e[1]]
-            if edges:
-                _arrows(ax, pos, boxes, edges, colors=[_BLUE] * len(edges),
-                        widths=[1.6 + 1.8 * (mv[e] - 1) + (0.6 if style == "solid" else 0)
-                                for e in edges],
-                        labels={e: f"x{mv[e]}" for e in edges if mv[e] > 1} or None,
-                        curved=_curved(model), style=style, label_color=_BLUE,
-                        label_at=0.32, zorder=3.5, bends=bends)
-        if i >= 1:
-            stayed = _moves_between(model, steps[i - 1].positions, st.positions)
-            for (u, v), c in stayed.items():
-                if u == v and u != model.goal:
-                    x, y = pos[u]
-                    ax.annotate("waited" if c == 1 else f"{c} waited", (x, y), xytext=(0, -14),
-                                textcoords="offset points", ha="center", va="top", fontsize=8,
-                                color=_BLUE, fontweight="bold", zorder=6)
-        _robot_badges(ax, model, pos, nodes)
-        chevrons = "\u25b2" * st.ammo + "\u25b3" * max(model.ammo - st.ammo, 0)
-        ax.set_title(f"t = {st.t}: graph {st.graph}, cost so far {st.cost:g}\n"
-                     f"red ammo {chevrons} ({st.ammo})", fontsize=10)
+        _draw_step(ax, model, steps, idx[j], pos, bends, scale=scale)
     _suptitle(fig, f"{model.name}: a play ({len(steps) - 1} steps; solid arrows: last move, "
               "dotted: the move before)")
     return fig
