@@ -192,14 +192,49 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
         For ``all_states`` on a game with more than ``max_states`` states, or a bad
         ``max_steps`` or ``max_states``.
     """
-    from .plots import node_layout
-    from .policy import equilibrium_policies
-    from .simulate import simulate
+    cap = _check_page_options(sol.game, max_steps, max_states, all_states)
+    game, model = sol.game, sol.model
+    plays = _plays(sol, seeds, max_steps)
+    chosen, num_reachable = _chosen_states(sol, plays, all_states, cap)
+    local: dict[int, int] = {}  # joint position -> its index in the page's "positions"
+    for _, _, p in chosen:
+        local.setdefault(p, len(local))
+    states = _state_entries(sol, chosen, local)
+    positions = [None] * len(local)
+    for p, i in local.items():
+        positions[i] = game.positions[p].tolist()
 
+    a0, k0, p0 = game.start_state
+    curve = [{"ammo": a, "lo": float(sol.v_lower[a, k0, p0]), "up": float(sol.v_upper[a, k0, p0])}
+             for a in range(game.num_ammo)]
+    return {
+        "format": "adgt-explorer",
+        "adgt_version": __version__,
+        "model_hash": model_hash(model),
+        "model": _model_data(sol),
+        "converged": bool(sol.converged),
+        "solver": {"method": sol.method, "backend": sol.solver, "tolerance": sol.tol,
+                   "relative_gap": float(sol.gap), "iterations": int(sol.num_iter)},
+        "start": f"{a0},{k0},{local[p0]}",
+        "terminal": local.get(game.terminal),
+        "positions": positions,
+        "states": states,
+        "counts": {"embedded": len(states), "total": int(game.num_states),
+                   "left_out": int(game.num_states) - len(states),
+                   "all_states": bool(all_states),
+                   "reachable": num_reachable,
+                   "max_states": cap},
+        "ammo_curve": curve,
+        "comparison": _comparison(sol) if compare else [],
+        "plays": plays,
+    }
+
+
+def _check_page_options(game: Any, max_steps: Any, max_states: Any, all_states: bool) -> int:
+    """Raise OptionError for a bad ``max_steps`` or ``max_states``, or for ``all_states`` on a
+    game bigger than the cap; return the cap on the embedded states."""
     if not (isinstance(max_steps, int) and max_steps >= 1):
         raise OptionError(f"max_steps: must be an integer >= 1, got {max_steps!r}")
-    game, model = sol.game, sol.model
-    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
     cap = MAX_STATES if max_states is None else max_states
     if not (isinstance(cap, int) and cap >= 1):
         raise OptionError(f"max_states: must be an integer >= 1, got {max_states!r}")
@@ -207,7 +242,15 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
         raise OptionError(f"all_states: the game has {game.num_states} states, more than the "
                           f"page's limit of {cap} (max_states); embed the reachable states "
                           "only")
+    return cap
 
+
+def _plays(sol: SolveResult, seeds: Iterable[int], max_steps: int) -> list[dict]:
+    """The sampled equilibrium plays (one per seed), then the most likely play."""
+    from .policy import equilibrium_policies
+    from .simulate import simulate
+
+    game, model = sol.game, sol.model
     blue_pol, red_pol = equilibrium_policies(sol)
     plays = []
     for seed in seeds:
@@ -223,23 +266,35 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
                   "graphs": [k for _, k, _ in likely["states"]],
                   "ammo": [a for a, _, _ in likely["states"]], "cost": likely["cost"],
                   "reached_goal": likely["end"] == "goal", "end": likely["end"]})
+    return plays
 
+
+def _chosen_states(sol: SolveResult, plays: list[dict], all_states: bool, cap: int
+                   ) -> tuple[list[tuple[int, int, int]], int | None]:
+    """The ``(alpha, k, p)`` states to embed, and the number of reachable states (``None``
+    with ``all_states``): every state, or the ``cap`` reachable ones nearest to the start
+    plus every state of the plays."""
+    game = sol.game
     if all_states:
-        chosen = [(a, k, p) for a in range(A1) for k in range(K) for p in range(P)]
-    else:
-        reach = reachable_states(sol)
-        chosen = reach[:cap]
-        have = set(chosen)
-        for play in plays:  # a sampled play may take a move below the threshold
-            for pos, k, a in zip(play["positions"], play["graphs"], play["ammo"], strict=True):
-                s = (a, k, game.position_index(pos))
-                if s not in have:
-                    have.add(s)
-                    chosen.append(s)
-    local: dict[int, int] = {}
-    for _, _, p in chosen:
-        local.setdefault(p, len(local))
+        return [(a, k, p) for a in range(game.num_ammo) for k in range(game.num_graphs)
+                for p in range(game.num_positions)], None
+    reach = reachable_states(sol)
+    chosen = reach[:cap]
+    have = set(chosen)
+    for play in plays:  # a sampled play may take a move below the threshold
+        for pos, k, a in zip(play["positions"], play["graphs"], play["ammo"], strict=True):
+            s = (a, k, game.position_index(pos))
+            if s not in have:
+                have.add(s)
+                chosen.append(s)
+    return chosen, len(reach)
 
+
+def _state_entries(sol: SolveResult, chosen: list[tuple[int, int, int]],
+                   local: dict[int, int]) -> dict[str, dict]:
+    """The page's entry of every chosen state, keyed ``"alpha,k,i"``; the joint positions that
+    blue's moves reach are added to ``local``."""
+    game, model = sol.game, sol.model
     states = {}
     for a, k, p in chosen:
         labels = game.state_labels(a, k, p)
@@ -257,44 +312,25 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
             "red": [[model.graph_index(e["graph"]), e["probability"]] for e in strat["red"]],
             "mass": [[u, v, m] for (u, v), m in sol.edge_robots(labels).items()],
         }
-    positions = [None] * len(local)
-    for p, i in local.items():
-        positions[i] = game.positions[p].tolist()
+    return states
 
-    a0, k0, p0 = game.start_state
-    curve = [{"ammo": a, "lo": float(sol.v_lower[a, k0, p0]), "up": float(sol.v_upper[a, k0, p0])}
-             for a in range(A1)]
+
+def _model_data(sol: SolveResult) -> dict:
+    """The model as the page draws it: nodes, graphs, weighted edges, red's moves, layout."""
+    from .plots import node_layout
+
+    model = sol.model
     pos = node_layout(model)
     return {
-        "format": "adgt-explorer",
-        "adgt_version": __version__,
-        "model_hash": model_hash(model),
-        "model": {
-            "name": model.name, "description": (model.description or "").strip(),
-            "nodes": [str(x) for x in model.nodes], "goal": int(model.goal),
-            "graphs": [str(g) for g in model.graphs],
-            "edges": [[int(u), int(v), [float(w) for w in ws]] for (u, v), ws in
-                      zip(model.edges.tolist(), model.weights.tolist(), strict=True)],
-            "red_moves": [list(map(int, r)) for r in model.red_moves],
-            "robots": int(model.robots), "ammo": int(model.ammo),
-            "discount": float(model.discount), "reduced": bool(game.reduced),
-            "layout": [list(pos[i]) for i in range(model.num_nodes)],
-        },
-        "converged": bool(sol.converged),
-        "solver": {"method": sol.method, "backend": sol.solver, "tolerance": sol.tol,
-                   "relative_gap": float(sol.gap), "iterations": int(sol.num_iter)},
-        "start": f"{a0},{k0},{local[p0]}",
-        "terminal": local.get(game.terminal),
-        "positions": positions,
-        "states": states,
-        "counts": {"embedded": len(states), "total": int(game.num_states),
-                   "left_out": int(game.num_states) - len(states),
-                   "all_states": bool(all_states),
-                   "reachable": None if all_states else len(reach),
-                   "max_states": cap},
-        "ammo_curve": curve,
-        "comparison": _comparison(sol) if compare else [],
-        "plays": plays,
+        "name": model.name, "description": (model.description or "").strip(),
+        "nodes": [str(x) for x in model.nodes], "goal": int(model.goal),
+        "graphs": [str(g) for g in model.graphs],
+        "edges": [[int(u), int(v), [float(w) for w in ws]] for (u, v), ws in
+                  zip(model.edges.tolist(), model.weights.tolist(), strict=True)],
+        "red_moves": [list(map(int, r)) for r in model.red_moves],
+        "robots": int(model.robots), "ammo": int(model.ammo),
+        "discount": float(model.discount), "reduced": bool(sol.game.reduced),
+        "layout": [list(pos[i]) for i in range(model.num_nodes)],
     }
 
 
