@@ -130,24 +130,43 @@ def to_prism(model: Model, *, reduce: bool = True,
     check_resources(model, reduce=reduce, game=game)
     if game is None:
         game = JointStateGraph.from_model(model, reduce=reduce)
+    discounted = model.discount < 1.0
+    # a range [lo..hi] needs lo < hi: a single-valued variable is a constant
+    sizes = (("p", game.num_positions, game.start), ("k", model.num_graphs, model.start_graph),
+             ("al", model.ammo + 1, model.ammo))
+    fixed = {name: value for name, size, value in sizes if size == 1}
+    out: list[str] = ["csg", "", *_prism_header(model, game)]
+    out += ["", "player blue blue endplayer", "player red red endplayer", ""]
+    out += [f"const int {name} = {value};" for name, value in fixed.items()]
+    if discounted:
+        out += [f"const double gamma = {_num(model.discount)};"]
+    if fixed or discounted:
+        out.append("")
+    out += [f'label "goal" = p={game.terminal};', ""]
+    out += _prism_blue_module(game, fixed, discounted)
+    out += _prism_red_module(model, fixed)
+    out += _prism_rewards(game, model.num_graphs)
+    return "\n".join(out), "\n".join(_prism_properties(model))
+
+
+def _prism_header(model: Model, game: JointStateGraph) -> list[str]:
+    """The comment block of the ``.prism`` file: the model, the encoding, and the legend of
+    the joint positions p and graphs k."""
     P, K, ammo = game.num_positions, model.num_graphs, model.ammo
     T = game.terminal
-    gamma = model.discount
-    discounted = gamma < 1.0
-    out: list[str] = ["csg", ""]
-    out += [
+    out = [
         f"// adgt export of model '{_comment(model.name)}'"
         + (f": {_comment(model.description.strip().splitlines()[0])}"
            if model.description.strip() else ""),
         "// Adversarial graph-traversal game as a concurrent stochastic game (PRISM-games 3).",
         f"// {model.robots} robot(s), "
         f"{'indistinguishable (multiset positions)' if game.reduced else 'distinguishable'};"
-        f" {P} joint positions, {K} graphs, ammo {ammo}, discount {_num(gamma)}.",
+        f" {P} joint positions, {K} graphs, ammo {ammo}, discount {_num(model.discount)}.",
         "// Blue picks the next joint position (action b<j>: go to p=j), red picks the next",
         "// graph (action r<g>: next graph g; switching costs one ammo). The stage cost, in the",
         "// current graph k, is the reward structure \"cost\".",
     ]
-    if discounted:
+    if model.discount < 1.0:
         out.append("// The discount is a stopping probability: with probability 1-gamma the robots "
                    "jump to the goal.")
     out.append("//")
@@ -158,23 +177,19 @@ def to_prism(model: Model, *, reduce: bool = True,
         out.append(f"//   p={p}: {_comment(labels)}{tag}")
     out.append("// graphs k: " + ", ".join(f"{g}={_comment(name)}" for g, name in
                                           enumerate(model.graphs)))
-    out += ["", "player blue blue endplayer", "player red red endplayer", ""]
-    # a range [lo..hi] needs lo < hi: a single-valued variable is a constant
-    sizes = (("p", P, game.start), ("k", K, model.start_graph), ("al", ammo + 1, ammo))
-    fixed = {name: value for name, size, value in sizes if size == 1}
-    out += [f"const int {name} = {value};" for name, value in fixed.items()]
-    if discounted:
-        out += [f"const double gamma = {_num(gamma)};"]
-    if fixed or discounted:
-        out.append("")
-    out += [f'label "goal" = p={T};', ""]
+    return out
 
-    # blue: one command per target joint position
+
+def _prism_blue_module(game: JointStateGraph, fixed: dict[str, int], discounted: bool
+                       ) -> list[str]:
+    """Module ``blue``: one command per target joint position (with the discount, a stop to
+    the goal with probability 1 - gamma)."""
+    P, T = game.num_positions, game.terminal
     sources: dict[int, list[int]] = {}
     for p in range(P):
         for a in range(game.act_ptr[p], game.act_ptr[p + 1]):
             sources.setdefault(int(game.act_next[a]), []).append(p)
-    out += ["module blue", ""]
+    out = ["module blue", ""]
     if "p" not in fixed:
         out += [f"\tp : [0..{P - 1}] init {game.start};", ""]
     for j in sorted(sources):
@@ -183,10 +198,13 @@ def to_prism(model: Model, *, reduce: bool = True,
         upd = "true" if "p" in fixed else \
             f"gamma : (p'={j}) + (1-gamma) : (p'={T})" if stop else f"(p'={j})"
         out.append(f"\t[b{j}] {guard} -> {upd};")
-    out += ["", "endmodule", ""]
+    return [*out, "", "endmodule", ""]
 
-    # red: one command per next graph
-    out += ["module red", ""]
+
+def _prism_red_module(model: Model, fixed: dict[str, int]) -> list[str]:
+    """Module ``red``: one command per next graph; a switch costs one ammo."""
+    K, ammo = model.num_graphs, model.ammo
+    out = ["module red", ""]
     decl = [f"\tk : [0..{K - 1}] init {model.start_graph};", f"\tal : [0..{ammo}] init {ammo};"]
     decl = [d for d, name in zip(decl, ("k", "al"), strict=True) if name not in fixed]
     out += [*decl, ""] if decl else []
@@ -199,13 +217,16 @@ def to_prism(model: Model, *, reduce: bool = True,
             guard = f"k={g}"
             upd = "true"
         out.append(f"\t[r{g}] {guard} -> {upd};")
-    out += ["", "endmodule", ""]
+    return [*out, "", "endmodule", ""]
 
-    # rewards: stage cost of blue's move b<j> in the current graph k, whatever red does;
-    # one item per (j, k) whose weight is a conditional on p (equal costs share a test)
-    out += ['rewards "cost"', ""]
+
+def _prism_rewards(game: JointStateGraph, K: int) -> list[str]:
+    """Reward structure ``cost``: the stage cost of blue's move b<j> in the current graph k,
+    whatever red does; one item per (j, k) whose weight is a conditional on p (equal costs
+    share a test)."""
+    out = ['rewards "cost"', ""]
     cost_of: dict[tuple[int, int], dict[float, list[int]]] = {}
-    for p in range(P):
+    for p in range(game.num_positions):
         for a in range(game.act_ptr[p], game.act_ptr[p + 1]):
             j = int(game.act_next[a])
             for k in range(K):
@@ -216,9 +237,12 @@ def to_prism(model: Model, *, reduce: bool = True,
         arms = [f"({_or('p', ps)}) ? {_num(c)}" if len(ps) > 1 else f"p={ps[0]} ? {_num(c)}"
                 for c, ps in by_cost.items()]
         out.append(f"\t[b{j}] k={k} : ({' : '.join(arms)} : 0);")
-    out += ["", "endrewards", ""]
+    return [*out, "", "endrewards", ""]
 
-    props = [
+
+def _prism_properties(model: Model) -> list[str]:
+    """Lines of the ``.props`` file: the value from blue's side, then from red's."""
+    return [
         f"// Properties of the adgt export of model '{_comment(model.name)}'.",
         "// Value of the game at the initial state: the least expected (discounted) cost that",
         "// blue can guarantee until every robot is at the goal, whatever red does.",
@@ -228,7 +252,6 @@ def to_prism(model: Model, *, reduce: bool = True,
         '<<red>> R{"cost"}max=? [ F "goal" ]',
         "",
     ]
-    return "\n".join(out), "\n".join(props)
 
 
 def write_prism(model: Model, path: str | os.PathLike[str],
