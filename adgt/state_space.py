@@ -133,6 +133,36 @@ class _Keyer:
         return one_hot.sum(axis=-2, dtype=np.int64) @ self.base
 
 
+def _joint_moves(p: NDArray[np.int64], succ: list[NDArray[np.int64]], W: NDArray[np.float64],
+                 base: _Keyer, reduce: bool
+                 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """Blue's moves from joint position ``p``: keys, next joint positions ``(C, M)`` and stage
+    costs ``(C, K)``. Reduced, moves to the same multiset are merged (sorted by key, the
+    cheapest cost kept per graph)."""
+    if reduce:
+        nxt, cost = _multiset_moves(p, succ, W)
+    else:
+        grids = np.meshgrid(*[succ[int(v)] for v in p], indexing="ij")
+        nxt = np.stack([g.ravel() for g in grids], axis=1)  # (C, M)
+        cost = W[:, p[0], nxt[:, 0]].T.copy()
+        for m in range(1, p.size):
+            cost += W[:, p[m], nxt[:, m]].T
+    if reduce:
+        nxt = np.sort(nxt, axis=1)
+        keys = base(nxt)
+        order = np.argsort(keys, kind="stable")
+        keys = keys[order]
+        first = np.ones(keys.size, dtype=bool)
+        first[1:] = keys[1:] != keys[:-1]
+        starts = np.flatnonzero(first)
+        cost = np.minimum.reduceat(cost[order], starts, axis=0)
+        keys = keys[starts]
+        nxt = nxt[order[starts]]
+    else:
+        keys = base(nxt)
+    return keys, nxt, cost
+
+
 @dataclass(frozen=True, eq=False)
 class JointStateGraph:
     """Joint positions, blue's joint actions and red's moves of a model.
@@ -212,27 +242,7 @@ class JointStateGraph:
         q = 0
         while q < num_pos:
             p = flat_rows[q]
-            if reduce:
-                nxt, cost = _multiset_moves(p, succ, W)
-            else:
-                grids = np.meshgrid(*[succ[int(v)] for v in p], indexing="ij")
-                nxt = np.stack([g.ravel() for g in grids], axis=1)  # (C, M)
-                cost = W[:, p[0], nxt[:, 0]].T.copy()
-                for m in range(1, M):
-                    cost += W[:, p[m], nxt[:, m]].T
-            if reduce:
-                nxt = np.sort(nxt, axis=1)
-                keys = base(nxt)
-                order = np.argsort(keys, kind="stable")
-                keys = keys[order]
-                first = np.ones(keys.size, dtype=bool)
-                first[1:] = keys[1:] != keys[:-1]
-                starts = np.flatnonzero(first)
-                cost = np.minimum.reduceat(cost[order], starts, axis=0)
-                keys = keys[starts]
-                nxt = nxt[order[starts]]
-            else:
-                keys = base(nxt)
+            keys, nxt, cost = _joint_moves(p, succ, W, base, reduce)
             if table is not None:
                 idx = table[keys]
                 new = np.flatnonzero(idx < 0)
