@@ -504,22 +504,29 @@ def _red_mdp(game: JointStateGraph, blue: BluePolicy) -> _MDP:
     return _MDP(Tc, r, cptr.astype(np.int64), label)
 
 
+def _blue_choice(game: JointStateGraph, a: Any, k: Any, action: Any) -> Any:
+    """Choice id of blue's global ``action`` in block (alpha, k) of :func:`_blue_mdp`: the
+    choices are numbered by block, then by action (a choice address, not a state index)."""
+    return (a * game.num_graphs + k) * game.num_actions + action
+
+
 def _blue_mdp(game: JointStateGraph, red: RedPolicy) -> _MDP:
     A1, K, P, A = game.num_ammo, game.num_graphs, game.num_positions, game.num_actions
     p_of = np.repeat(np.arange(P), np.diff(game.act_ptr))
     rows, cols, vals = [], [], []
-    for b, (aa, kk) in enumerate(itertools.product(range(A1), range(K))):
+    for aa, kk in itertools.product(range(A1), range(K)):
         for kp in range(K):
             x = red.prob[aa, kk, p_of, kp]
             keep = x > 0
             ap = aa - (kp != kk)
-            rows.append(b * A + np.flatnonzero(keep))
+            rows.append(_blue_choice(game, aa, kk, np.flatnonzero(keep)))
             cols.append(game.flat_index(ap, kp, game.act_next[keep]))
             vals.append(x[keep])
     n = A1 * K * A
     Tc = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(n, game.num_states))
-    cptr = np.concatenate([b * A + game.act_ptr[:-1] for b in range(A1 * K)] + [[n]])
+    cptr = np.concatenate([_blue_choice(game, aa, kk, game.act_ptr[:-1])
+                           for aa, kk in itertools.product(range(A1), range(K))] + [[n]])
     r = np.concatenate([game.act_cost[:, kk] for _ in range(A1) for kk in range(K)])
     label = np.tile(np.arange(A), A1 * K)
     return _MDP(Tc, r, cptr.astype(np.int64), label)
@@ -645,10 +652,9 @@ def blue_best_response(game: JointStateGraph, red: RedPolicy, *, tol: float = 1e
     mdp = _blue_mdp(game, red)
     target = _terminal_mask(game)
     sec = security_policy(game)
-    P, A = game.num_positions, game.num_actions
     s = np.repeat(np.arange(game.num_states), np.diff(sec.ptr))
-    # security is deterministic per state; its choice id in block (a, k) is b * A + action
-    policy = (s // P) * A + sec.act
+    a, k, _ = game.split_index(s)
+    policy = _blue_choice(game, a, k, sec.act)  # security is deterministic per state
     J = np.zeros(game.num_states)
     n, ok = _policy_iteration(mdp, ~target, J, policy, gamma, False, tol, max_iter)
     return _best_response(game, "blue", mdp, J, policy, ~target, n, ok)
