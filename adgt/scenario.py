@@ -16,7 +16,8 @@ import yaml
 from .errors import ModelError
 from .model import Model
 
-__all__ = ["load_model", "loads_model", "dump_model", "dumps_model", "MAX_MODEL_BYTES"]
+__all__ = ["load_model", "loads_model", "parse_yaml", "dump_model", "dumps_model",
+           "MAX_MODEL_BYTES"]
 
 #: Largest model file accepted (bytes).
 MAX_MODEL_BYTES = 20 * 1024 * 1024
@@ -62,13 +63,16 @@ class _Loader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-def loads_model(text: str | bytes, *, source: str | None = None) -> Model:
-    """Parse and validate a model from YAML text.
+def parse_yaml(text: str | bytes, *, source: str | None = None) -> Any:
+    """The one YAML document of ``text``, read with the safe loader of models.
+
+    Shared by models and study files: no aliases, no duplicate keys, bounded nesting, UTF-8.
 
     Raises
     ------
     ModelError
-        If the text is not a YAML mapping or the model is invalid.
+        One line naming the problem (not UTF-8, invalid YAML with its line and column, an
+        alias, a duplicate key, too deep a nesting, or not exactly one document).
     """
     if isinstance(text, bytes):
         try:
@@ -77,7 +81,7 @@ def loads_model(text: str | bytes, *, source: str | None = None) -> Model:
             raise ModelError(f"file: not UTF-8 text (byte {exc.start})", source=source) from None
     try:
         docs = list(yaml.load_all(text, Loader=_Loader))  # noqa: S506 - _Loader is a SafeLoader
-    except ModelError as exc:
+    except ModelError as exc:  # an alias, a duplicate key, too deep a nesting
         raise ModelError(exc.problems, source=source) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
@@ -89,7 +93,18 @@ def loads_model(text: str | bytes, *, source: str | None = None) -> Model:
     if len(docs) != 1:
         raise ModelError(f"yaml: expected exactly one YAML document, found {len(docs)}",
                          source=source)
-    return Model.from_dict(docs[0], source=source)
+    return docs[0]
+
+
+def loads_model(text: str | bytes, *, source: str | None = None) -> Model:
+    """Parse and validate a model from YAML text.
+
+    Raises
+    ------
+    ModelError
+        If the text is not a YAML mapping or the model is invalid.
+    """
+    return Model.from_dict(parse_yaml(text, source=source), source=source)
 
 
 def load_model(path: str | os.PathLike[str]) -> Model:

@@ -35,11 +35,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from .._values import is_int as _is_int
 from ..errors import ModelError
-from ..scenario import MAX_MODEL_BYTES, _Loader
+from ..scenario import MAX_MODEL_BYTES, parse_yaml
 
 __all__ = [
     "StudySpec",
@@ -172,25 +170,7 @@ def read_study_file(path: str | os.PathLike) -> Any:
     if size > MAX_MODEL_BYTES:
         raise ModelError(f"file: {size} bytes is larger than the {MAX_MODEL_BYTES}-byte limit",
                          source=source)
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ModelError(f"file: not UTF-8 text (byte {exc.start})", source=source) from None
-    try:
-        docs = list(yaml.load_all(text, Loader=_Loader))  # noqa: S506 - _Loader is a SafeLoader
-    except ModelError as exc:  # an alias, a duplicate key, too deep a nesting
-        raise ModelError(exc.problems, source=source) from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ModelError(f"yaml: {where}{problem}", source=source) from None
-    except RecursionError:
-        raise ModelError("yaml: document nested too deeply", source=source) from None
-    if len(docs) != 1:
-        raise ModelError(f"yaml: expected exactly one YAML document, found {len(docs)}",
-                         source=source)
-    return docs[0]
+    return parse_yaml(data, source=source)
 
 
 # ---------------------------------------------------------------------- the schema
