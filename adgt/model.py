@@ -309,7 +309,7 @@ class Model:
         holds, threshold = self.discount_condition()
         if not holds:
             warnings.warn(
-                f"discount: gamma = {self.discount:g} < 1 - C_min/d_max = {threshold:.12g}; "
+                f"discount: gamma = {self.discount!r} < 1 - C_min/d_max = {threshold:.12g}; "
                 "the lower bound J_lower and the guarantee that blue reaches the goal "
                 "(Theorems 2 and 3) may not hold",
                 ModelWarning,

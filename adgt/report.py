@@ -102,7 +102,7 @@ def summary_text(d: dict, description: str | None = None) -> str:
     else:
         lines.append("value:           NOT CONVERGED (bracket below did not close)")
     lines += [
-        f"certified:       [{lo:.12g}, {up:.12g}]  (relative width {_rel(lo, up):.2g})",
+        f"certified:       [{lo!r}, {up!r}]  (relative width {_rel(lo, up):.2g})",
         f"bounds:          J_lower = {_num(d['bounds']['lower'])}, "
         f"J_upper = {_num(d['bounds']['upper'])}",
     ]
