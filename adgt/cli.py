@@ -204,8 +204,8 @@ def _add_info(sub) -> None:
     p.add_argument("--distinguishable", action="store_true",
                    help="count the game of distinguishable robots")
     p.add_argument("--exact", action="store_true",
-                   help="build the joint state graph and count exactly (default: only when "
-                   "it is small)")
+                   help="count exactly by one pass over the joint positions, without building "
+                   "the game (default: only when it is small)")
     p.add_argument("--memory-budget", metavar="SIZE",
                    help="budget to compare with, e.g. 8G (default: $ADGT_MEMORY_BUDGET or half "
                    "the machine's memory)")
