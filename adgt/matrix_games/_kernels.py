@@ -91,6 +91,17 @@ def _factor(S, n, bv, m, M, Binv, xB):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
+def _multipliers(Binv, bv, n, m, u):  # pragma: no cover - compiled
+    """Simplex multipliers u = c_B^T B^{-1} (c_B = 1 on blue columns, 0 on slacks), into u."""
+    for i in range(m):
+        s = 0.0
+        for r in range(m):
+            if bv[r] < n:
+                s += Binv[r, i]
+        u[i] = s
+
+
+@njit(cache=True, nogil=True)
 def _price(S, n, m, u, inb, bland, d):  # pragma: no cover - compiled
     """Entering variable: Dantzig (largest reduced cost) or Bland (first positive); -1: optimal.
 
@@ -241,12 +252,7 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
             fresh = False
             for r in range(m):
                 xB[r] = max(xB[r], 0.0)
-            for i in range(m):
-                s = 0.0
-                for r in range(m):
-                    if bv[r] < n:
-                        s += Binv[r, i]
-                u[i] = s
+            _multipliers(Binv, bv, n, m, u)
             q = _price(S, n, m, u, inb, bland, d)
             if q < 0:
                 done = True
@@ -294,12 +300,7 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
         if not done:
             good = _factor(S, n, bv, m, M, Binv, xB)
             if good:
-                for i in range(m):
-                    s = 0.0
-                    for r in range(m):
-                        if bv[r] < n:
-                            s += Binv[r, i]
-                    u[i] = s
+                _multipliers(Binv, bv, n, m, u)
         sx = 0.0
         sy = 0.0
         for i in range(m):
