@@ -17,6 +17,7 @@ import difflib
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import networkx as nx
@@ -245,18 +246,52 @@ class Model:
         return _digraph(self.num_nodes, self.edges.tolist(), W)
 
     def out_neighbors(self, node: int) -> NDArray[np.int64]:
-        """Indices of the out-neighbours of node index ``node`` (self-loop included)."""
-        return self.edges[self.edges[:, 0] == node, 1]
+        """Indices of the out-neighbours of node index ``node`` (self-loop included), in the
+        order of ``edges``; a read-only view of :attr:`out_edges`."""
+        ptr = self.out_edges[0]
+        return self._out_targets[ptr[node]:ptr[node + 1]]
+
+    @cached_property
+    def out_edges(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The edges grouped by their tail, CSR over nodes: ``(ptr, order)``.
+
+        The out-edges of node ``i`` are the edge indices ``order[ptr[i]:ptr[i + 1]]``, in the
+        order of ``edges`` (a stable sort by tail), so that looking up one node's successors
+        costs its out-degree, not the number of edges. Both arrays are read-only.
+        """
+        order = np.argsort(self.edges[:, 0], kind="stable")
+        ptr = np.zeros(self.num_nodes + 1, dtype=np.int64)
+        np.cumsum(np.bincount(self.edges[:, 0], minlength=self.num_nodes), out=ptr[1:])
+        for a in (order, ptr):
+            a.setflags(write=False)
+        return ptr, order
+
+    @cached_property
+    def _out_targets(self) -> NDArray[np.int64]:
+        targets = self.edges[self.out_edges[1], 1]
+        targets.setflags(write=False)
+        return targets
+
+    @cached_property
+    def _node_lookup(self) -> tuple[dict, dict]:
+        exact, by_text = {}, {}
+        for i, n in enumerate(self.nodes):
+            exact.setdefault((type(n), n), i)
+            by_text.setdefault(str(n), i)
+        return exact, by_text
 
     def node_index(self, label: Node) -> int:
         """Index of a node label; raises ModelError naming the label if unknown."""
-        for i, n in enumerate(self.nodes):
-            if n == label and type(n) is type(label):
-                return i
-        for i, n in enumerate(self.nodes):  # allow "3" for 3 on the command line
-            if str(n) == str(label):
-                return i
-        raise ModelError(f"node {fmt(label)}: not a node of model '{self.name}'")
+        exact, by_text = self._node_lookup
+        try:
+            i = exact.get((type(label), label))
+        except TypeError:  # an unhashable label is no node
+            i = None
+        if i is None:
+            i = by_text.get(str(label))  # allow "3" for 3 on the command line
+        if i is None:
+            raise ModelError(f"node {fmt(label)}: not a node of model '{self.name}'")
+        return i
 
     def graph_index(self, name: str | int) -> int:
         """Index of a graph name; raises ModelError if unknown."""

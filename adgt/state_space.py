@@ -65,32 +65,6 @@ def _multichoose(d: int, c: int) -> NDArray[np.int64]:
                     dtype=np.int64).reshape(-1, c)
 
 
-def _multiset_moves(p: NDArray[np.int64], succ: list[NDArray[np.int64]],
-                    W: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-    """Candidate next positions of the sorted joint position ``p`` and their costs (C, K).
-
-    Robots on the same node are interchangeable, so for a group of c robots on node v only the
-    multisets of c successors of v are enumerated (not the :math:`d^c` ordered choices); the
-    groups are then combined by a Cartesian product. Rows are not sorted and may repeat
-    (robots on different nodes can swap targets); the caller de-duplicates.
-    """
-    nodes, mult = np.unique(p, return_counts=True)
-    parts_next, parts_cost = [], []
-    for v, c in zip(nodes.tolist(), mult.tolist(), strict=True):
-        tgt = succ[v][_multichoose(succ[v].size, c)]  # (g, c)
-        parts_next.append(tgt)
-        parts_cost.append(W[:, v, tgt].sum(axis=2).T)  # (g, K)
-    if len(parts_next) == 1:
-        return parts_next[0], parts_cost[0]
-    grids = np.meshgrid(*[np.arange(t.shape[0]) for t in parts_next], indexing="ij")
-    sel = [g.ravel() for g in grids]
-    nxt = np.concatenate([t[i] for t, i in zip(parts_next, sel, strict=True)], axis=1)
-    cost = parts_cost[0][sel[0]]
-    for pc, i in zip(parts_cost[1:], sel[1:], strict=True):
-        cost = cost + pc[i]
-    return nxt, cost
-
-
 def count_joint_game(model: Model, *, reduce: bool = True) -> tuple[int, int]:
     """Exact numbers of joint positions P and joint actions A, without building the game.
 
@@ -133,34 +107,167 @@ class _Keyer:
         return one_hot.sum(axis=-2, dtype=np.int64) @ self.base
 
 
-def _joint_moves(p: NDArray[np.int64], succ: list[NDArray[np.int64]], W: NDArray[np.float64],
-                 base: _Keyer, reduce: bool
-                 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
-    """Blue's moves from joint position ``p``: keys, next joint positions ``(C, M)`` and stage
-    costs ``(C, K)``. Reduced, moves to the same multiset are merged (sorted by key, the
-    cheapest cost kept per graph)."""
-    if reduce:
-        nxt, cost = _multiset_moves(p, succ, W)
-    else:
-        grids = np.meshgrid(*[succ[int(v)] for v in p], indexing="ij")
-        nxt = np.stack([g.ravel() for g in grids], axis=1)  # (C, M)
-        cost = W[:, p[0], nxt[:, 0]].T.copy()
-        for m in range(1, p.size):
-            cost += W[:, p[m], nxt[:, m]].T
+class _Moves:
+    """Every node's moves and, for c robots on one node, their multisets of targets.
+
+    The successors of node v are its out-edges in the order of ``model.edges`` (the goal keeps
+    only its zero loop); ``group(c)`` gives, for every node v, the multisets of c successors
+    (rows of :func:`_multichoose`, built on first use, for the nodes asked for) with their
+    targets and the summed weights of their c edges per graph. The sums are taken exactly as
+    ``W[:, v, targets].sum(axis=2)`` on the dense weights (same operands, same order, same
+    memory layout), so every stage cost is bit for bit that of the dense formula.
+    """
+
+    def __init__(self, model: Model) -> None:
+        n, goal = model.num_nodes, model.goal
+        ptr, order = model.out_edges
+        deg = np.diff(ptr)
+        tails, heads = model.edges[:, 0], model.edges[:, 1]
+        loop = int(np.flatnonzero((tails == goal) & (heads == goal))[0])
+        keep = np.ones(order.size, dtype=bool)
+        keep[ptr[goal]:ptr[goal + 1]] = False
+        eid = order[keep]
+        deg = deg.copy()
+        deg[goal] = 1
+        self.ptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(deg, out=self.ptr[1:])
+        self.eid = np.insert(eid, self.ptr[goal], loop)  # edge of each (node, successor) slot
+        self.tgt = heads[self.eid]
+        self.deg = deg
+        self.w = np.ascontiguousarray(model.weights.T)[:, None, :]  # (K, 1, E)
+        self.n, self.K = n, model.num_graphs
+        self._tables: dict[int, list] = {}
+
+    def group(self, c: int, nodes: NDArray[np.int64]
+              ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                         NDArray[np.float64]]:
+        """``(off, size, targets, cost)`` for c robots, built at least for ``nodes``: the
+        multisets of node v are rows ``off[v]:off[v] + size[v]`` of ``targets`` (G, c) and
+        ``cost`` (G, K)."""
+        tab = self._tables.get(c)
+        if tab is None:
+            tab = self._tables[c] = [np.full(self.n, -1, dtype=np.int64),
+                                     np.zeros(self.n, dtype=np.int64), [], [], 0, None]
+        off, size = tab[0], tab[1]
+        missing = np.unique(nodes[off[nodes] < 0])
+        if missing.size:
+            for d in np.unique(self.deg[missing]).tolist():
+                vs = missing[self.deg[missing] == d]
+                mc = _multichoose(d, c)  # (g, c) slots of v's successors
+                g = mc.shape[0]
+                slots = self.ptr[vs][:, None, None] + mc[None]  # (nv, g, c)
+                tab[2].append(self.tgt[slots].reshape(-1, c))
+                if c == 1:
+                    cost = self.w[:, 0, self.eid[slots[:, :, 0]]]  # (K, nv, g)
+                else:  # the layout of W[:, v, targets]: graphs innermost
+                    cost = self.w[:, np.zeros_like(slots), self.eid[slots]].sum(axis=3)
+                tab[3].append(cost.transpose(1, 2, 0).reshape(-1, self.K))
+                off[vs] = tab[4] + g * np.arange(vs.size)
+                size[vs] = g
+                tab[4] += g * vs.size
+            tab[5] = None
+        if tab[5] is None:
+            tab[5] = (np.concatenate(tab[2]), np.concatenate(tab[3]))
+            tab[2], tab[3] = [tab[5][0]], [tab[5][1]]
+        return off, size, tab[5][0], tab[5][1]
+
+
+def _patterns(rows: NDArray[np.int64], reduce: bool
+              ) -> list[tuple[NDArray[np.int64], tuple[int, ...], tuple[int, ...]]]:
+    """Rows grouped by their robots' groups: ``(row indices, group starts, group sizes)``.
+
+    A group is a node and the c robots on it (sorted rows, ``reduce``); without ``reduce``
+    every robot is its own group.
+    """
+    b, M = rows.shape
+    if not reduce or M == 1:
+        return [(np.arange(b), tuple(range(M)), (1,) * M)]
+    first = np.ones((b, M), dtype=bool)
+    first[:, 1:] = rows[:, 1:] != rows[:, :-1]
+    length = np.zeros((b, M), dtype=np.int64)  # run length at the first slot of each group
+    nxt = np.full(b, M, dtype=np.int64)  # the next group's first slot
+    for j in range(M - 1, -1, -1):
+        length[:, j] = np.where(first[:, j], nxt - j, 0)
+        nxt = np.where(first[:, j], j, nxt)
+    kinds, inv = np.unique(length, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    out = []
+    for t, kind in enumerate(kinds.tolist()):
+        slots = tuple(j for j, c in enumerate(kind) if c)
+        out.append((np.flatnonzero(inv == t), slots, tuple(kind[j] for j in slots)))
+    return out
+
+
+#: Largest key range :math:`N^M` looked up through a dense table (int32, 128 MiB at most).
+DENSE_TABLE_MAX = 1 << 25
+#: Candidate moves enumerated per batch of joint positions (bounds the batch's memory).
+BATCH_CANDIDATES = 1 << 18
+
+
+def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: bool,
+                 with_cost: bool, budget: int = BATCH_CANDIDATES
+                 ) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                            NDArray[np.float64] | None]:
+    """Blue's moves from the first b of ``rows`` (b >= 1, at most ``budget`` candidates).
+
+    Returns ``(b, counts, keys, next_rows, costs)``, the moves position after position, as the
+    per-position rule gives them: for robots on one node only the multisets of their
+    successors are enumerated, groups combined by a Cartesian product (first group slowest)
+    and costs summed group after group; reduced, moves to the same multiset are merged
+    (sorted by key, the cheapest cost kept per graph).
+    """
+    pats = _patterns(rows, reduce)
+    sizes = np.ones(rows.shape[0], dtype=np.int64)
+    groups = []
+    for idx, slots, counts in pats:
+        tabs = []
+        for s, c in zip(slots, counts, strict=True):
+            v = rows[idx, s]
+            off, size, tgt, cost = moves.group(c, v)
+            tabs.append((v, off, size, tgt, cost))
+            sizes[idx] *= size[v]
+        groups.append((idx, tabs))
+    total = np.cumsum(sizes)
+    b = max(1, int(np.searchsorted(total, budget, side="right")))
+    parts_pos, parts_next, parts_cost = [], [], []
+    for idx, tabs in groups:
+        sel = idx < b
+        if not sel.any():
+            continue
+        idx = idx[sel]
+        S = np.stack([t[2][t[0][sel]] for t in tabs], axis=1)  # (nr, r) multisets per group
+        n = sizes[idx]
+        rep = np.repeat(np.arange(idx.size), n)
+        rest = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        digit = [None] * len(tabs)
+        for j in range(len(tabs) - 1, -1, -1):  # the last group runs fastest
+            rest, digit[j] = np.divmod(rest, S[rep, j])
+        nxt, cost = [], None
+        for (v, off, _, tgt, gc), d in zip(tabs, digit, strict=True):
+            row = off[v[sel][rep]] + d
+            nxt.append(tgt[row])
+            if with_cost:
+                cost = gc[row] if cost is None else cost + gc[row]
+        parts_pos.append(idx[rep])
+        parts_next.append(np.concatenate(nxt, axis=1) if len(nxt) > 1 else nxt[0])
+        parts_cost.append(cost)
+    pos = np.concatenate(parts_pos)
+    nxt = np.concatenate(parts_next)
+    cost = np.concatenate(parts_cost) if with_cost else None
     if reduce:
         nxt = np.sort(nxt, axis=1)
         keys = base(nxt)
-        order = np.argsort(keys, kind="stable")
-        keys = keys[order]
+        order = np.lexsort((keys, pos))
+        keys, pos = keys[order], pos[order]
         first = np.ones(keys.size, dtype=bool)
-        first[1:] = keys[1:] != keys[:-1]
+        first[1:] = (keys[1:] != keys[:-1]) | (pos[1:] != pos[:-1])
         starts = np.flatnonzero(first)
-        cost = np.minimum.reduceat(cost[order], starts, axis=0)
-        keys = keys[starts]
-        nxt = nxt[order[starts]]
+        if with_cost:
+            cost = np.minimum.reduceat(cost[order], starts, axis=0)
+        keys, pos, nxt = keys[starts], pos[starts], nxt[order[starts]]
     else:
         keys = base(nxt)
-    return keys, nxt, cost
+    return b, np.bincount(pos, minlength=b), keys, nxt, cost
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,90 +310,108 @@ class JointStateGraph:
 
         Notes
         -----
-        Breadth-first search over joint positions (the start is 0). At each position the
-        robots' successor combinations are enumerated with ``np.meshgrid`` (small, so it stays
-        in cache), sorted into multisets when ``reduce``, keyed as integers in base N and
-        de-duplicated by one sort (keeping the cheapest assignment per graph). Keys are mapped
-        to position indices through a dense lookup table when :math:`N^M \\le 2^{25}`, so no
-        Python loop runs per action; a dictionary is used above that.
+        Breadth-first search over joint positions (the start is 0), expanding batches of
+        positions at once. For the c robots on one node only the multisets of c of its
+        successors are enumerated (tables per node, built once), the groups are combined by a
+        Cartesian product, the next positions sorted into multisets when ``reduce``, keyed as
+        integers in base N and de-duplicated by one sort per batch (keeping the cheapest
+        assignment per graph). Keys are mapped to position indices through a dense lookup
+        table when :math:`N^M \\le 2^{25}`, a dictionary (one look-up per distinct key of a
+        batch) above that. No Python loop runs per position or per action, and the dense
+        weights ``model.W`` are never built: costs are gathered from ``model.weights``.
         """
         return cls._explore(model, reduce, keep_actions=True)
 
     @classmethod
     def _explore(cls, model: Model, reduce: bool, keep_actions: bool):
         """The breadth-first search of :meth:`from_model`; without ``keep_actions`` it only
-        counts, returning ``(P, A)`` and keeping no action arrays."""
+        counts, returning ``(P, A)`` and keeping no action arrays.
+
+        Positions are expanded in batches (:func:`_batch_moves`, at most
+        :data:`BATCH_CANDIDATES` candidate moves each) in queue order, and the new positions
+        of a batch numbered in the order they first appear in it: the same numbering as
+        expanding one position at a time.
+        """
         n, M = model.num_nodes, model.robots
         base = _Keyer(n, M, reduce)
-        K = model.num_graphs
-        W = model.W  # (K, n, n), inf where no edge
-        succ = [model.out_neighbors(i) for i in range(n)]
-        succ[model.goal] = np.array([model.goal])
-        table = np.full(n**M, -1, dtype=np.int64) if base.positional and n**M <= 2**25 \
-            else None
+        moves = _Moves(model)
+        table = np.full(n**M, -1, dtype=np.int32) \
+            if base.positional and n**M <= DENSE_TABLE_MAX else None
         index: dict[int, int] = {}
+        budget = BATCH_CANDIDATES if base.positional else max(1, BATCH_CANDIDATES // (M * n))
 
         start_pos = np.array(sorted(model.start_positions) if reduce else model.start_positions,
                              dtype=np.int64)
-        positions: list[NDArray[np.int64]] = [start_pos[None, :]]
-        flat_rows: list[NDArray[np.int64]] = [start_pos]  # one row per position, for the queue
+        buf = np.empty((1024, M), dtype=np.int64)  # the queue: every position found so far
+        buf[0] = start_pos
         start_key = int(base(start_pos))
         if table is not None:
             table[start_key] = 0
         else:
             index[start_key] = 0
-        num_pos = 1
-        counts: list[int] = []
+        num_pos, q, window = 1, 0, 64
+        counts: list[NDArray[np.int64]] = []
         nexts: list[NDArray[np.int64]] = []
         costs: list[NDArray[np.float64]] = []
-        q = 0
         while q < num_pos:
-            p = flat_rows[q]
-            keys, nxt, cost = _joint_moves(p, succ, W, base, reduce)
+            rows = buf[q:min(num_pos, q + window)]
+            b, cnt, keys, nxt, cost = _batch_moves(rows, moves, base, reduce, keep_actions,
+                                                   budget)
+            window = min(1 << 14, max(64, 2 * b))
             if table is not None:
-                idx = table[keys]
-                new = np.flatnonzero(idx < 0)
+                idx = table[keys].astype(np.int64)
+                new = fresh = np.flatnonzero(idx < 0)
                 if new.size:
-                    idx[new] = num_pos + np.arange(new.size)
-                    table[keys[new]] = idx[new]
-                    num_pos += new.size
-                    positions.append(nxt[new])
-                    flat_rows.extend(nxt[new])
+                    first = np.sort(np.unique(keys[new], return_index=True)[1])
+                    fresh = new[first]  # the new positions, in order of appearance
+                    table[keys[fresh]] = num_pos + np.arange(fresh.size)
+                    idx = table[keys].astype(np.int64)
             else:
-                idx = np.empty(keys.size, dtype=np.int64)
-                for i, key in enumerate(keys.tolist()):
+                ukeys, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+                found = np.empty(ukeys.size, dtype=np.int64)
+                fresh_list = []
+                for u in np.argsort(first, kind="stable").tolist():
+                    key = int(ukeys[u])
                     j = index.get(key)
                     if j is None:
-                        j = index[key] = num_pos
-                        num_pos += 1
-                        positions.append(nxt[i][None, :])
-                        flat_rows.append(nxt[i])
-                    idx[i] = j
+                        j = index[key] = num_pos + len(fresh_list)
+                        fresh_list.append(int(first[u]))
+                    found[u] = j
+                idx = found[inv.reshape(-1)]
+                fresh = np.array(fresh_list, dtype=np.int64)
+            if fresh.size:
+                while num_pos + fresh.size > buf.shape[0]:
+                    buf = np.concatenate([buf, np.empty_like(buf)])
+                buf[num_pos:num_pos + fresh.size] = nxt[fresh]
+                num_pos += fresh.size
             if keep_actions:
                 nexts.append(idx)
                 costs.append(cost)
-            counts.append(idx.size)
-            q += 1
+            counts.append(cnt)
+            q += b
+        counts_all = np.concatenate(counts)
         if not keep_actions:
-            return num_pos, int(sum(counts))
-        pos = np.concatenate(positions).reshape(-1, M)
-        if table is not None:
-            keys = base(pos)
-            index = dict(zip(keys.tolist(), table[keys].tolist(), strict=True))
-        goal_key = int(base(np.full(M, model.goal)))
-        if goal_key not in index:  # pragma: no cover - validation guarantees reachability
-            raise ModelError("goal: not reachable by every robot")
-        return cls(
+            return num_pos, int(counts_all.sum())
+        pos = buf[:num_pos].copy()
+        keys = base(pos)
+        order = np.argsort(keys, kind="stable")
+        lookup = {"keys": keys[order], "index": order, "_base": base}
+        game = cls(
             model=model,
             reduced=reduce,
             positions=pos,
-            act_ptr=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
+            act_ptr=np.concatenate([[0], np.cumsum(counts_all)]).astype(np.int64),
             act_next=np.concatenate(nexts),
-            act_cost=np.concatenate(costs, axis=0).reshape(-1, K),
-            terminal=index[goal_key],
+            act_cost=np.concatenate(costs, axis=0).reshape(-1, model.num_graphs),
+            terminal=-1,
             start=0,
-            _index={**index, "_base": base},
+            _index=lookup,
         )
+        terminal = game._lookup(base(np.full((1, M), model.goal)))[0]
+        if terminal < 0:  # pragma: no cover - validation guarantees reachability
+            raise ModelError("goal: not reachable by every robot")
+        object.__setattr__(game, "terminal", int(terminal))
+        return game
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -345,15 +470,18 @@ class JointStateGraph:
         rows = np.asarray(rows, dtype=np.int64)
         if self.reduced:
             rows = np.sort(rows, axis=1)
-        keys = self.position_keys(rows)
-        out = np.empty(rows.shape[0], dtype=np.int64)
-        for i, key in enumerate(keys.tolist()):
-            j = self._index.get(int(key))
-            if j is None:
-                labels = [self.model.nodes[v] for v in rows[i]]
-                raise StateError(f"{what}: {labels} is not reachable from the start positions")
-            out[i] = j
+        out = self._lookup(self.position_keys(rows))
+        bad = np.flatnonzero(out < 0)
+        if bad.size:
+            labels = [self.model.nodes[v] for v in rows[bad[0]]]
+            raise StateError(f"{what}: {labels} is not reachable from the start positions")
         return out
+
+    def _lookup(self, keys: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Position indices of integer keys, -1 for a key of no position."""
+        known, index = self._index["keys"], self._index["index"]
+        at = np.minimum(np.searchsorted(known, keys), known.size - 1)
+        return np.where(known[at] == keys, index[at], -1)
 
     def position_keys(self, rows: NDArray[np.int64]) -> NDArray[np.int64]:
         """Integer keys of joint positions (rows of node indices, sorted if reduced)."""
@@ -505,8 +633,14 @@ class JointStateGraph:
         pos = np.searchsorted(want[order], keys)
         pos = np.minimum(pos, want.size - 1)
         j_of = order[pos]  # (C,): the action index (within p) each candidate realises
-        W = model.W  # (K, n, n)
-        cost = W[:, p_nodes[None, :], cand].sum(axis=2).T  # (C, K)
+        eptr, eorder = model.out_edges
+        eids = [eorder[eptr[v]:eptr[v + 1]] for v in p_nodes.tolist()]
+        eids = [e[model.edges[e, 1] == model.goal] if v == model.goal else e
+                for v, e in zip(p_nodes.tolist(), eids, strict=True)]  # the goal's zero loop
+        egrid = np.meshgrid(*eids, indexing="ij")
+        edge = np.stack([g.ravel() for g in egrid], axis=1)  # (C, M): the edges of cand
+        w = model.weights.T[:, None, :]  # (K, 1, E): the layout of W[:, p_nodes, cand]
+        cost = w[:, np.zeros_like(edge), edge].sum(axis=2).T  # (C, K)
         targets = np.empty((acts.size, K, M), dtype=np.int64)
         tied = np.zeros((acts.size, K), dtype=bool)
         n = model.num_nodes
