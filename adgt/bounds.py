@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import networkx as nx
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from .model import Model
@@ -44,14 +46,16 @@ def shortest_distances(model: Model, W: NDArray[np.float64]) -> NDArray[np.float
     Parameters
     ----------
     model : Model
-    W : ndarray, shape (N, N)
-        Weights of the graph (``inf`` where there is no edge), e.g. ``model.W[k]``.
+    W : ndarray, shape (N, N) or (E,)
+        Weights of the graph (``inf`` where there is no edge), e.g. ``model.W[k]``, or one
+        weight per edge of ``model.edges``, e.g. ``model.weights[:, k]`` (what this module
+        passes: no dense matrix is built).
     """
     G = model.digraph(W).reverse(copy=False)
     dist = nx.single_source_dijkstra_path_length(G, model.goal, weight="weight")
     d = np.full(model.num_nodes, np.inf)
-    for node, value in dist.items():
-        d[node] = value
+    nodes = np.fromiter(dist.keys(), dtype=np.int64, count=len(dist))
+    d[nodes] = np.fromiter(dist.values(), dtype=np.float64, count=len(dist))
     return d
 
 
@@ -60,52 +64,73 @@ def discounted_distances(model: Model, k: int, gamma: float | None = None) -> ND
 
     The fixed point of :math:`d_i = \\min_j W^k_{ij} + \\gamma d_j`, :math:`d_N = 0`, found by
     policy iteration started from the undiscounted shortest-path tree (finite, exact).
+
+    Notes
+    -----
+    Everything runs over the edges (no (N, N) matrix): a policy is one edge per node, its
+    values solve the sparse system :math:`(I - \\gamma P) d = c` (one sparse LU, ``scipy``),
+    and the improvement step is a minimum per node over its out-edges (ties to the lowest
+    next node, as a row-wise ``argmin`` over a dense matrix would).
     """
     gamma = model.discount if gamma is None else gamma
-    W = model.W[k]
     n, goal = model.num_nodes, model.goal
-    d0 = shortest_distances(model, W)
+    w = model.weights[:, k]
+    d0 = shortest_distances(model, w)
     if gamma >= 1.0:
         return d0
-    # initial policy: successor on a shortest path
-    policy = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        if i == goal:
-            policy[i] = goal
-            continue
-        cand = model.out_neighbors(i)
-        vals = W[i, cand] + d0[cand]
-        cand_ok = cand[cand != i] if np.any(cand != i) else cand
-        vals_ok = W[i, cand_ok] + d0[cand_ok]
-        policy[i] = cand_ok[int(np.argmin(vals_ok))] if np.isfinite(vals_ok).any() \
-            else cand[int(np.argmin(vals))]
+    edges = model.edges
+    # initial policy: the first edge (in edge order) on a shortest path, other than waiting
+    # where the node can move
+    ptr, by_tail = model.out_edges
+    t0, h0 = edges[by_tail, 0], edges[by_tail, 1]
+    q0 = w[by_tail] + d0[h0]
+    moving = np.where(h0 != t0, q0, np.inf)
+    can_move = np.isfinite(np.minimum.reduceat(moving, ptr[:-1]))
+    init = by_tail[_first_min(np.where(can_move[t0], moving, q0), t0, n)[1]]
+    order = np.lexsort((edges[:, 1], edges[:, 0]))
+    where = np.empty_like(order)
+    where[order] = np.arange(order.size)
+    tail, head, w = edges[order, 0], edges[order, 1], w[order]  # ties to the lowest head
+    off_goal = tail != goal
+    loop = ~off_goal & (head == goal)
+    policy = where[init]  # an edge (in the sorted order) per node
+    policy[goal] = np.flatnonzero(loop)[0]
     rows = np.arange(n)
+    moves = rows != goal  # the goal's row of the system is d_N = 0
     for _ in range(10 * n + 10):
-        A = np.eye(n)
-        A[rows, policy] -= gamma
-        c = W[rows, policy].copy()
-        A[goal] = 0.0
-        A[goal, goal] = 1.0
+        # I - gamma P: duplicates add up, so a waiting node's diagonal is 1 - gamma
+        A = sp.csc_matrix((np.r_[np.ones(n), np.full(n - 1, -gamma)],
+                           (np.r_[rows, rows[moves]], np.r_[rows, head[policy][moves]])),
+                          shape=(n, n))
+        c = w[policy].copy()
         c[goal] = 0.0
-        d = np.linalg.solve(A, c)
-        q = W + gamma * d[None, :]  # (n, n), inf where no edge
-        q[goal] = np.inf
-        q[goal, goal] = 0.0
-        best = q.min(axis=1)
-        current = q[rows, policy]
+        d = spla.spsolve(A, c)
+        q = np.where(off_goal, w + gamma * d[head], np.where(loop, 0.0, np.inf))
+        best, arg = _first_min(q, tail, n)
+        current = q[policy]
         # switch on any improvement beyond a few units of round-off: the values are only
         # candidates (adgt.certify proves or rejects them), but a coarse tolerance would leave
         # a strictly better path unused (e.g. 11.0000000000055 against 2 + 10 * 0.9)
         improve = best < current - 1e-15 * np.abs(current)
         if not improve.any():
             return d
-        policy = np.where(improve, q.argmin(axis=1), policy)
+        policy = np.where(improve, arg, policy)
     return d  # round-off cycling between near-equal policies: d is still a fine candidate
+
+
+def _first_min(q: NDArray[np.float64], tail: NDArray[np.int64], n: int
+               ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Per node (edges grouped by ``tail``, every node with an edge): the minimum of ``q``
+    over its edges and the first edge reaching it."""
+    best = np.full(n, np.inf)
+    np.minimum.at(best, tail, q)
+    at = np.flatnonzero(q == best[tail])
+    return best, at[np.r_[True, tail[at[1:]] != tail[at[:-1]]]]
 
 
 def worst_case_distances(model: Model) -> NDArray[np.float64]:
     """:math:`d_{\\bar G}(i, N)`: distances on the worst-case graph :math:`\\bar W`."""
-    return shortest_distances(model, model.W_max)
+    return shortest_distances(model, model.weights.max(axis=1))
 
 
 def _segment_min(values: NDArray[np.float64], ptr: NDArray[np.int64]) -> NDArray[np.float64]:
@@ -158,7 +183,7 @@ def red_security_scores(game: JointStateGraph) -> NDArray[np.float64]:
     model = game.model
     K, P = model.num_graphs, game.num_positions
     factor = model.discount ** red_security_exponent(game)
-    D = np.stack([shortest_distances(model, model.W[k])[game.positions].sum(axis=1)
+    D = np.stack([shortest_distances(model, model.weights[:, k])[game.positions].sum(axis=1)
                   for k in range(K)])  # (K, P)
     scores = np.empty((K, K, P))
     for kp in range(K):

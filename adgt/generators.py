@@ -43,11 +43,12 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections import deque
 from collections.abc import Sequence
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
+from scipy.sparse.csgraph import shortest_path
 
 from .errors import OptionError
 from .model import Model
@@ -62,20 +63,10 @@ MAX_REDRAWS = 1000
 
 
 def _hop_distances(adj: NDArray[np.bool_]) -> NDArray[np.int64]:
-    """All-pairs unweighted distances by breadth-first search; -1 where unreachable."""
-    n = adj.shape[0]
-    dist = np.full((n, n), -1, dtype=np.int64)
-    succ = [np.flatnonzero(adj[i]) for i in range(n)]
-    for s in range(n):
-        dist[s, s] = 0
-        queue = deque([s])
-        while queue:
-            u = queue.popleft()
-            for v in succ[u]:
-                if dist[s, v] < 0:
-                    dist[s, v] = dist[s, u] + 1
-                    queue.append(v)
-    return dist
+    """All-pairs unweighted distances (a breadth-first search per source, ``scipy``); -1
+    where unreachable."""
+    d = shortest_path(sp.csr_matrix(adj), method="D", directed=True, unweighted=True)
+    return np.where(np.isinf(d), -1, d).astype(np.int64)
 
 
 def _check(num_nodes, edge_probability, weights, num_graphs) -> tuple[float, ...]:
@@ -141,16 +132,25 @@ def random_spec(num_nodes: int, *, seed: int | np.random.Generator | None = None
     middle = [int(i) for i in keep if i not in (start, goal)]
     order = [start, *middle, goal]  # old index of new label 1..N
     label = {old: new + 1 for new, old in enumerate(order)}
-    # moving off the goal is dominated (the model drops such edges): not written by default
-    edge_list = sorted((label[i], label[j]) for i in order for j in order
-                       if adj[i, j] and i != goal)
+    # moving off the goal is dominated (the model drops such edges): not written by default;
+    # node order[t] has label t + 1, so the edges come out sorted by (from, to) labels
+    kept = adj[np.ix_(order, order)]
+    kept[-1] = False  # the goal's row
+    edge_list = [(i + 1, j + 1) for i, j in zip(*(a.tolist() for a in np.nonzero(kept)),
+                                                strict=True)]
     extra: list[tuple[int, int]] = []
     if verbatim:
         for i in range(n0):
             if i not in label:
                 label[i] = len(label) + 1
-        extra = sorted((label[i], label[j]) for i in range(n0) for j in range(n0)
-                       if adj[i, j] and (i == goal or i not in order or j not in order))
+        new_label = np.array([label[i] for i in range(n0)], dtype=np.int64)
+        outside = np.ones(n0, dtype=bool)
+        outside[order] = False
+        more = adj & (outside[:, None] | outside[None, :])
+        more[goal] = adj[goal]
+        a, b = (new_label[x] for x in np.nonzero(more))
+        pick = np.lexsort((b, a))
+        extra = list(zip(a[pick].tolist(), b[pick].tolist(), strict=True))
     keys = rng.random((len(edge_list), len(ws)))
     perm = np.argsort(keys, axis=1, kind="stable")[:, :num_graphs]
     if extra:  # drawn after the others: the loaded model is that of verbatim=False

@@ -239,9 +239,11 @@ class Model:
 
         Parameters
         ----------
-        W : ndarray, shape (N, N), optional
+        W : ndarray, shape (N, N) or (E,), optional
             Weights, e.g. ``model.W[k]`` or ``model.W_max``: each edge ``(i, j)`` gets the
-            attribute ``weight = W[i, j]``. Without it the edges carry no attributes.
+            attribute ``weight = W[i, j]``; or one weight per edge of :attr:`edges`, e.g.
+            ``model.weights[:, k]`` (no dense matrix built). Without it the edges carry no
+            attributes.
         """
         return _digraph(self.num_nodes, self.edges.tolist(), W)
 
@@ -354,11 +356,16 @@ class Model:
 
 def _digraph(num_nodes: int, edges: Any, W: NDArray[np.float64] | None = None) -> nx.DiGraph:
     """The one builder of the model's networkx graph: nodes ``0..num_nodes-1``, the given
-    ``(i, j)`` edges except self-loops (waiting changes no distance or reachability)."""
+    ``(i, j)`` edges except self-loops (waiting changes no distance or reachability), weighted
+    by a dense ``W`` (N, N) or one weight per edge (E,)."""
     G = nx.DiGraph()
     G.add_nodes_from(range(num_nodes))
     if W is None:
         G.add_edges_from((int(a), int(b)) for a, b in edges if a != b)
+    elif np.ndim(W) == 1:
+        G.add_edges_from((int(a), int(b), {"weight": float(w)})
+                         for (a, b), w in zip(edges, np.asarray(W).tolist(), strict=True)
+                         if a != b)
     else:
         G.add_edges_from((int(a), int(b), {"weight": float(W[a, b])}) for a, b in edges
                          if a != b)
