@@ -99,6 +99,14 @@ class _Keyer:
             self.base = (M + 1) ** np.arange(n, dtype=np.int64)
         else:
             raise ModelError(f"robots: {M} robots on {n} nodes is too large a joint state space")
+        self.base_list = self.base.tolist()
+
+    def key(self, row: list[int]) -> int:
+        """The key of one joint position (a list of node indices, sorted if reduced)."""
+        base = self.base_list
+        if self.positional:
+            return sum(v * b for v, b in zip(row, base, strict=True))
+        return sum(base[v] for v in row)
 
     def __call__(self, rows: NDArray[np.int64]) -> NDArray[np.int64]:
         if self.positional:
@@ -468,6 +476,19 @@ class JointStateGraph:
             Naming the first row that is not a joint position reachable from the start.
         """
         rows = np.asarray(rows, dtype=np.int64)
+        if rows.shape[0] <= 4:  # a few rows (one per call in the policies): no array work
+            known, index, base = self._index["keys"], self._index["index"], self._index["_base"]
+            found = []
+            for row in rows.tolist():
+                key = base.key(sorted(row) if self.reduced else row)
+                at = int(known.searchsorted(key))
+                if at == known.size or int(known[at]) != key:
+                    labels = [self.model.nodes[v] for v in (sorted(row) if self.reduced
+                                                            else row)]
+                    raise StateError(f"{what}: {labels} is not reachable from the start "
+                                     "positions")
+                found.append(int(index[at]))
+            return np.array(found, dtype=np.int64)
         if self.reduced:
             rows = np.sort(rows, axis=1)
         out = self._lookup(self.position_keys(rows))
