@@ -471,65 +471,107 @@ def reach_probabilities(game: JointStateGraph, blue: BluePolicy, red: RedPolicy,
 # ---------------------------------------------------------------------- MDPs
 @dataclass
 class _MDP:
-    Tc: sp.csr_matrix  # (num_choices, S)
+    """The MDP of one block (alpha, k): choices in CSR form over the block's states."""
+
+    Tc: sp.csr_matrix  # (num_choices, states of the block)
     r: NDArray[np.float64]  # (num_choices,)
-    cptr: NDArray[np.int64]  # (S + 1,)
+    cptr: NDArray[np.int64]  # (states + 1,)
     label: NDArray[np.int64]  # choice -> next graph (red) or global action (blue)
 
 
-def _red_mdp(game: JointStateGraph, blue: BluePolicy) -> _MDP:
-    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
-    s, a, k, nxt = _blue_entries(game, blue)
-    c = np.bincount(s, weights=blue.prob * blue.entry_cost, minlength=game.num_states)
-    counts = np.array([len(game.red_rows(kk, aa)) for aa in range(A1) for kk in range(K)])
-    base = np.concatenate([[0], np.cumsum(counts * P)])
-    cptr = np.concatenate([base[b] + np.arange(P) * counts[b] for b in range(A1 * K)]
-                          + [[base[-1]]])
-    rows, cols, vals, label, r = [], [], [], np.empty(base[-1], np.int64), np.empty(base[-1])
-    for b, (aa, kk) in enumerate(itertools.product(range(A1), range(K))):
-        m = counts[b]
-        sel = (a == aa) & (k == kk)
-        p_e = game.split_index(s[sel])[2]
-        block = c[game.flat_index(aa, kk, 0):game.flat_index(aa, kk, P)]
-        for i, kp in enumerate(game.red_rows(kk, aa)):
-            ap = aa - (kp != kk)
-            rows.append(base[b] + p_e * m + i)
-            cols.append(game.flat_index(ap, kp, nxt[sel]))
-            vals.append(blue.prob[sel])
-            ch = base[b] + np.arange(P) * m + i
-            label[ch] = kp
-            r[ch] = block
-    Tc = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(base[-1], game.num_states))
-    return _MDP(Tc, r, cptr.astype(np.int64), label)
+#: Blue's warm start treats a state as leaving its block only if red switches there with at
+#: least this probability (a smaller exit gives a nearly singular evaluation).
+_EXIT_MIN = 1e-6
 
 
-def _blue_choice(game: JointStateGraph, a: Any, k: Any, action: Any) -> Any:
-    """Choice id of blue's global ``action`` in block (alpha, k) of :func:`_blue_mdp`: the
-    choices are numbered by block, then by action (a choice address, not a state index)."""
-    return (a * game.num_graphs + k) * game.num_actions + action
+def _blocks(game: JointStateGraph):
+    """The blocks ``(alpha, k)`` in solving order: block (alpha, k) moves only inside itself
+    (red stays) or into layer ``alpha - 1`` (red switches, spending one ammo)."""
+    return itertools.product(range(game.num_ammo), range(game.num_graphs))
 
 
-def _blue_mdp(game: JointStateGraph, red: RedPolicy) -> _MDP:
-    A1, K, P, A = game.num_ammo, game.num_graphs, game.num_positions, game.num_actions
-    p_of = np.repeat(np.arange(P), np.diff(game.act_ptr))
+def _red_block(game: JointStateGraph, a: int, k: int, p_e: NDArray[np.int64],
+               nxt_e: NDArray[np.int64], y_e: NDArray[np.float64], c_e: NDArray[np.float64],
+               J: NDArray[np.float64], gamma: float) -> _MDP:
+    """Red's MDP on block (a, k) against blue's entries ``(p_e, nxt_e, y_e, c_e)`` there.
+
+    States: the P positions, then two exits, ``P`` (the known finite value of layer a - 1,
+    folded into the choice's reward) and ``P + 1`` (a switch with positive probability of an
+    infinite value of layer a - 1, :math:`\\gamma = 1`: red keeps blue from the goal).
+    Choices of position p: ``p * m + i`` for red's i-th move ``game.red_rows(k, a)[i]``.
+    """
+    P = game.num_positions
+    moves = game.red_rows(k, a)
+    m = len(moves)
+    c = np.bincount(p_e, weights=y_e * c_e, minlength=P)
+    n = P * m
+    r = np.empty(n + 2)
     rows, cols, vals = [], [], []
-    for aa, kk in itertools.product(range(A1), range(K)):
-        for kp in range(K):
-            x = red.prob[aa, kk, p_of, kp]
-            keep = x > 0
-            ap = aa - (kp != kk)
-            rows.append(_blue_choice(game, aa, kk, np.flatnonzero(keep)))
-            cols.append(game.flat_index(ap, kp, game.act_next[keep]))
-            vals.append(x[keep])
-    n = A1 * K * A
+    pos = np.arange(P)
+    for i, kp in enumerate(moves):
+        ch = pos * m + i
+        if kp == k:
+            rows.append(p_e * m + i)
+            cols.append(nxt_e)
+            vals.append(y_e)
+            r[ch] = c
+            continue
+        v = J[a - 1, kp, nxt_e]
+        inf_e = ~np.isfinite(v) & (y_e > 0)
+        cont = np.bincount(p_e, weights=np.where(inf_e, 0.0, y_e * v), minlength=P)
+        bad = np.bincount(p_e, weights=inf_e, minlength=P) > 0
+        rows.append(ch)
+        cols.append(np.where(bad, P + 1, P))
+        vals.append(np.ones(P))
+        r[ch] = np.where(bad, np.inf, c + gamma * cont)
+    rows.append(np.array([n, n + 1]))
+    cols.append(np.array([P, P + 1]))
+    vals.append(np.ones(2))
+    r[n:] = 0.0
     Tc = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(n, game.num_states))
-    cptr = np.concatenate([_blue_choice(game, aa, kk, game.act_ptr[:-1])
-                           for aa, kk in itertools.product(range(A1), range(K))] + [[n]])
-    r = np.concatenate([game.act_cost[:, kk] for _ in range(A1) for kk in range(K)])
-    label = np.tile(np.arange(A), A1 * K)
-    return _MDP(Tc, r, cptr.astype(np.int64), label)
+                       shape=(n + 2, P + 2))
+    cptr = np.concatenate([pos * m, [n, n + 1, n + 2]]).astype(np.int64)
+    label = np.concatenate([np.tile(np.asarray(moves, dtype=np.int64), P), [k, k]])
+    return _MDP(Tc, r, cptr, label)
+
+
+def _blue_block(game: JointStateGraph, x: NDArray[np.float64], a: int, k: int,
+                p_of: NDArray[np.int64], J: NDArray[np.float64], gamma: float) -> _MDP:
+    """Blue's MDP on block (a, k) against red's probabilities ``x`` there, shape (P, K).
+
+    The choices of position p are its joint actions (``game.act_ptr``, global action
+    indices): red's stay (probability ``x[p, k]``) keeps the block, a switch ends it with the
+    known value of layer a - 1, folded into the reward.
+    """
+    nxt = game.act_next
+    r = game.act_cost[:, k].astype(np.float64)
+    if a > 0:
+        for kp in range(game.num_graphs):
+            w = x[p_of, kp]
+            on = np.flatnonzero(w > 0) if kp != k else np.zeros(0, dtype=np.int64)
+            r[on] += gamma * w[on] * J[a - 1, kp, nxt[on]]
+    stay = x[p_of, k]
+    on = np.flatnonzero(stay > 0)
+    Tc = sp.csr_matrix((stay[on], (on, nxt[on])), shape=(nxt.size, game.num_positions))
+    return _MDP(Tc, r, game.act_ptr, np.arange(nxt.size))
+
+
+def _proper_start(mdp: _MDP, policy: NDArray[np.int64], fallback: NDArray[np.int64],
+                  exits: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """A proper blue start on a block (:math:`\\gamma = 1`): ``policy`` where it surely
+    leaves the block (reaches ``exits``: the goal or a red switch), ``fallback`` elsewhere.
+
+    A state that leaves surely under ``policy`` only passes through such states, and the
+    fallback (the security strategy) reaches the goal against every red strategy, so the
+    combination leaves surely from every state: its evaluation is non-singular.
+    """
+    cptr = np.arange(policy.size + 1)
+    for _ in range(2):
+        _, sure, _ = _avoid_sets(mdp.Tc[policy], cptr, exits)
+        if sure.all():
+            return policy
+        policy = np.where(sure, policy, fallback)
+    return fallback.copy()  # pragma: no cover - the argument above rules it out
 
 
 def _segment_best(Q: NDArray[np.float64], cptr: NDArray[np.int64], maximise: bool):
@@ -538,8 +580,6 @@ def _segment_best(Q: NDArray[np.float64], cptr: NDArray[np.int64], maximise: boo
     s_of = np.repeat(np.arange(cptr.size - 1), np.diff(cptr))
     arg = _first_in_segment(best[s_of] == Q, cptr)
     return best, arg
-
-
 def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64],
                       policy: NDArray[np.int64], gamma: float, maximise: bool, tol: float,
                       max_iter: int) -> tuple[int, bool]:
@@ -589,9 +629,30 @@ def _check_options(tol: float, max_iter: int) -> None:
         raise OptionError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
 
 
+
+def _start_choices(game: JointStateGraph, initial: Any, player: str) -> NDArray[np.int64]:
+    """The most probable action (blue) or next graph (red) of a warm start at every state,
+    shape (ammo + 1, K, P); the first one on ties."""
+    _check_game(game, initial)
+    shape = (game.num_ammo, game.num_graphs, game.num_positions)
+    if player == "red":
+        if not isinstance(initial, RedPolicy):
+            raise PolicyError("initial: red's warm start must be a RedPolicy")
+        return np.argmax(initial.prob, axis=3)
+    if not isinstance(initial, BluePolicy):
+        raise PolicyError("initial: blue's warm start must be a BluePolicy")
+    s_of = np.repeat(np.arange(game.num_states), np.diff(initial.ptr))
+    best = np.maximum.reduceat(initial.prob, initial.ptr[:-1])
+    first = _first_in_segment(initial.prob == best[s_of], initial.ptr)
+    return initial.act[first].reshape(shape)
+
+
 def red_best_response(game: JointStateGraph, blue: BluePolicy, *, tol: float = 1e-12,
-                      max_iter: int = 1000) -> BestResponse:
+                      max_iter: int = 1000, initial: RedPolicy | None = None) -> BestResponse:
     """Red's exact best response (cost maximiser) to a stationary blue strategy.
+
+    Solved block by block (see :func:`blue_best_response`); in each block red's choice is to
+    stay (the block's own states) or to switch (the known values of layer ``alpha - 1``).
 
     Parameters
     ----------
@@ -600,7 +661,11 @@ def red_best_response(game: JointStateGraph, blue: BluePolicy, *, tol: float = 1
     tol : float
         Relative improvement below which policy iteration keeps the current action.
     max_iter : int
-        Maximum policy-iteration steps.
+        Maximum policy-iteration steps per block.
+    initial : RedPolicy, optional
+        Warm start of policy iteration (its most probable move at every state, e.g. an
+        earlier best response); default: never switch. Every start is valid (where red
+        cannot keep blue from the goal, all of red's strategies are proper).
 
     Returns
     -------
@@ -617,76 +682,132 @@ def red_best_response(game: JointStateGraph, blue: BluePolicy, *, tol: float = 1
     """
     _check_game(game, blue)
     _check_options(tol, max_iter)
+    start = None if initial is None else _start_choices(game, initial, "red")
     gamma = game.model.discount
-    mdp = _red_mdp(game, blue)
-    target = _terminal_mask(game)
-    _, sure, trap = _avoid_sets(mdp.Tc, mdp.cptr, target)
-    S = game.num_states
-    stay = mdp.label == np.repeat((np.arange(S) // game.num_positions) % game.num_graphs,
-                                  np.diff(mdp.cptr))
-    policy = _first_in_segment(stay, mdp.cptr)
-    J = np.zeros(S)
-    n1, ok1 = _policy_iteration(mdp, sure & ~target, J, policy, gamma, True, tol, max_iter)
-    rest = ~sure
-    n2, ok2 = 0, True
-    if rest.any():
-        if gamma >= 1.0:
-            J[rest] = np.inf
-            policy[rest] = trap[rest]
-        else:
-            n2, ok2 = _policy_iteration(mdp, rest, J, policy, gamma, True, tol, max_iter)
-    return _best_response(game, "red", mdp, J, policy, ~target, n1 + n2, ok1 and ok2)
+    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
+    J = np.zeros((A1, K, P))
+    choice = np.empty((A1, K, P), dtype=np.int64)
+    nxt_all, cost_all = game.act_next[blue.act], blue.entry_cost
+    target = np.zeros(P + 2, dtype=bool)
+    target[[game.terminal, P]] = True
+    block = np.arange(P + 2) < P
+    num_iter, ok, res = 0, True, 0.0
+    for a, k in _blocks(game):
+        s0 = game.flat_index(a, k, 0)
+        lo, hi = blue.ptr[s0], blue.ptr[s0 + P]
+        p_e = np.repeat(np.arange(P), np.diff(blue.ptr[s0:s0 + P + 1]))
+        mdp = _red_block(game, a, k, p_e, nxt_all[lo:hi], blue.prob[lo:hi], cost_all[lo:hi],
+                         J, gamma)
+        _, sure, trap = _avoid_sets(mdp.Tc, mdp.cptr, target)
+        moves = np.asarray(game.red_rows(k, a))
+        where = np.full(K, -1)
+        where[moves] = np.arange(moves.size)
+        i = where[k] if start is None else np.where(where[start[a, k]] >= 0,
+                                                    where[start[a, k]], where[k])
+        policy = np.concatenate([np.arange(P) * moves.size + i, mdp.cptr[P:P + 2]])
+        Jb = np.zeros(P + 2)
+        n, ok_b = _policy_iteration(mdp, sure & ~target & block, Jb, policy, gamma, True, tol,
+                                    max_iter)
+        rest = ~sure & block
+        if rest.any():
+            if gamma >= 1.0:
+                Jb[rest] = np.inf
+                policy[rest] = trap[rest]
+            else:
+                n2, ok2 = _policy_iteration(mdp, rest, Jb, policy, gamma, True, tol, max_iter)
+                n, ok_b = n + n2, ok_b and ok2
+        num_iter, ok = num_iter + n, ok and ok_b
+        res = max(res, _residual(mdp, Jb, block & ~target, gamma, True))
+        J[a, k] = Jb[:P]
+        choice[a, k] = mdp.label[policy[:P]]
+    return _best_response(game, "red", J, choice, num_iter, res, ok)
 
 
 def blue_best_response(game: JointStateGraph, red: RedPolicy, *, tol: float = 1e-12,
-                       max_iter: int = 1000) -> BestResponse:
+                       max_iter: int = 1000, initial: BluePolicy | None = None
+                       ) -> BestResponse:
     """Blue's exact best response (cost minimiser) to a stationary red strategy.
 
-    Policy iteration starts from the security strategy (proper: it reaches the goal against
-    every red strategy), so every evaluation is non-singular, also for :math:`\\gamma = 1`.
-    Parameters and result as :func:`red_best_response`.
+    The MDP is solved block by block: block (alpha, k) (the P positions at ammo alpha on
+    graph k) moves only inside itself (red stays) or into layer ``alpha - 1`` (red switches),
+    so the blocks are independent P-state MDPs solved from ammo 0 up, each seeing the values
+    of the layer below as known rewards. Policy iteration starts from the security strategy
+    (proper: it reaches the goal against every red strategy), so every evaluation is
+    non-singular, also for :math:`\\gamma = 1`.
+
+    Parameters
+    ----------
+    game : JointStateGraph
+    red : RedPolicy
+    tol, max_iter
+        As :func:`red_best_response` (``max_iter`` per block).
+    initial : BluePolicy, optional
+        Warm start (its most probable action at every state, e.g. the best response to an
+        earlier red strategy) instead of the security strategy. For :math:`\\gamma = 1` a
+        state from which the start does not surely leave its block (reach the goal, or a
+        state where red switches with probability at least 1e-6) takes the security action,
+        which keeps every evaluation non-singular.
+
+    Returns
+    -------
+    BestResponse
+        As :func:`red_best_response`; ``num_iter`` is summed over the blocks, ``residual``
+        is the largest over them.
     """
     _check_game(game, red)
     _check_options(tol, max_iter)
+    start = None if initial is None else _start_choices(game, initial, "blue")
     gamma = game.model.discount
-    mdp = _blue_mdp(game, red)
-    target = _terminal_mask(game)
-    sec = security_policy(game)
-    s = np.repeat(np.arange(game.num_states), np.diff(sec.ptr))
-    a, k, _ = game.split_index(s)
-    policy = _blue_choice(game, a, k, sec.act)  # security is deterministic per state
-    J = np.zeros(game.num_states)
-    n, ok = _policy_iteration(mdp, ~target, J, policy, gamma, False, tol, max_iter)
-    return _best_response(game, "blue", mdp, J, policy, ~target, n, ok)
+    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
+    sec = None
+    if start is None or gamma >= 1.0:
+        sec = security_policy(game).act.reshape(A1, K, P)  # deterministic: one entry a state
+    p_of = np.repeat(np.arange(P), np.diff(game.act_ptr))
+    J = np.zeros((A1, K, P))
+    choice = np.empty((A1, K, P), dtype=np.int64)
+    target = np.zeros(P, dtype=bool)
+    target[game.terminal] = True
+    num_iter, ok, res = 0, True, 0.0
+    for a, k in _blocks(game):
+        x = red.prob[a, k]
+        mdp = _blue_block(game, x, a, k, p_of, J, gamma)
+        if start is None:
+            policy = sec[a, k].copy()
+        else:
+            policy = start[a, k].copy()
+            if gamma >= 1.0:
+                exits = target | (x[:, k] <= 1.0 - _EXIT_MIN)
+                policy = _proper_start(mdp, policy, sec[a, k], exits)
+        Jb = np.zeros(P)
+        n, ok_b = _policy_iteration(mdp, ~target, Jb, policy, gamma, False, tol, max_iter)
+        num_iter, ok = num_iter + n, ok and ok_b
+        res = max(res, _residual(mdp, Jb, ~target, gamma, False))
+        J[a, k] = Jb
+        choice[a, k] = policy
+    return _best_response(game, "blue", J, choice, num_iter, res, ok)
 
 
-def _best_response(game, player, mdp, J, policy, states, num_iter, ok) -> BestResponse:
-    gamma = game.model.discount
-    maximise = player == "red"
-    res = _residual(mdp, J, states, gamma, maximise)
+def _best_response(game: JointStateGraph, player: str, J: NDArray[np.float64],
+                   choice: NDArray[np.int64], num_iter: int, res: float,
+                   ok: bool) -> BestResponse:
+    """The result: ``choice`` is red's next graph or blue's global action at every state."""
     if not ok:
         warnings.warn(f"{player} best response: policy iteration stopped at max_iter "
                       f"({num_iter} steps), residual {res:.3g}", ConvergenceWarning,
                       stacklevel=3)
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
-    term = _terminal_mask(game)
-    if maximise:
-        prob = np.zeros((A1 * K * P, K))
-        choice = mdp.label[policy]
-        prob[np.arange(A1 * K * P), choice] = 1.0
-        ks = game.split_index(np.arange(A1 * K * P))[1]
-        prob[term] = 0.0
-        prob[np.flatnonzero(term), ks[term]] = 1.0
-        pol: RedPolicy | BluePolicy = RedPolicy(game, prob.reshape(A1, K, P, K),
-                                                name="best-response")
+    J[:, :, game.terminal] = 0.0
+    if player == "red":
+        choice[:, :, game.terminal] = np.arange(K)[None, :]
+        prob = np.zeros((A1, K, P, K))
+        np.put_along_axis(prob, choice[..., None], 1.0, axis=3)
+        pol: RedPolicy | BluePolicy = RedPolicy(game, prob, name="best-response")
     else:
         S = game.num_states
-        pol = BluePolicy(game, np.arange(S + 1), mdp.label[policy], np.ones(S),
+        pol = BluePolicy(game, np.arange(S + 1), choice.ravel(), np.ones(S),
                          name="best-response")
-    J = J.copy()
-    J[term] = 0.0
-    return BestResponse(game=game, player=player, values=J.reshape(A1, K, P), policy=pol,
-                        num_iter=num_iter, residual=res, converged=ok)
+    return BestResponse(game=game, player=player, values=J, policy=pol, num_iter=num_iter,
+                        residual=res, converged=ok)
 
 
 # ---------------------------------------------------------------------- equilibrium
