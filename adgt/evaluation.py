@@ -333,30 +333,30 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
 
 def _solve_on(T: sp.csr_matrix, c: NDArray[np.float64], free: NDArray[np.bool_],
               known: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
-    """Solve ``J = c + gamma T J`` on the states ``free`` given ``known`` elsewhere."""
-    idx = np.flatnonzero(free)
-    return _solve_rows(T[idx], c[idx], idx, free, known, gamma)
+    """Solve ``J = c + gamma T J`` on the states ``free`` given ``known`` (finite) elsewhere.
 
-
-def _solve_rows(M: sp.csr_matrix, c: NDArray[np.float64], idx: NDArray[np.int64],
-                free: NDArray[np.bool_], known: NDArray[np.float64],
-                gamma: float) -> NDArray[np.float64]:
-    """Solve ``J[idx] = c + gamma M J`` (M: the rows of ``idx``, all columns)."""
-    if idx.size == 0:
-        return np.zeros(0)
-    A = sp.identity(idx.size, format="csc") - gamma * M[:, idx].tocsc()
-    other = np.flatnonzero(~free)
-    b = c if other.size == 0 else c + gamma * (M[:, other] @ known[other])
+    ``T`` is square; the other states' rows become identity rows with right-hand side
+    ``known``, so no column slicing is needed. Returns the whole vector (``known`` off
+    ``free``).
+    """
+    n = free.size
+    T = T.tocsr()
+    rows = np.repeat(np.arange(n), np.diff(T.indptr))
+    diag = np.arange(n)
+    A = sp.csr_matrix((np.concatenate([-gamma * T.data * free[rows], np.ones(n)]),
+                       (np.concatenate([rows, diag]), np.concatenate([T.indices, diag]))),
+                      shape=(n, n))
+    b = np.where(free, c, known)
     with warnings.catch_warnings():
         warnings.simplefilter("error", spla.MatrixRankWarning)
         try:
-            x = spla.spsolve(A, b) if idx.size > 1 else b / A.toarray()[0]
+            x = spla.spsolve(A, b) if n > 1 else b / A.toarray()[0]
         except (spla.MatrixRankWarning, RuntimeError) as exc:
             raise SolverError(f"evaluation: singular linear system ({exc})") from None
     x = np.atleast_1d(np.asarray(x, dtype=np.float64))
-    if not np.all(np.isfinite(x)):
+    if not np.all(np.isfinite(x[free])):
         raise SolverError("evaluation: the linear solve returned non-finite values")
-    return x
+    return np.where(free, x, known)
 
 
 # ---------------------------------------------------------------------- evaluation
@@ -393,14 +393,14 @@ def evaluate(game: JointStateGraph, blue: BluePolicy, red: RedPolicy) -> Evaluat
     never, sure, _ = _avoid_sets(T, cptr, target)
     J = np.zeros(S)
     free = sure & ~target
-    J[free] = _solve_on(T, c, free, J, gamma)
+    J = _solve_on(T, c, free, J, gamma)
     rest = ~sure
     if rest.any():
-        J[rest] = np.inf if gamma >= 1.0 else _solve_on(T, c, rest, J, gamma)
+        J = np.where(rest, np.inf, J) if gamma >= 1.0 else _solve_on(T, c, rest, J, gamma)
     h = sure.astype(np.float64)
     transient = rest & ~never
     if transient.any():
-        h[transient] = np.clip(_solve_on(T, np.zeros(S), transient, h, 1.0), 0.0, 1.0)
+        h = np.clip(_solve_on(T, np.zeros(S), transient, h, 1.0), 0.0, 1.0)
     shape = (game.num_ammo, game.num_graphs, game.num_positions)
     return Evaluation(game=game, values=J.reshape(shape), goal_probability=h.reshape(shape),
                       blue=blue.name, red=red.name)
@@ -551,8 +551,9 @@ def _blue_block(game: JointStateGraph, x: NDArray[np.float64], a: int, k: int,
             on = np.flatnonzero(w > 0) if kp != k else np.zeros(0, dtype=np.int64)
             r[on] += gamma * w[on] * J[a - 1, kp, nxt[on]]
     stay = x[p_of, k]
-    on = np.flatnonzero(stay > 0)
-    Tc = sp.csr_matrix((stay[on], (on, nxt[on])), shape=(nxt.size, game.num_positions))
+    on = stay > 0  # one entry per choice at most: the CSR arrays directly
+    ptr = np.concatenate([[0], np.cumsum(on)])
+    Tc = sp.csr_matrix((stay[on], nxt[on], ptr), shape=(nxt.size, game.num_positions))
     return _MDP(Tc, r, game.act_ptr, np.arange(nxt.size))
 
 
@@ -574,52 +575,43 @@ def _proper_start(mdp: _MDP, policy: NDArray[np.int64], fallback: NDArray[np.int
     return fallback.copy()  # pragma: no cover - the argument above rules it out
 
 
-def _segment_best(Q: NDArray[np.float64], cptr: NDArray[np.int64], maximise: bool):
+def _segment_best(Q: NDArray[np.float64], cptr: NDArray[np.int64], maximise: bool,
+                  s_of: NDArray[np.int64]):
+    """Best Q of each state and the first choice attaining it (``s_of``: choice -> state)."""
     red_fn = np.maximum if maximise else np.minimum
     best = red_fn.reduceat(Q, cptr[:-1])
-    s_of = np.repeat(np.arange(cptr.size - 1), np.diff(cptr))
     arg = _first_in_segment(best[s_of] == Q, cptr)
     return best, arg
+
+
 def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64],
                       policy: NDArray[np.int64], gamma: float, maximise: bool, tol: float,
-                      max_iter: int) -> tuple[int, bool]:
-    """Howard's policy iteration on the states ``free`` (J holds the others); in place."""
-    idx = np.flatnonzero(free)
-    if idx.size == 0:
-        return 0, True
-    ch_ptr = mdp.cptr[idx]
-    counts = mdp.cptr[idx + 1] - ch_ptr
-    ch = np.repeat(ch_ptr - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts) \
-        + np.arange(counts.sum())
-    sub_ptr = np.concatenate([[0], np.cumsum(counts)])
-    Tsub, rsub = mdp.Tc[ch], mdp.r[ch]
+                      max_iter: int) -> tuple[int, bool, float]:
+    """Howard's policy iteration on the states ``free`` (J holds the others); in place.
+
+    ``policy`` holds a choice for every state of the block (the others' rows of the
+    evaluation are identity rows, so it may be anything there). Returns the steps, whether
+    it converged, and the Bellman optimality residual :math:`\\|T^*J - J\\|_\\infty` over
+    ``free`` of the last values.
+    """
+    if not free.any():
+        return 0, True, 0.0
+    s_of = np.repeat(np.arange(free.size), np.diff(mdp.cptr))
     sign = 1.0 if maximise else -1.0
-    for it in range(1, max_iter + 1):
-        pol = policy[idx]
-        Tpi = mdp.Tc[pol]
-        J[idx] = _solve_rows(Tpi, mdp.r[pol], idx, free, J, gamma)
-        Q = rsub + gamma * (Tsub @ J)
-        best, arg = _segment_best(Q, sub_ptr, maximise)
-        cur = Q[pol - ch_ptr + sub_ptr[:-1]]
-        improve = sign * (best - cur) > tol * np.maximum(np.abs(cur), 1e-300)
+    it, ok = 0, False
+    while it < max_iter:
+        it += 1
+        J[:] = _solve_on(mdp.Tc[policy], mdp.r[policy], free, J, gamma)
+        with np.errstate(invalid="ignore"):  # inf rewards of choices off ``free``
+            Q = mdp.r + gamma * (mdp.Tc @ J)
+            best, arg = _segment_best(Q, mdp.cptr, maximise, s_of)
+            cur = Q[policy]
+            improve = free & (sign * (best - cur) > tol * np.maximum(np.abs(cur), 1e-300))
         if not improve.any():
-            return it, True
-        policy[idx[improve]] = ch[arg[improve]]
-    return max_iter, False
-
-
-def _residual(mdp: _MDP, J: NDArray[np.float64], states: NDArray[np.bool_], gamma: float,
-              maximise: bool) -> float:
-    idx = np.flatnonzero(states & np.isfinite(J))
-    if idx.size == 0:
-        return 0.0
-    counts = mdp.cptr[idx + 1] - mdp.cptr[idx]
-    ch = np.repeat(mdp.cptr[idx] - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts) \
-        + np.arange(counts.sum())
-    Jf = np.where(np.isfinite(J), J, 0.0)
-    Q = mdp.r[ch] + gamma * (mdp.Tc[ch] @ Jf)
-    best, _ = _segment_best(Q, np.concatenate([[0], np.cumsum(counts)]), maximise)
-    return float(np.max(np.abs(best - J[idx])))
+            ok = True
+            break
+        policy[improve] = arg[improve]
+    return it, ok, float(np.max(np.abs(best[free] - J[free])))
 
 
 def _check_options(tol: float, max_iter: int) -> None:
@@ -706,18 +698,20 @@ def red_best_response(game: JointStateGraph, blue: BluePolicy, *, tol: float = 1
                                                     where[start[a, k]], where[k])
         policy = np.concatenate([np.arange(P) * moves.size + i, mdp.cptr[P:P + 2]])
         Jb = np.zeros(P + 2)
-        n, ok_b = _policy_iteration(mdp, sure & ~target & block, Jb, policy, gamma, True, tol,
-                                    max_iter)
+        n, ok_b, res_b = _policy_iteration(mdp, sure & ~target & block, Jb, policy, gamma,
+                                           True, tol, max_iter)
         rest = ~sure & block
         if rest.any():
             if gamma >= 1.0:
                 Jb[rest] = np.inf
                 policy[rest] = trap[rest]
             else:
-                n2, ok2 = _policy_iteration(mdp, rest, Jb, policy, gamma, True, tol, max_iter)
-                n, ok_b = n + n2, ok_b and ok2
+                # the states of ``sure`` never reach ``rest``: their residual stands
+                n2, ok2, res2 = _policy_iteration(mdp, rest, Jb, policy, gamma, True, tol,
+                                                  max_iter)
+                n, ok_b, res_b = n + n2, ok_b and ok2, max(res_b, res2)
         num_iter, ok = num_iter + n, ok and ok_b
-        res = max(res, _residual(mdp, Jb, block & ~target, gamma, True))
+        res = max(res, res_b)
         J[a, k] = Jb[:P]
         choice[a, k] = mdp.label[policy[:P]]
     return _best_response(game, "red", J, choice, num_iter, res, ok)
@@ -779,9 +773,9 @@ def blue_best_response(game: JointStateGraph, red: RedPolicy, *, tol: float = 1e
                 exits = target | (x[:, k] <= 1.0 - _EXIT_MIN)
                 policy = _proper_start(mdp, policy, sec[a, k], exits)
         Jb = np.zeros(P)
-        n, ok_b = _policy_iteration(mdp, ~target, Jb, policy, gamma, False, tol, max_iter)
-        num_iter, ok = num_iter + n, ok and ok_b
-        res = max(res, _residual(mdp, Jb, ~target, gamma, False))
+        n, ok_b, res_b = _policy_iteration(mdp, ~target, Jb, policy, gamma, False, tol,
+                                           max_iter)
+        num_iter, ok, res = num_iter + n, ok and ok_b, max(res, res_b)
         J[a, k] = Jb
         choice[a, k] = policy
     return _best_response(game, "blue", J, choice, num_iter, res, ok)

@@ -43,7 +43,7 @@ goal stay there. Red's security strategy breaks ties in favour of staying on the
 
 from __future__ import annotations
 
-import itertools
+import weakref
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -358,30 +358,38 @@ def blue_from_robot_kernel(game: JointStateGraph, kernel: NDArray[np.float64], *
     position in a reduced game).
     """
     model = game.model
-    K, N, P, M = model.num_graphs, model.num_nodes, game.num_positions, model.robots
+    K, P, M = model.num_graphs, game.num_positions, model.robots
     kern = _check_kernel(game, kernel)
     W = model.W
     lookup = _action_lookup(game)
+    pos_of_act = np.repeat(np.arange(P), np.diff(game.act_ptr))
+    pos = game.positions
     st, ac, pr, co = [], [], [], []
     for k in range(K):
-        supp = [np.flatnonzero(kern[k, i] > _SUM_TOL) for i in range(N)]
-        for p in range(P):
-            nodes = game.positions[p]
-            choices = [supp[int(v)] for v in nodes]
-            combos = np.array(list(itertools.product(*choices)), dtype=np.int64)
-            combos = combos.reshape(-1, M)
-            q = np.prod(kern[k, nodes[None, :], combos], axis=1)
-            c = W[k, nodes[None, :], combos].sum(axis=1)
-            nxt = _position_of(game, combos)
-            acts = _find_actions(lookup, P, p, nxt)
-            uniq, inv = np.unique(acts, return_inverse=True)
-            qs = np.bincount(inv, weights=q, minlength=uniq.size)
-            cs = np.bincount(inv, weights=q * c, minlength=uniq.size) / qs
-            for a in range(game.num_ammo):
-                st.append(np.full(uniq.size, game.flat_index(a, k, p)))
-                ac.append(uniq)
-                pr.append(qs)
-                co.append(cs)
+        on = kern[k] > _SUM_TOL
+        succ_ptr = np.concatenate([[0], np.cumsum(on.sum(axis=1))])
+        succ = np.nonzero(on)[1]  # successors of each node, by node then index
+        n_m = np.diff(succ_ptr)[pos]  # (P, M): choices of each robot
+        total = n_m.prod(axis=1)
+        p_rep = np.repeat(np.arange(P), total)  # the robots' move combinations, per position
+        rem = np.arange(p_rep.size) - np.repeat(np.cumsum(total) - total, total)
+        combos = np.empty((p_rep.size, M), dtype=np.int64)
+        for m in reversed(range(M)):  # mixed radix, the last robot fastest
+            nm = n_m[p_rep, m]
+            combos[:, m] = succ[succ_ptr[pos[p_rep, m]] + rem % nm]
+            rem //= nm
+        nodes = pos[p_rep]
+        q = np.prod(kern[k, nodes, combos], axis=1)
+        c = W[k, nodes, combos].sum(axis=1)
+        acts = _find_actions(lookup, P, p_rep, _position_of(game, combos))
+        uniq, inv = np.unique(acts, return_inverse=True)  # global actions: one position each
+        qs = np.bincount(inv, weights=q, minlength=uniq.size)
+        cs = np.bincount(inv, weights=q * c, minlength=uniq.size) / qs
+        for a in range(game.num_ammo):
+            st.append(game.flat_index(a, k, pos_of_act[uniq]))
+            ac.append(uniq)
+            pr.append(qs)
+            co.append(cs)
     return blue_from_entries(game, np.concatenate(st), np.concatenate(ac),
                              np.concatenate(pr), np.concatenate(co), name=name)
 
@@ -707,6 +715,11 @@ def _argmin_kernel(model, W: NDArray[np.float64], d: NDArray[np.float64],
     return kern
 
 
+#: Security strategies by game and tie rule: a game and a BluePolicy are immutable (frozen
+#: dataclasses, read-only arrays), so one is computed once per game; weak keys let games go.
+_SECURITY: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def security_policy(game: JointStateGraph, *, ties: str = "progress") -> BluePolicy:
     """Blue's security strategy (paper, eq. blueSecurityStratAction) applied to each robot.
 
@@ -714,6 +727,7 @@ def security_policy(game: JointStateGraph, *, ties: str = "progress") -> BluePol
     :math:`\\arg\\min_j W^k_{ij} + d_{\\bar G}(j, N)`. Since costs and distances add over
     robots this is also the joint security action, so by Theorem 1 the strategy costs at most
     :math:`\\bar J(s)` against every red strategy. See the module notes for ``ties``.
+    It is computed once per game and tie rule (the policy is immutable).
 
     Examples
     --------
@@ -722,9 +736,12 @@ def security_policy(game: JointStateGraph, *, ties: str = "progress") -> BluePol
     >>> security_policy(game).strategy()[0]["moves"]
     [[1, 2]]
     """
-    model = game.model
-    kern = _argmin_kernel(model, model.W, worst_case_distances(model), ties)
-    return blue_from_robot_kernel(game, kern, name="security")
+    cached = _SECURITY.setdefault(game, {})
+    if ties not in cached:
+        model = game.model
+        kern = _argmin_kernel(model, model.W, worst_case_distances(model), ties)
+        cached[ties] = blue_from_robot_kernel(game, kern, name="security")
+    return cached[ties]
 
 
 def naive_policy(game: JointStateGraph, *, ties: str = "progress") -> BluePolicy:

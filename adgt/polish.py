@@ -52,20 +52,23 @@ def _stage_strategies(res: SolveResult, V: NDArray[np.float64]) -> dict:
 BEST_RESPONSE_TOL = 1e-15
 
 
-def _best_responses(res: SolveResult, strategies: dict):
-    """``(J^min_x, J^max_y)`` of the given strategies (exact MDP solutions), or None."""
+def _best_responses(res: SolveResult, strategies: dict, warm: tuple | None):
+    """``((J^min_x, J^max_y), (blue's, red's best-response policy))`` of the given strategies
+    (exact MDP solutions), or None. ``warm``: the previous round's best-response policies,
+    policy iteration's starting point (blue's is made proper per block where needed)."""
     from .evaluation import blue_best_response, red_best_response  # evaluation -> policy
     from .policy import equilibrium_policies
 
     blue, red = equilibrium_policies(replace(res, **strategies))
+    b0, r0 = warm if warm is not None else (None, None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         try:
-            rbr = red_best_response(res.game, blue, tol=BEST_RESPONSE_TOL)
-            bbr = blue_best_response(res.game, red, tol=BEST_RESPONSE_TOL)
+            rbr = red_best_response(res.game, blue, tol=BEST_RESPONSE_TOL, initial=r0)
+            bbr = blue_best_response(res.game, red, tol=BEST_RESPONSE_TOL, initial=b0)
         except SolverError:
             return None
-    return bbr.values, rbr.values
+    return (bbr.values, rbr.values), (bbr.policy, rbr.policy)
 
 
 def _merge_blue(old: dict, new: dict, take: NDArray[np.bool_]) -> dict:
@@ -149,7 +152,7 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) 
     L, U = res.v_lower, res.v_upper
     mid_lo, mid_up = L, U
     cur = _current(res)
-    polished, raw = False, None
+    polished, raw, warm = False, None, None
     for r in range(rounds + 1):
         gaps = relative_gap(L, U, floor)
         gap, total = float(gaps.max()), float(gaps.sum())
@@ -158,9 +161,10 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) 
         # round 0: the returned strategies; then both players' stage strategies at the
         # midpoint of the last best responses
         cand = cur if r == 0 else _stage_strategies(res, 0.5 * (mid_lo + mid_up))
-        values = _best_responses(res, cand)
-        if values is None:
+        out_br = _best_responses(res, cand, warm)
+        if out_br is None:
             break
+        values, warm = out_br
         mid_lo = np.where(np.isfinite(values[0]), values[0], L)
         mid_up = np.where(np.isfinite(values[1]), values[1], U)
         out = _try_candidate(res, L, U, cur, cand, values)
