@@ -24,6 +24,7 @@ from adgt.evaluation import (
     red_best_response,
 )
 from adgt.policy import (
+    blue_from_robot_kernel,
     blue_from_robot_table,
     equilibrium_policies,
     naive_policy,
@@ -431,3 +432,67 @@ def test_vocabulary_values_and_to_dict(two):
     for name in ("SOLVERS", "EquilibriumCheck", "METHODS", "check_equilibrium", "StateError",
                  "PolicyError"):
         assert name in adgt.__all__ and hasattr(adgt, name)
+
+
+# ---------------------------------------------------------------------- block-by-block MDPs
+BLOCK_CASES = [(0, 5, 1, 1, 1.0), (3, 5, 2, 2, 1.0), (7, 5, 2, 0, "auto"), (12, 6, 1, 2, 0.9),
+               (19, 5, 3, 1, 0.95), (5, 6, 2, 3, 1.0)]
+
+
+def _close_with_infs(x, y):
+    np.testing.assert_array_equal(np.isinf(x), np.isinf(y))
+    f = np.isfinite(y)
+    np.testing.assert_allclose(x[f], y[f], rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("case", BLOCK_CASES, ids=lambda c: "seed{}-n{}-M{}-a{}-g{}".format(*c))
+def test_block_best_responses_match_the_full_mdp(case):
+    """The block-by-block best responses equal policy iteration on the whole MDP
+    (tests/reference_best_response.py), also against trapping and mixed strategies."""
+    from reference_best_response import blue_values, red_values
+
+    seed, n, robots, ammo, discount = case
+    model = random_model(seed, n, robots=robots, ammo=ammo, discount=discount)
+    game = JointStateGraph.from_model(model)
+    blue_eq, red_eq = equilibrium_policies(adgt.solve(model, tol=SOLVE_TOL))
+    stuck = blue_from_robot_kernel(game, _waiting_kernel(model))
+    for blue in (security_policy(game), naive_policy(game, ties="uniform"), blue_eq, stuck):
+        br = red_best_response(game, blue)
+        _close_with_infs(br.values, red_values(game, blue))
+        assert br.converged and br.residual < 1e-8
+    for red in (stay_policy(game), red_security_policy(game), red_eq,
+                red_best_response(game, naive_policy(game)).policy):
+        ref = blue_values(game, red)
+        _close_with_infs(blue_best_response(game, red).values, ref)
+        for warm in (naive_policy(game), stuck, blue_eq):  # improper warm starts included
+            _close_with_infs(blue_best_response(game, red, initial=warm).values, ref)
+        assert blue_best_response(game, red, initial=stuck).converged
+
+
+def _waiting_kernel(model):
+    """Every robot waits where it can (an improper strategy at gamma = 1), else moves on."""
+    N = model.num_nodes
+    kern = np.zeros((N, N))
+    for i in range(N):
+        if i == model.goal:
+            kern[i, i] = 1.0
+            continue
+        j = i if np.isfinite(model.W[0, i, i]) else int(np.flatnonzero(np.isfinite(
+            model.W[0, i]))[0])
+        kern[i, j] = 1.0
+    return kern
+
+
+def test_an_improper_warm_start_is_repaired(undiscounted):
+    game = undiscounted
+    wait = blue_from_robot_table(game, {1: 1, 2: 4, 3: 4})  # waits at 1 forever
+    for red in (stay_policy(game), red_security_policy(game)):
+        cold = blue_best_response(game, red)
+        warm = blue_best_response(game, red, initial=wait)
+        np.testing.assert_allclose(warm.values, cold.values, rtol=1e-12)
+        assert warm.converged
+    rbr = red_best_response(game, security_policy(game))
+    again = red_best_response(game, security_policy(game), initial=rbr.policy)
+    np.testing.assert_allclose(again.values, rbr.values, rtol=1e-12)
+    with pytest.raises(PolicyError, match="initial"):
+        blue_best_response(game, stay_policy(game), initial=stay_policy(game))
