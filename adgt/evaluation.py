@@ -18,16 +18,23 @@ goal-reaching probability h solves :math:`h = T h` on the transient states, h = 
 h = 0 on B.
 
 Best responses. Against a fixed strategy of one player, the other faces a Markov decision
-process (red maximises, blue minimises). It is solved by Howard's policy iteration with sparse
-LU solves: a finite algorithm whose final values are those of the returned deterministic
-strategy, exact up to the linear solves. An action replaces the current one only if it
-improves its Q value by more than ``tol * max(1, |Q|)``; the reported ``residual`` is the sup
-norm of :math:`T^* J - J`, the Bellman optimality residual. For red and :math:`\\gamma = 1`,
-the states from which *some* red strategy keeps blue from the goal with positive probability
-(computed by graph fixpoints, Baier & Katoen Sec. 10.6) have infinite value; red's strategy
-there is the trapping one; elsewhere every red strategy is proper and policy iteration applies.
-Blue's policy iteration starts from the security strategy, which is proper, and stays proper
-(Bertsekas & Tsitsiklis, stochastic shortest paths).
+process (red maximises, blue minimises). It is block-triangular: from block :math:`(\alpha, k)`
+(the P positions at ammo :math:`\alpha` on graph k) a play stays in the block (red stays) or
+enters layer :math:`\alpha - 1` (red switches), so the MDP is solved as
+:math:`(\alpha_{max} + 1) K` independent P-state MDPs from ammo 0 up, each seeing the values of
+the layer below as known rewards (the decomposition of the solver). Each block is solved by
+Howard's policy iteration with sparse LU solves: a finite algorithm whose final values are
+those of the returned deterministic strategy, exact up to the linear solves. An action
+replaces the current one only if it improves its Q value by more than ``tol * max(1, |Q|)``;
+the reported ``residual`` is the sup norm of :math:`T^* J - J`, the Bellman optimality
+residual (the largest over the blocks; ``num_iter`` counts the evaluations of all blocks).
+For red and :math:`\\gamma = 1`, the states from which *some* red strategy keeps blue from the
+goal with positive probability (computed by graph fixpoints, Baier & Katoen Sec. 10.6, per
+block: a switch into such a state of the layer below counts as one) have infinite value;
+red's strategy there is the trapping one; elsewhere every red strategy is proper and policy
+iteration applies. Blue's policy iteration starts from the security strategy, which is
+proper, and stays proper (Bertsekas & Tsitsiklis, stochastic shortest paths); a warm start
+(``initial=``) is made proper block by block first.
 
 Exploitability of a solve is ``red_best_response(blue*) - blue_best_response(red*)`` at the
 start state; the solver's certificate bounds it by the width of the value bracket.
@@ -171,11 +178,12 @@ class BestResponse:
     policy : RedPolicy or BluePolicy
         A deterministic best-response strategy.
     num_iter : int
-        Policy-iteration steps.
+        Policy-iteration steps (policy evaluations), summed over the blocks.
     residual : float
         :math:`\\|T^*J - J\\|_\\infty` over the states with finite value (round-off size).
     converged : bool
-        False when ``max_iter`` stopped policy iteration (a ConvergenceWarning is issued).
+        False when ``max_iter`` stopped policy iteration in some block (a ConvergenceWarning
+        is issued).
     """
 
     game: JointStateGraph = field(repr=False)
