@@ -170,7 +170,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         from .evaluation import check_equilibrium
         from .resources import check_resources, equilibrium_check_fits
 
-        skip = equilibrium_check_fits(check_resources(sol.model, game=sol.game, budget=0))
+        skip = equilibrium_check_fits(check_resources(sol.model, game=sol.game, budget=0),
+                                      known=sol.best_response_values is not None)
         if skip is not None:  # it would run out of memory: say so and skip it
             print(f"adgt: warning: {skip}", file=sys.stderr)
         else:
@@ -245,13 +246,20 @@ def _cmd_info(args: argparse.Namespace) -> int:
         f"memory estimate:  {fb(size.memory_bytes)} "
         f"(budget {'none' if budget is None else fb(budget)}"
         f"{'' if fits else '; adgt solve would refuse this game'})",
-        "equilibrium check: " + ("uses the bracket polish's best responses" if not
-                                 size.check_bytes else f"about {fb(size.check_bytes)}" + (
-                                     "" if budget is None or size.check_bytes <= budget
-                                     else ", over the budget: adgt solve would skip it")),
+        "bracket polish:   " + ("none (over POLISH_MAX_CHOICES choices)" if not
+                                 size.polish_bytes else _phase_line(size.polish_bytes, budget)),
+        f"equilibrium check: {_phase_line(size.check_bytes, budget)}",
         *[f"note:             {note}" for note in model.load_notes()],
     ]))
     return EXIT_OK
+
+
+def _phase_line(need: int, budget: int | None) -> str:
+    from .resources import format_bytes
+
+    over = budget is not None and need > budget
+    return f"about {format_bytes(need)}" + (", over the budget: adgt solve would skip it"
+                                            if over else "")
 
 
 # ---------------------------------------------------------------------- export

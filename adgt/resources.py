@@ -22,12 +22,14 @@ exact, and the action count an upper bound (assignments that reach the same mult
 action); in general both are upper bounds, so a refusal is conservative.
 :func:`game_size` with ``exact=True`` builds the joint state graph and reports exact counts.
 
-The memory estimate (:func:`estimate_memory`) follows the arrays the solver allocates: the
-joint state graph (CSR actions with K costs each), sparse strategies per block, the stage
-payoff matrices of one chunk of actions, the value and bound arrays and, for games small
-enough to be polished, the best-response MDPs, times 1.5 for allocator slack. Against
-``tracemalloc`` peaks of :func:`adgt.solve` (1 to 6 robots, up to 650,000 joint actions)
-it is 1.3 to 2.2 times the measured peak: conservative, and of the right order.
+The memory estimate (:func:`estimate_phases`) is an upper bound of the resident peak of each
+phase ``adgt solve`` runs: building the joint state graph, value iteration, the bracket polish
+and the equilibrium check, each what stays resident from the earlier phases (the interpreter,
+the game, the solution) plus the phase's own arrays (:func:`phase_terms`: CSR actions with K
+costs each, strategies and kept-column masks per block, value and bound arrays, the stage
+payoffs of one chunk, the best-response MDPs) times a calibration (:data:`SCALES`) fitted by
+``benchmarks/bench_memory.py --calibrate`` to measured resident peaks from 15 to 26 million
+joint actions (``docs/performance.md``).
 
 The budget defaults to half of the machine's memory (the smaller of physical memory and a
 cgroup limit); set ``ADGT_MEMORY_BUDGET`` (e.g. ``8G``, ``500M``, ``0`` for no limit) or use
@@ -42,7 +44,7 @@ import math
 import os
 import re
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import networkx as nx
 
@@ -54,8 +56,10 @@ __all__ = [
     "GameSize",
     "game_size",
     "estimate_memory",
-    "estimate_check",
     "estimate_phases",
+    "phase_terms",
+    "phase_fits",
+    "polish_fits",
     "machine_memory",
     "default_budget",
     "get_memory_budget",
@@ -104,16 +108,21 @@ class GameSize:
     num_actions : int
         Blue joint actions summed over positions, A (an upper bound unless ``exact``).
     memory_bytes : int
-        Estimated peak memory of building and solving the game.
+        Estimated resident peak of building the game and value iteration (the larger of the
+        ``build`` and ``solve`` phases): what :func:`check_resources` compares with the budget.
     reduced : bool
         Whether robots are indistinguishable (multiset joint positions).
     exact : bool
         Whether P and A are exact counts (by :func:`adgt.state_space.count_joint_game` or on
         the built joint state graph).
+    polish_bytes : int
+        Estimated resident peak of the bracket polish; 0 when ``adgt.solve`` does not polish
+        a game of this size (more than :data:`POLISH_MAX_CHOICES` choices).
     check_bytes : int
-        Estimated peak memory of the default equilibrium check of ``adgt solve`` when it has
-        to compute the best responses itself (games too large for the bracket polish), see
-        :func:`estimate_check`; 0 when the polish provides them.
+        Estimated resident peak of ``adgt solve``'s equilibrium check: with the polish's best
+        responses when the game is polished, else computing both itself.
+    phases : dict
+        Every phase's estimate (:func:`estimate_phases`).
     """
 
     num_nodes: int
@@ -127,15 +136,27 @@ class GameSize:
     memory_bytes: int
     reduced: bool
     exact: bool
+    polish_bytes: int = 0
     check_bytes: int = 0
+    phases: dict = field(default_factory=dict)
+
+    @property
+    def num_choices(self) -> int:
+        """(state, blue action) pairs ``(ammo + 1) K A``: the best-response MDPs' choices."""
+        return self.num_ammo * self.num_graphs * self.num_actions
 
     def to_dict(self) -> dict:
         """JSON-safe counts (as printed by ``adgt info --json``).
 
         Counts of 2**63 or more (absurd games) are given as text, e.g. ``"over 10^4300"``.
         """
-        return {k: format_count(v) if isinstance(v, int) and not isinstance(v, bool)
-                and v >= 2**63 else v for k, v in asdict(self).items()}
+        def safe(v):
+            if isinstance(v, dict):
+                return {k: safe(x) for k, x in v.items()}
+            return format_count(v) if isinstance(v, int) and not isinstance(v, bool) \
+                and v >= 2**63 else v
+
+        return {k: safe(v) for k, v in asdict(self).items()}
 
 
 def _reachable(model: Model) -> list[set[int]]:
@@ -159,10 +180,10 @@ def _degrees(model: Model) -> list[int]:
     return deg
 
 
-def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
-                    num_ammo: int, max_red_moves: int | None = None,
-                    num_nodes: int | None = None, polish: bool = True) -> int:
-    """Estimated peak bytes of building and solving a game of the given size.
+def phase_terms(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
+                num_ammo: int, max_red_moves: int | None = None,
+                num_nodes: int | None = None) -> dict[str, int]:
+    """Bytes of the arrays of each phase of ``adgt solve``, before calibration.
 
     Parameters
     ----------
@@ -171,88 +192,100 @@ def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, nu
     num_graphs, num_robots, num_ammo : int
         K, M and ``ammo + 1``.
     max_red_moves : int, optional
-        Largest number of red moves in a state (default K).
+        Largest number of red moves in a state, m (default K).
     num_nodes : int, optional
         N: the state graph builder keeps a dense key table of :math:`N^M` entries when
         :math:`N^M \\le 2^{25}` (at most 256 MiB).
-    polish : bool
-        Count the bracket polish's MDPs (for games of at most :data:`POLISH_MAX_CHOICES`
-        choices); False gives what stays resident after the solve.
 
     Returns
     -------
-    int
-        Bytes. Float64 arrays: the joint state graph (positions, CSR pointers, next positions,
-        K costs per action and the position index), sparse strategies of both players per
-        block, about ten value/bound arrays of ``(ammo + 1) K P`` entries, the stage payoffs of
-        one chunk of at most 2**20 actions with their temporaries (about eight ``m x chunk``
-        arrays, m the number of red moves), and the best-response MDPs of the bracket polish.
+    dict
+        ``base`` (interpreter, imports and the builder's key table), ``graph`` (the joint
+        state graph: positions, CSR pointers, next positions, K costs per action, the position
+        index) and ``result`` (values, bounds and strategies of the solution), which stay
+        resident; and each phase's own transient arrays: ``build`` (the graph and the
+        builder's per-position pieces concatenated into it), ``solve`` (value iteration: red's
+        dense and blue's sparse strategies per (ammo, graph) block, each block's kept-column
+        mask over all actions, the value and bound arrays, the stage payoffs of one chunk of
+        at most :data:`CHUNK_ACTIONS` actions), ``polish`` and ``check`` (the best-response
+        MDPs, :math:`(\\bar\\alpha + 1) K A` choices of up to m entries each) and
+        ``check_known`` (the check when the polish left its best responses: the Markov chain
+        of the equilibrium pair only). :func:`estimate_phases` scales and sums them.
+    """
+    P, A, K, M, A1 = num_positions, num_actions, num_graphs, num_robots, num_ammo
+    m = K if max_red_moves is None else max_red_moves
+    f = 8  # bytes of a float64 / int64
+    S = A1 * K * P
+    keys = num_nodes**M if num_nodes is not None else 0
+    table = keys * f if keys <= 2**25 else 0
+    graph = P * (M * f + f + 160) + A * (f + K * f)  # 160: dict entry of the position index
+    chunk = min(A, CHUNK_ACTIONS)
+    solve = (S * m * 3 * f + A1 * K * A  # strategies per block, kept-column masks (bool)
+             + 6 * A * f + 12 * S * f + S * K * f  # the active block, values and bounds
+             + 8 * m * chunk * f)  # stage payoffs of one chunk with their temporaries
+    choices = A1 * K * A
+    mdp = CHECK_PER_ENTRY * choices * m + CHECK_PER_CHOICE * choices + 200 * S
+    return {"base": OVERHEAD_BYTES + table, "graph": graph, "result": 10 * S * f + 2 * S * m * f,
+            # the builder's pieces: a few arrays per position (1024) and per action
+            "build": graph + A * (2 * f + K * f) + 1024 * P, "solve": solve,
+            "polish": mdp, "check": mdp, "check_known": 40 * S * m * f}
+
+
+def estimate_phases(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
+                    num_ammo: int, max_red_moves: int | None = None,
+                    num_nodes: int | None = None,
+                    scales: dict[str, float] | None = None) -> dict[str, int]:
+    """Estimated resident peak (bytes) of each phase of ``adgt solve``, in the order it runs.
+
+    Each is the process's peak while the phase runs: what stays resident from the earlier
+    phases plus the phase's own arrays (:func:`phase_terms`) times their calibration
+    (:data:`SCALES`, measured by ``benchmarks/bench_memory.py --calibrate``).
+
+    Returns
+    -------
+    dict
+        ``build`` (:meth:`~adgt.state_space.JointStateGraph.from_model`), ``solve`` (value
+        iteration and the final verification, the game resident), ``polish`` (the bracket
+        polish, game and solution resident), ``check`` (``adgt solve``'s equilibrium check
+        computing both best responses) and ``check_known`` (the check when the polish
+        provided them).
+
+    Examples
+    --------
+    >>> est = estimate_phases(3, 5, num_graphs=2, num_robots=1, num_ammo=2)
+    >>> list(est)
+    ['build', 'solve', 'polish', 'check', 'check_known']
+    """
+    t = phase_terms(num_positions, num_actions, num_graphs=num_graphs, num_robots=num_robots,
+                    num_ammo=num_ammo, max_red_moves=max_red_moves, num_nodes=num_nodes)
+    sc = SCALES if scales is None else {**SCALES, **scales}
+    base, solved = t["base"], t["base"] + SOLVE_OVERHEAD_BYTES + t["graph"]
+    done = solved + t["result"]
+
+    def scaled(phase: str, term: str) -> int:  # integers: absurd games do not fit a float
+        return t[term] * round(sc[phase] * 100) // 100
+
+    return {"build": base + scaled("build", "build"), "solve": solved + scaled("solve", "solve"),
+            "polish": done + scaled("polish", "polish"), "check": done + scaled("check", "check"),
+            "check_known": done + scaled("check", "check_known")}
+
+
+def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
+                    num_ammo: int, max_red_moves: int | None = None,
+                    num_nodes: int | None = None) -> int:
+    """Estimated peak bytes of building the game and value iteration (what
+    :func:`check_resources` compares with the budget): the larger of the ``build`` and
+    ``solve`` phases of :func:`estimate_phases`.
 
     Examples
     --------
     >>> estimate_memory(3, 5, num_graphs=2, num_robots=1, num_ammo=2) > 0
     True
     """
-    P, A, K, M, A1 = num_positions, num_actions, num_graphs, num_robots, num_ammo
-    m = K if max_red_moves is None else max_red_moves
-    f = 8  # bytes of a float64 / int64
-    graph = P * (M * f + f + 160) + A * (f + K * f) + A * M * f  # 160: dict entry of the index
-    # sparse strategies per block (support <= m per state: index + probability), plus the
-    # active block's dense iterate, pruning mask and warm-start data over its actions
-    blocks = A1 * K * P * m * 3 * f + 6 * A * f
-    values = 10 * A1 * K * P * f + A1 * K * P * K * f
-    chunk = min(A, CHUNK_ACTIONS)  # the solver builds the stage payoffs in chunks
-    stage = 8 * m * chunk * f + 4 * A * f
-    # the best-response MDPs of the bracket polish, built only for games of at most
-    # POLISH_MAX_CHOICES (state, blue action) pairs: those of the equilibrium check
-    choices = A1 * K * A
-    polish = _mdp_bytes(choices, m, A1 * K * P) if polish and choices <= POLISH_MAX_CHOICES \
-        else 0
-    keys = num_nodes**M if num_nodes is not None else 0
-    table = keys * f if keys <= 2**25 else 0
-    overhead = OVERHEAD_BYTES + table  # interpreter and imports, the builder's key table
-    # SLACK: allocator slack and transient copies; integer arithmetic, as counts of absurd
-    # games (10_000 distinguishable robots) do not fit a float
-    return int(SLACK_NUM * (graph + blocks + values + stage + polish) // SLACK_DEN + overhead)
-
-
-def _mdp_bytes(choices: int, m: int, states: int) -> int:
-    """Peak bytes of building and solving blue's best-response MDP (and red's, smaller)."""
-    return CHECK_PER_ENTRY * choices * m + CHECK_PER_CHOICE * choices + 200 * states
-
-
-def estimate_check(num_positions: int, num_actions: int, *, num_graphs: int, num_ammo: int,
-                   max_red_moves: int | None = None) -> int:
-    """Estimated peak bytes of :func:`adgt.evaluation.check_equilibrium` (``adgt solve``'s
-    default check) when the solver's polish did not already compute the best responses.
-
-    Blue's best response is a Markov decision process with one choice per (state, blue
-    action), :math:`n = (\bar\alpha + 1) K A` choices, each a sparse row with up to m entries
-    (red's next graphs): assembling it (COO lists, their concatenation and the CSR matrix) and
-    Howard's policy iteration (a copy of the free rows, Q values and segment arrays) dominate.
-    """
-    K, A1 = num_graphs, num_ammo
-    m = K if max_red_moves is None else max_red_moves
-    mdp = _mdp_bytes(A1 * K * num_actions, m, A1 * K * num_positions)
-    return int(SLACK_NUM * mdp // SLACK_DEN)
-
-
-def estimate_phases(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
-                    num_ammo: int, max_red_moves: int | None = None,
-                    num_nodes: int | None = None) -> dict[str, int]:
-    """Estimated peak bytes of each phase of ``adgt solve``: ``{"solve": ..., "check": ...}``.
-
-    ``solve`` is :func:`estimate_memory` (building, value iteration and the bracket polish);
-    ``check`` is :func:`estimate_check` plus what stays resident from the solve (the game and
-    the solution), i.e. the process's peak while the check computes the best responses.
-    """
-    kw = dict(num_graphs=num_graphs, num_robots=num_robots, num_ammo=num_ammo,
-              max_red_moves=max_red_moves, num_nodes=num_nodes)
-    solve = estimate_memory(num_positions, num_actions, **kw)
-    resident = estimate_memory(num_positions, num_actions, polish=False, **kw)
-    check = resident + estimate_check(num_positions, num_actions, num_graphs=num_graphs,
-                                      num_ammo=num_ammo, max_red_moves=max_red_moves)
-    return {"solve": solve, "check": check}
+    est = estimate_phases(num_positions, num_actions, num_graphs=num_graphs,
+                          num_robots=num_robots, num_ammo=num_ammo,
+                          max_red_moves=max_red_moves, num_nodes=num_nodes)
+    return max(est["build"], est["solve"])
 
 
 #: Bound on the joint actions below which :func:`check_resources` counts exactly (one pass
@@ -262,11 +295,18 @@ EXACT_COUNT_MAX_ACTIONS = 300_000_000
 #: (state, blue action) choice; see ``docs/performance.md`` for the measurements.
 CHECK_PER_ENTRY = 48
 CHECK_PER_CHOICE = 60
-#: Allocator slack and transient copies on top of the arrays counted, as a fraction.
-SLACK_NUM, SLACK_DEN = 23, 20
-#: The interpreter with NumPy, SciPy, networkx and adgt imported (~80 MB resident) and the
-#: modules the solve imports on the way (the small games of bench_memory.py: ~150 MB).
-OVERHEAD_BYTES = 192 * 2**20
+#: Measured resident peak of a phase over the bytes of its own arrays (:func:`phase_terms`):
+#: allocator slack, transient copies and arrays not counted. Fitted by
+#: ``python benchmarks/bench_memory.py --calibrate`` (the smallest scales that keep every
+#: measured peak below its estimate, times 1.1, was build 0.97 and solve 1.15 on 15 to 26 M
+#: joint actions; the margin above it covers the growth of both with the size; polish and
+#: check were 0.78); see ``docs/performance.md``.
+SCALES: dict[str, float] = {"build": 1.2, "solve": 1.4, "polish": 1.15, "check": 1.15}
+#: The interpreter with NumPy, SciPy, networkx and adgt imported (77-85 MiB measured).
+OVERHEAD_BYTES = 96 * 2**20
+#: What the solve adds whatever the size: the modules it imports and its compiled kernels
+#: (100-150 MiB measured on games of 15 to 40,000 joint actions).
+SOLVE_OVERHEAD_BYTES = 160 * 2**20
 
 
 def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> GameSize:
@@ -329,9 +369,12 @@ def _size(model: Model, P: int, A: int, *, reachable: int, reduced: bool,
     polished = A1 * K * A <= POLISH_MAX_CHOICES
     return GameSize(num_nodes=model.num_nodes, num_graphs=K, num_robots=model.robots,
                     num_ammo=A1, reachable_nodes=reachable, num_positions=P,
-                    num_states=A1 * K * P, num_actions=A, memory_bytes=phases["solve"],
+                    num_states=A1 * K * P, num_actions=A,
+                    memory_bytes=max(phases["build"], phases["solve"]),
                     reduced=reduced, exact=exact,
-                    check_bytes=0 if polished else phases["check"])
+                    polish_bytes=phases["polish"] if polished else 0,
+                    check_bytes=phases["check_known" if polished else "check"],
+                    phases=phases)
 
 
 # ---------------------------------------------------------------------- budget
@@ -518,18 +561,45 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
     return size
 
 
-def equilibrium_check_fits(size: GameSize, budget: int | str | None = None) -> str | None:
-    """Whether the default equilibrium check of ``adgt solve`` fits the budget.
+_PHASE_NAMES = {"build": "building the game", "solve": "value iteration",
+                "polish": "the bracket polish (exact best responses)",
+                "check": "the equilibrium check (best responses without the bracket polish)",
+                "check_known": "the equilibrium check"}
 
-    Returns ``None`` when it fits, else a one-line reason (the CLI prints it and skips the
-    check instead of running out of memory).
+
+def phase_fits(size: GameSize, phase: str, budget: int | str | None = None) -> str | None:
+    """Whether one phase of ``adgt solve`` (a key of :func:`estimate_phases`) fits the budget.
+
+    Returns ``None`` when it fits, else a one-line reason saying that it is skipped (the
+    caller skips it instead of running out of memory).
     """
     limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
-    if limit is None or size.check_bytes <= limit:
+    need = size.phases[phase]
+    if limit is None or need <= limit:
         return None
-    return (f"resources: the equilibrium check (best responses without the bracket polish) "
-            f"needs about {format_bytes(size.check_bytes)}, more than the memory budget of "
-            f"{format_bytes(limit)}; skipped (raise {BUDGET_ENV} to run it)")
+    return (f"resources: {_PHASE_NAMES[phase]} needs about {format_bytes(need)}, more than "
+            f"the memory budget of {format_bytes(limit)}; skipped (raise {BUDGET_ENV} to run "
+            "it)")
+
+
+def equilibrium_check_fits(size: GameSize, budget: int | str | None = None, *,
+                           known: bool = False) -> str | None:
+    """Whether the default equilibrium check of ``adgt solve`` fits the budget.
+
+    ``known``: the solve's bracket polish left the best-response values, so the check only
+    evaluates the equilibrium pair. Returns ``None`` when it fits, else a one-line reason (the
+    CLI prints it and skips the check instead of running out of memory).
+    """
+    return phase_fits(size, "check_known" if known else "check", budget)
+
+
+def polish_fits(model: Model, game, budget: int | str | None = None) -> str | None:
+    """Whether the bracket polish of a built game fits the budget (``None``), else why not.
+
+    Called by :func:`adgt.solve` before polishing: the polish is skipped (the result says
+    ``polished=False``) instead of allocating its best-response MDPs.
+    """
+    return phase_fits(check_resources(model, game=game, budget=0), "polish", budget)
 
 
 def _suggest(n: int) -> str:

@@ -59,7 +59,7 @@ from .matrix_games import SOLVERS, BlockSolver, WarmStart
 from .matrix_games.exact import _segment_argmin, undominated_mask
 from .model import Model
 from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket
-from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources
+from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
 from .stage_games import stage_payoffs
 from .state_space import JointStateGraph
@@ -442,11 +442,17 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     start = _start(game, method, solver)
     if polish is None:
         polish = game.num_actions * game.num_graphs * game.num_ammo <= POLISH_MAX_CHOICES
+    skip = polish_fits(model, game) if polish else None
+    if skip is not None:  # its best-response MDPs would not fit: say so, solve without it
+        warnings.warn(skip, UserWarning, stacklevel=2)
+        polish = False
     if method == "layered":
         run = _layered(game, start, tol, max_iter, prune, solver, polish, executor)
     else:
         run = _full(game, start, tol, max_iter, polish)
     res = _assemble(game, start, run, method, solver, tol, max_iter, t_build)
+    if skip is not None:
+        res = replace(res, stage_stats={**res.stage_stats, "polish_skipped": skip})
     if polish:
         # closed: tighten with a few rounds while they halve the bracket; stalled: strategy
         # iteration for as long as it makes progress

@@ -1,28 +1,49 @@
-"""Measured peak memory of each phase of ``adgt solve`` against ``adgt.resources``' estimate.
+"""Measured resident peak of each phase of ``adgt solve`` against ``adgt.resources``' estimate.
 
-Each instance runs in a fresh subprocess. A sampling thread reads the resident set size
-(``/proc/self/statm``) every 20 ms and records the peak *above the baseline* of each phase:
-building the joint state graph, ``adgt.solve`` (build, value iteration and bracket polish)
-and ``check_equilibrium`` (the default check of ``adgt solve``). The process also runs under
-an address-space limit (``--limit``) so that a phase that does not fit ends in a
-``MemoryError`` instead of the kernel's OOM killer.
+Each instance runs in a fresh subprocess under an address-space limit (``--limit``, the
+``RLIMIT_AS`` of ``prlimit --as``), so that a phase that does not fit ends in a ``MemoryError``
+instead of the kernel's OOM killer. The phases are those ``adgt solve`` runs by default, one
+after the other in that process, each keeping what the next one needs:
+
+``build``
+    :meth:`JointStateGraph.from_model`.
+``solve``
+    value iteration and the final verification (``adgt.solve(model, game=game, polish=False)``).
+``polish``
+    the bracket polish (:func:`adgt.polish.polish_bracket`), only when ``adgt.solve`` would
+    run it (at most ``POLISH_MAX_CHOICES`` choices) and not with ``--no-polish``.
+``check``
+    :func:`adgt.evaluation.check_equilibrium`, only when ``--check`` is given (its best
+    responses without the polish are huge above a few million joint actions).
+
+The peak of a phase is the process's exact resident high-water mark (``VmHWM`` of
+``/proc/self/status``, reset at the start of the phase through ``/proc/self/clear_refs``), so
+it includes the interpreter and everything resident from the earlier phases, which is what
+:func:`adgt.resources.estimate_phases` bounds. A thread sampling the resident set every 20 ms
+is the fallback where the reset is not allowed.
 
 Run from the repository root::
 
-    python benchmarks/bench_memory.py                     # the default ladder (small)
-    python benchmarks/bench_memory.py --big               # up to tens of millions of actions
-    python benchmarks/bench_memory.py --one grid 6 6 3 4  # one instance, one JSON line
-    python benchmarks/bench_memory.py --no-polish         # the check's own best responses
+    python benchmarks/bench_memory.py                      # the default ladder (small)
+    python benchmarks/bench_memory.py --big                # up to 26 M joint actions
+    python benchmarks/bench_memory.py --one paper 20 4 6 0 # one instance, one JSON line
+    python benchmarks/bench_memory.py --calibrate          # table and suggested coefficients
+    python benchmarks/bench_memory.py --fit results.jsonl  # the same from saved JSON lines
 
-Instances: ``er N_MAX ROBOTS AMMO SEED`` (the paper's generator, ``adgt.generators``) and
-``grid ROWS COLS ROBOTS AMMO`` (``adgt.generators.grid_model``).
+``--calibrate`` runs the ladder (``--big`` for the big one), prints a markdown table (phase,
+measured peak, estimate, ratio, seconds) and, for each phase, the smallest per-unit bytes of
+``adgt.resources`` that keep every measured peak below its estimate (with ``--margin``), to
+paste into ``resources.py`` after a change of the solver's arrays.
+
+Instances: ``paper N_MAX ROBOTS AMMO SEED`` (``benchmarks/instances.paper_model``), ``er
+N ROBOTS AMMO SEED`` (``adgt.random_model``), ``dense N ROBOTS AMMO SEED`` (the same with
+edge probability 0.65) and ``grid ROWS COLS ROBOTS AMMO`` (``adgt.generators.grid_model``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import resource
 import subprocess
 import sys
@@ -33,123 +54,227 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import adgt  # noqa: E402
 from adgt import resources  # noqa: E402
-from adgt.evaluation import check_equilibrium  # noqa: E402
 from adgt.state_space import JointStateGraph  # noqa: E402
 
-# the ladder of docs/performance.md (44 k to 790 k actions, 0.5 M to 16.5 M MDP choices)
-SMALL = [("er", 12, 3, 6, 1), ("grid", 4, 4, 3, 3), ("er", 15, 3, 6, 0), ("er", 10, 4, 5, 0),
-         ("er", 12, 4, 6, 2), ("er", 20, 3, 6, 0)]
-# for a machine with tens of GiB: 2.7 M, 4.6 M and 26 M joint actions
-BIG = [("er", 15, 4, 6, 0), ("grid", 5, 5, 4, 4), ("er", 20, 4, 6, 0)]
-_PAGE = os.sysconf("SC_PAGE_SIZE")
+# 20 to 790 k joint actions, all polished
+SMALL = [("er", 6, 1, 1, 0), ("er", 12, 3, 6, 1), ("grid", 4, 4, 3, 3), ("er", 15, 3, 6, 0),
+         ("er", 10, 4, 5, 0), ("er", 12, 4, 6, 2), ("er", 20, 3, 6, 0)]
+# 2.4 M to 26 M joint actions (above POLISH_MAX_CHOICES: no polish), one at a time
+BIG = [("paper", 10, 6, 3, 0), ("paper", 15, 4, 6, 0), ("paper", 20, 4, 6, 0)]
+MiB = 2**20
+
+
+def _hwm() -> int:
+    """Resident high-water mark of this process (bytes)."""
+    with open("/proc/self/status", encoding="ascii") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    raise OSError("no VmHWM")  # pragma: no cover - not Linux
 
 
 def _rss() -> int:
-    with open("/proc/self/statm", encoding="ascii") as fh:
-        return int(fh.read().split()[1]) * _PAGE
+    with open("/proc/self/status", encoding="ascii") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) * 1024
+    raise OSError("no VmRSS")  # pragma: no cover
 
 
-class _Peak:
-    """Peak RSS while a phase runs, sampled by a thread."""
+class _Phase:
+    """Resident peak and times of one phase (high-water mark reset, else a sampling thread)."""
 
     def __init__(self) -> None:
-        self.peak = 0
+        try:
+            with open("/proc/self/clear_refs", "w", encoding="ascii") as fh:
+                fh.write("5")  # resets VmHWM to the current resident size
+            self.exact = True
+        except OSError:
+            self.exact = False
+        self.peak = _rss()
         self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t = None if self.exact else threading.Thread(target=self._sample, daemon=True)
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
+    def _sample(self) -> None:
+        while not self._stop.wait(0.02):
             self.peak = max(self.peak, _rss())
-            time.sleep(0.02)
 
-    def __enter__(self) -> _Peak:
-        self.base = _rss()
-        self.peak = self.base
-        self._t.start()
+    def __enter__(self) -> _Phase:
+        self.t0, self.c0 = time.perf_counter(), time.process_time()
+        if self._t is not None:
+            self._t.start()
         return self
 
     def __exit__(self, *exc) -> None:
-        self._stop.set()
-        self._t.join()
-        self.peak = max(self.peak, _rss())
+        self.wall, self.cpu = time.perf_counter() - self.t0, time.process_time() - self.c0
+        if self._t is not None:
+            self._stop.set()
+            self._t.join()
+        self.peak = _hwm() if self.exact else max(self.peak, _rss())
 
 
 def _model(kind: str, a: int, b: int, c: int, d: int) -> adgt.Model:
-    if kind == "er":
-        return adgt.random_model(a, seed=d, robots=b, ammo=c)
+    if kind == "paper":
+        from instances import paper_model
+
+        return paper_model(a, b, c, d)
+    if kind in ("er", "dense"):  # dense: edge probability 0.65 instead of 0.5
+        return adgt.random_model(a, seed=d, robots=b, ammo=c,
+                                 edge_probability=0.65 if kind == "dense" else 0.5)
     from adgt.generators import grid_model
 
     return grid_model(a, b, seed=0, robots=c, ammo=d)
 
 
-def run_one(kind: str, a: int, b: int, c: int, d: int, *, polish: bool = True) -> dict:
-    if not polish:  # as for a game too large to polish: the check computes best responses
-        from adgt import shapley
+def run_one(inst: tuple, *, polish: bool = True, check: bool = False) -> dict:
+    """Measure the phases of one instance in this process (see the module docstring)."""
+    from adgt.evaluation import check_equilibrium
+    from adgt.polish import polish_bracket
 
-        shapley.POLISH_MAX_CHOICES = 0
-    model = _model(kind, a, b, c, d)
-    out: dict = {"instance": [kind, a, b, c, d], "polish_allowed": polish}
+    model = _model(*inst)
+    base = _rss()  # the interpreter with everything imported
+    out: dict = {"instance": list(inst), "phases": {}}
     with warnings.catch_warnings(), resources.memory_budget(None):
         warnings.simplefilter("ignore")
-        t0 = time.perf_counter()
-        with _Peak() as ph:
+        with _Phase() as ph:
             game = JointStateGraph.from_model(model)
+        size = resources.check_resources(model, game=game, budget=0)
+        est = size.phases
         out.update(P=game.num_positions, A=game.num_actions, K=model.num_graphs,
-                   ammo_levels=model.ammo + 1, build_s=time.perf_counter() - t0,
-                   build_peak=ph.peak - ph.base)
-        phases = resources.estimate_phases(game.num_positions, game.num_actions,
-                                           num_graphs=model.num_graphs,
-                                           num_robots=model.robots, num_ammo=model.ammo + 1,
-                                           max_red_moves=model.num_graphs,
-                                           num_nodes=model.num_nodes)
-        out["estimate"] = phases
-        del game
-        t0 = time.perf_counter()
-        with _Peak() as ph:
-            sol = adgt.solve(model)
-        out.update(solve_s=time.perf_counter() - t0, solve_peak=ph.peak - ph.base,
-                   polished=sol.polished, base=ph.base)
-        t0 = time.perf_counter()
-        try:
-            with _Peak() as ph:
-                check_equilibrium(sol)
-            out.update(check_s=time.perf_counter() - t0, check_peak=ph.peak - ph.base)
-        except MemoryError:
-            out.update(check_s=time.perf_counter() - t0, check_peak="MemoryError")
+                   M=model.robots, ammo_levels=model.ammo + 1, N=model.num_nodes,
+                   m=max(len(r) for r in model.red_moves) if model.ammo else 1,
+                   choices=size.num_choices, base=base, exact_peak=ph.exact)
+        out["phases"]["build"] = _record(ph, est["build"])
+        with _Phase() as ph:
+            sol = adgt.solve(model, game=game, polish=False)
+        out["phases"]["solve"] = _record(ph, est["solve"])
+        if polish and size.num_choices <= resources.POLISH_MAX_CHOICES:
+            try:
+                with _Phase() as ph:
+                    sol = polish_bracket(sol, rounds=3)
+                out["phases"]["polish"] = _record(ph, est["polish"])
+            except MemoryError:
+                out["phases"]["polish"] = {"error": "MemoryError", "estimate": est["polish"]}
+        if check:  # with the polish's best responses, or computing them
+            name = "check" if sol.best_response_values is None else "check_known"
+            try:
+                with _Phase() as ph:
+                    check_equilibrium(sol)
+                out["phases"][name] = _record(ph, est[name])
+            except MemoryError:
+                out["phases"][name] = {"error": "MemoryError", "estimate": est[name]}
     out["maxrss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     return out
 
 
+def _record(ph: _Phase, estimate: int) -> dict:
+    return {"peak": ph.peak, "estimate": estimate, "ratio": estimate / ph.peak,
+            "wall_s": round(ph.wall, 2), "cpu_s": round(ph.cpu, 2)}
+
+
+def _estimates(r: dict) -> dict[str, int]:
+    """The estimates of a measured row with the calibration now in ``adgt.resources``."""
+    return resources.estimate_phases(r["P"], r["A"], num_graphs=r["K"], num_robots=r["M"],
+                                     num_ammo=r["ammo_levels"], max_red_moves=r["m"],
+                                     num_nodes=r["N"])
+
+
+def table(rows: list[dict]) -> str:
+    """Markdown table of measured rows (estimates with the current calibration)."""
+    lines = ["| instance | P | joint actions A | phase | peak MiB | estimate MiB | ratio | "
+             "wall s | CPU s |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if "error" in r:
+            lines.append(f"| `{' '.join(map(str, r['instance']))}` | | | {r['error'][:80]} "
+                         "| | | | | |")
+            continue
+        est = _estimates(r)
+        for name, p in r["phases"].items():
+            p = {**p, "estimate": est[name]}
+            if "peak" in p:
+                p["ratio"] = est[name] / p["peak"]
+            if "error" in p:
+                lines.append(f"| `{' '.join(map(str, r['instance']))}` | {r['P']:,} | "
+                             f"{r['A']:,} | {name} | {p['error']} | {p['estimate'] / MiB:,.0f} "
+                             "| | | |")
+                continue
+            lines.append(f"| `{' '.join(map(str, r['instance']))}` | {r['P']:,} | {r['A']:,} "
+                         f"| {name} | {p['peak'] / MiB:,.0f} | {p['estimate'] / MiB:,.0f} | "
+                         f"{p['ratio']:.2f} | {p['wall_s']:.1f} | {p['cpu_s']:.1f} |")
+    return "\n".join(lines)
+
+
+def fit(rows: list[dict], margin: float = 1.1) -> dict[str, float]:
+    """Smallest scale of each phase's own arrays that bounds every measured peak.
+
+    Each phase estimate is ``what stays resident from the earlier phases + scale x the phase's
+    own arrays`` (:func:`adgt.resources.estimate_phases`); the suggested scale is the largest
+    ``(peak - resident) / own arrays`` over the rows, times ``margin``, and the suggested
+    ``OVERHEAD_BYTES`` the largest resident size before building, times ``margin``.
+    """
+    need: dict[str, float] = {}
+    for r in rows:
+        if "error" in r:
+            continue
+        kw = dict(num_graphs=r["K"], num_robots=r["M"], num_ammo=r["ammo_levels"],
+                  max_red_moves=r["m"], num_nodes=r["N"])
+        terms = resources.phase_terms(r["P"], r["A"], **kw)
+        resident = resources.estimate_phases(r["P"], r["A"], **kw,
+                                             scales=dict.fromkeys(resources.SCALES, 0.0))
+        need["OVERHEAD_BYTES"] = max(need.get("OVERHEAD_BYTES", 0), r["base"])
+        for name, p in r["phases"].items():
+            if "peak" in p:
+                need[name] = max(need.get(name, 0.0), (p["peak"] - resident[name]) / terms[name])
+    return {k: int(v * margin) if k == "OVERHEAD_BYTES" else round(v * margin, 2)
+            for k, v in need.items()}
+
+
+def _run_child(inst, args) -> dict:
+    cmd = ["prlimit", f"--as={resources.parse_bytes(args.limit)}", sys.executable, __file__,
+           "--one", *map(str, inst), *(["--no-polish"] if args.no_polish else []),
+           *(["--check"] if args.check else [])]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
+        if proc.stdout.strip():
+            return json.loads(proc.stdout.strip().splitlines()[-1])
+        return {"instance": list(inst), "error": proc.stderr.strip()[-300:]}
+    except subprocess.TimeoutExpired:
+        return {"instance": list(inst), "error": "timeout"}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--big", action="store_true", help="the ladder up to 26 M actions")
+    ap.add_argument("--big", action="store_true", help="the ladder up to 26 M joint actions")
     ap.add_argument("--one", nargs=5, metavar="X", help="one instance (see the docstring)")
-    ap.add_argument("--limit", default="100G", help="address-space limit per instance")
-    ap.add_argument("--timeout", type=float, default=900.0, help="seconds per instance")
-    ap.add_argument("--no-polish", action="store_true",
-                    help="skip the bracket polish, so that the check computes both best "
-                         "responses (the path of games above POLISH_MAX_CHOICES)")
+    ap.add_argument("--calibrate", action="store_true",
+                    help="print the markdown table and the suggested per-phase scales")
+    ap.add_argument("--fit", metavar="JSONL", help="table and scales from saved JSON lines")
+    ap.add_argument("--margin", type=float, default=1.1, help="safety factor of the fit")
+    ap.add_argument("--limit", default="12G", help="address-space limit per instance")
+    ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per instance")
+    ap.add_argument("--no-polish", action="store_true", help="skip the bracket polish")
+    ap.add_argument("--check", action="store_true", help="also run the equilibrium check")
     args = ap.parse_args()
     if args.one:
-        lim = resources.parse_bytes(args.limit)
-        resource.setrlimit(resource.RLIMIT_AS, (lim, lim))
         kind, *nums = args.one
-        print(json.dumps(run_one(kind, *map(int, nums), polish=not args.no_polish)),
-              flush=True)
+        print(json.dumps(run_one((kind, *map(int, nums)), polish=not args.no_polish,
+                                 check=args.check)), flush=True)
         return
-    for inst in BIG if args.big else SMALL:
-        cmd = [sys.executable, __file__, "--one", *map(str, inst), "--limit", args.limit,
-               *(["--no-polish"] if args.no_polish else [])]
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
-            line = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else \
-                json.dumps({"instance": list(inst), "error": proc.stderr.strip()[-300:]})
-        except subprocess.TimeoutExpired:
-            line = json.dumps({"instance": list(inst), "error": "timeout"})
-        print(line, flush=True)
+    if args.fit:
+        rows = [json.loads(line) for line in Path(args.fit).read_text().splitlines()
+                if line.startswith("{")]
+    else:
+        rows = []
+        for inst in BIG if args.big else SMALL:  # one at a time: the big ones take GBs
+            rows.append(_run_child(inst, args))
+            print(json.dumps(rows[-1]), flush=True)
+    if args.calibrate or args.fit:
+        print(table(rows))
+        print("suggested SCALES (resources.py):", fit(rows, args.margin))
 
 
 if __name__ == "__main__":

@@ -227,12 +227,101 @@ def test_solve_skips_a_check_that_does_not_fit(monkeypatch, capsys):
     monkeypatch.setattr(resources, "POLISH_MAX_CHOICES", 0)
     model = adgt.load_model(MODELS / "two-branches.yaml")
     size = resources.game_size(model, exact=True)
+    assert size.polish_bytes == 0 and size.check_bytes == size.phases["check"]
     assert size.check_bytes > size.memory_bytes
     monkeypatch.setenv(resources.BUDGET_ENV, str((size.memory_bytes + size.check_bytes) // 2))
     assert main(["solve", str(MODELS / "two-branches.yaml")]) == 0
     out, err = capsys.readouterr()
     assert "value:           7.499999995" in out and "exploitability" not in out
     assert err.startswith("adgt: warning: resources: the equilibrium check") and "skipped" in err
+    assert err.count("\n") == 1  # one line
     monkeypatch.delenv(resources.BUDGET_ENV)
     assert main(["solve", str(MODELS / "two-branches.yaml")]) == 0
     assert "exploitability" in capsys.readouterr().out
+
+
+def _phase_peaks(model) -> tuple[dict, dict]:
+    """tracemalloc peak of each phase of ``adgt solve`` (arrays, not the interpreter)."""
+    import tracemalloc
+    import warnings
+
+    from adgt.evaluation import check_equilibrium
+    from adgt.polish import polish_bracket
+
+    adgt.solve(model)  # imports and compiled kernels outside the measurement
+    peaks, sol = {}, None
+    tracemalloc.start()
+    try:
+        game = JointStateGraph.from_model(model)
+        peaks["build"] = tracemalloc.get_traced_memory()[1]
+        for name, run in (("solve", lambda s: adgt.solve(model, game=game, polish=False)),
+                          ("polish", polish_bracket), ("check", check_equilibrium)):
+            tracemalloc.reset_peak()
+            cur = tracemalloc.get_traced_memory()[0]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                out = run(sol if name != "solve" else None)
+            peaks[name] = tracemalloc.get_traced_memory()[1] - cur
+            if name != "check":
+                sol = out
+    finally:
+        tracemalloc.stop()
+    est = resources.check_resources(model, game=game, budget=0).phases
+    if sol.best_response_values is not None:
+        est = {**est, "check": est["check_known"]}
+    return peaks, est
+
+
+@pytest.mark.parametrize(("name", "robots"), [("ten-nodes", 3), ("coordination", 4),
+                                              ("bridge-and-road", 3)])
+def test_estimate_bounds_every_phase(name, robots):
+    """Each phase's estimate, less the interpreter and the solve's modules and compiled
+    kernels (which tracemalloc does not see), bounds the arrays the phase allocates."""
+    model = adgt.load_model(MODELS / f"{name}.yaml").with_(robots=robots)
+    peaks, est = _phase_peaks(model)
+    fixed = {"build": resources.OVERHEAD_BYTES}
+    for phase, peak in peaks.items():
+        own = est[phase] - fixed.get(phase, resources.OVERHEAD_BYTES
+                                     + resources.SOLVE_OVERHEAD_BYTES)
+        assert peak <= own, (phase, peak, own)
+    assert est["build"] <= est["solve"] <= est["polish"]
+
+
+def test_polish_skipped_when_it_does_not_fit():
+    model = adgt.load_model(MODELS / "ten-nodes.yaml").with_(robots=2)
+    size = resources.game_size(model, exact=True)
+    assert size.memory_bytes < size.polish_bytes
+    with memory_budget((size.memory_bytes + size.polish_bytes) // 2), \
+            pytest.warns(UserWarning, match="bracket polish .* needs about .* skipped") as rec:
+        sol = adgt.solve(model)
+    assert len(rec) == 1 and len(str(rec[0].message).splitlines()) == 1
+    assert not sol.polished and "polish_skipped" in sol.stage_stats
+    assert sol.stage_stats["verified"]  # the bracket of value iteration, still proved
+    with memory_budget(None):
+        full = adgt.solve(model)
+    assert full.polished and "polish_skipped" not in full.stage_stats
+    lo, up = sol.interval()
+    assert lo <= full.interval()[1] and full.interval()[0] <= up
+
+
+def test_cli_skips_polish_and_check_in_one_line_each(monkeypatch, capsys):
+    path = str(MODELS / "ten-nodes.yaml")
+    size = resources.game_size(adgt.load_model(path), exact=True)
+    monkeypatch.setenv(BUDGET_ENV, str((size.memory_bytes + size.polish_bytes) // 2))
+    assert main(["solve", path]) in (0, 3)
+    out, err = capsys.readouterr()
+    lines = err.splitlines()
+    assert "value:" in out and "exploitability" not in out
+    assert any("bracket polish" in x and "skipped" in x for x in lines)
+    assert any("equilibrium check" in x and "skipped" in x for x in lines)
+    assert all(x.startswith("adgt: ") for x in lines)
+
+
+def test_info_shows_each_phase(capsys):
+    assert main(["info", TWO, "--robots", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "bracket polish:   about" in out and "equilibrium check: about" in out
+    assert main(["info", TWO, "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert set(d["phases"]) == {"build", "solve", "polish", "check", "check_known"}
+    assert d["memory_bytes"] == max(d["phases"]["build"], d["phases"]["solve"])
