@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import lp_value
 
 import adgt
 from adgt.cli import main
 from adgt.export import PRISM_PROPERTY, solution_to_dict, to_prism
+from conftest import lp_value
 
 pytestmark = pytest.mark.filterwarnings("ignore::adgt.ModelWarning")
 

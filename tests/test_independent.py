@@ -11,9 +11,9 @@ import itertools
 
 import numpy as np
 import pytest
-from conftest import lp_value, tiny_random_model
 
 import adgt
+from conftest import lp_value, tiny_random_model
 
 
 def reference_value(model: adgt.Model, iters: int = 400, W: np.ndarray | None = None) -> float:

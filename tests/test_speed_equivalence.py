@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import MODELS, tiny_random_model
 
 import adgt
 from adgt.state_space import JointStateGraph
+from conftest import MODELS, tiny_random_model
 
 TOL = 1e-9
 
