@@ -70,7 +70,8 @@ def count_joint_game(model: Model, *, reduce: bool = True) -> tuple[int, int]:
 
     The same breadth-first search as :meth:`JointStateGraph.from_model`, keeping only the
     positions and a count of actions per position: memory :math:`O(P M)` plus the candidates
-    of one position, instead of the :math:`O(A K)` arrays of the built game.
+    of one batch (:data:`BATCH_CANDIDATES`), instead of the :math:`O(A K)` arrays of the
+    built game.
     """
     return JointStateGraph._explore(model, reduce, keep_actions=False)
 
@@ -151,33 +152,46 @@ class _Moves:
                          NDArray[np.float64]]:
         """``(off, size, targets, cost)`` for c robots, built at least for ``nodes``: the
         multisets of node v are rows ``off[v]:off[v] + size[v]`` of ``targets`` (G, c) and
-        ``cost`` (G, K)."""
+        ``cost`` (G, K). Rows are only appended, so earlier offsets stay valid."""
         tab = self._tables.get(c)
         if tab is None:
-            tab = self._tables[c] = [np.full(self.n, -1, dtype=np.int64),
-                                     np.zeros(self.n, dtype=np.int64), [], [], 0, None]
-        off, size = tab[0], tab[1]
-        missing = np.unique(nodes[off[nodes] < 0])
-        if missing.size:
-            for d in np.unique(self.deg[missing]).tolist():
-                vs = missing[self.deg[missing] == d]
-                mc = _multichoose(d, c)  # (g, c) slots of v's successors
-                g = mc.shape[0]
-                slots = self.ptr[vs][:, None, None] + mc[None]  # (nv, g, c)
-                tab[2].append(self.tgt[slots].reshape(-1, c))
-                if c == 1:
-                    cost = self.w[:, 0, self.eid[slots[:, :, 0]]]  # (K, nv, g)
-                else:  # the layout of W[:, v, targets]: graphs innermost
-                    cost = self.w[:, np.zeros_like(slots), self.eid[slots]].sum(axis=3)
-                tab[3].append(cost.transpose(1, 2, 0).reshape(-1, self.K))
-                off[vs] = tab[4] + g * np.arange(vs.size)
-                size[vs] = g
-                tab[4] += g * vs.size
-            tab[5] = None
-        if tab[5] is None:
-            tab[5] = (np.concatenate(tab[2]), np.concatenate(tab[3]))
-            tab[2], tab[3] = [tab[5][0]], [tab[5][1]]
-        return off, size, tab[5][0], tab[5][1]
+            tab = self._tables[c] = _GroupTable(self.n, c, self.K)
+        missing = np.unique(nodes[tab.off[nodes] < 0])
+        for d in np.unique(self.deg[missing]).tolist():
+            vs = missing[self.deg[missing] == d]
+            mc = _multichoose(d, c)  # (g, c) slots of v's successors
+            slots = self.ptr[vs][:, None, None] + mc[None]  # (nv, g, c)
+            if c == 1:
+                cost = self.w[:, 0, self.eid[slots[:, :, 0]]]  # (K, nv, g)
+            else:  # the layout of W[:, v, targets]: graphs innermost
+                cost = self.w[:, np.zeros_like(slots), self.eid[slots]].sum(axis=3)
+            tab.add(vs, self.tgt[slots].reshape(-1, c),
+                    cost.transpose(1, 2, 0).reshape(-1, self.K), mc.shape[0])
+        return tab.off, tab.size, *tab.arrays()
+
+
+class _GroupTable:
+    """The multisets of c successors of the nodes built so far (see :meth:`_Moves.group`)."""
+
+    def __init__(self, n: int, c: int, K: int) -> None:
+        self.off = np.full(n, -1, dtype=np.int64)
+        self.size = np.zeros(n, dtype=np.int64)
+        self.parts: list[tuple[NDArray[np.int64], NDArray[np.float64]]] = [
+            (np.empty((0, c), dtype=np.int64), np.empty((0, K)))]
+        self.rows = 0
+
+    def add(self, nodes: NDArray[np.int64], targets: NDArray[np.int64],
+            cost: NDArray[np.float64], g: int) -> None:
+        self.off[nodes] = self.rows + g * np.arange(nodes.size)
+        self.size[nodes] = g
+        self.rows += g * nodes.size
+        self.parts.append((targets, cost))
+
+    def arrays(self) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        if len(self.parts) > 1:
+            self.parts = [(np.concatenate([t for t, _ in self.parts]),
+                           np.concatenate([c for _, c in self.parts]))]
+        return self.parts[0]
 
 
 def _patterns(rows: NDArray[np.int64], reduce: bool
