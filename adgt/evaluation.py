@@ -23,8 +23,11 @@ process (red maximises, blue minimises). It is block-triangular: from block :mat
 enters layer :math:`\alpha - 1` (red switches), so the MDP is solved as
 :math:`(\alpha_{max} + 1) K` independent P-state MDPs from ammo 0 up, each seeing the values of
 the layer below as known rewards (the decomposition of the solver). Each block is solved by
-Howard's policy iteration with sparse LU solves: a finite algorithm whose final values are
-those of the returned deterministic strategy, exact up to the linear solves. An action
+Howard's policy iteration (compiled loops, :mod:`adgt._evaluation_kernels`) with exact
+evaluations: sparse LU for red; for blue, whose actions have one successor in the block at
+most (red stays or not), by solving along the policy's functional graph (each path back from
+its end or its cycle). A finite algorithm whose final values are those of the returned
+deterministic strategy, exact up to the linear solves. An action
 replaces the current one only if it improves its Q value by more than ``tol * max(1, |Q|)``;
 the reported ``residual`` is the sup norm of :math:`T^* J - J`, the Bellman optimality
 residual (the largest over the blocks; ``num_iter`` counts the evaluations of all blocks).
@@ -354,7 +357,14 @@ def _solve_on(T: sp.csr_matrix, c: NDArray[np.float64], free: NDArray[np.bool_],
     A = sp.csr_matrix((np.concatenate([-gamma * T.data * free[rows], np.ones(n)]),
                        (np.concatenate([rows, diag]), np.concatenate([T.indices, diag]))),
                       shape=(n, n))
-    b = np.where(free, c, known)
+    return _linear_solve(A, np.where(free, c, known), free, known)
+
+
+def _linear_solve(A: sp.csr_matrix, b: NDArray[np.float64], free: NDArray[np.bool_],
+                  known: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``A^{-1} b`` by sparse LU on ``free``, ``known`` elsewhere (A's rows there: identity);
+    SolverError when A is singular or the solution is not finite."""
+    n = free.size
     with warnings.catch_warnings():
         warnings.simplefilter("error", spla.MatrixRankWarning)
         try:
@@ -479,12 +489,38 @@ def reach_probabilities(game: JointStateGraph, blue: BluePolicy, red: RedPolicy,
 # ---------------------------------------------------------------------- MDPs
 @dataclass
 class _MDP:
-    """The MDP of one block (alpha, k): choices in CSR form over the block's states."""
+    """The MDP of one block (alpha, k): choices in CSR form over the block's states.
 
-    Tc: sp.csr_matrix  # (num_choices, states of the block)
-    r: NDArray[np.float64]  # (num_choices,)
-    cptr: NDArray[np.int64]  # (states + 1,)
-    label: NDArray[np.int64]  # choice -> next graph (red) or global action (blue)
+    ``indptr``, ``indices``, ``data``: the canonical CSR rows (sorted, no duplicates) of the
+    choices' transition probabilities to the ``num_states`` states; ``r`` the choices'
+    rewards; ``cptr`` the choices of each state; ``label`` a choice's next graph (red) or
+    global action (blue); ``single``: every choice has at most one successor (blue's blocks).
+    """
+
+    indptr: NDArray[np.int64]
+    indices: NDArray[np.int64]
+    data: NDArray[np.float64]
+    num_states: int
+    r: NDArray[np.float64]
+    cptr: NDArray[np.int64]
+    label: NDArray[np.int64]
+    single: bool = False
+
+    @classmethod
+    def from_csr(cls, Tc: sp.csr_matrix, r: NDArray[np.float64], cptr: NDArray[np.int64],
+                 label: NDArray[np.int64]) -> _MDP:
+        """From a (canonical) sparse matrix of shape (choices, states)."""
+        Tc = Tc.tocsr()
+        Tc.sum_duplicates()  # canonical: sorted, no duplicates (a no-op when it is)
+        return cls(Tc.indptr.astype(np.int64), Tc.indices.astype(np.int64),
+                   Tc.data.astype(np.float64), Tc.shape[1], r,
+                   cptr.astype(np.int64, copy=False), label)
+
+    @property
+    def Tc(self) -> sp.csr_matrix:
+        """The choices' transition matrix, shape (choices, states)."""
+        return sp.csr_matrix((self.data, self.indices, self.indptr),
+                             shape=(self.indptr.size - 1, self.num_states))
 
 
 #: Blue's warm start treats a state as leaving its block only if red switches there with at
@@ -540,29 +576,23 @@ def _red_block(game: JointStateGraph, a: int, k: int, p_e: NDArray[np.int64],
                        shape=(n + 2, P + 2))
     cptr = np.concatenate([pos * m, [n, n + 1, n + 2]]).astype(np.int64)
     label = np.concatenate([np.tile(np.asarray(moves, dtype=np.int64), P), [k, k]])
-    return _MDP(Tc, r, cptr, label)
+    return _MDP.from_csr(Tc, r, cptr, label)
 
 
 def _blue_block(game: JointStateGraph, x: NDArray[np.float64], a: int, k: int,
-                p_of: NDArray[np.int64], J: NDArray[np.float64], gamma: float) -> _MDP:
+                J: NDArray[np.float64], gamma: float) -> _MDP:
     """Blue's MDP on block (a, k) against red's probabilities ``x`` there, shape (P, K).
 
     The choices of position p are its joint actions (``game.act_ptr``, global action
     indices): red's stay (probability ``x[p, k]``) keeps the block, a switch ends it with the
-    known value of layer a - 1, folded into the reward.
+    known value of layer a - 1, folded into the reward (once per block: it does not depend
+    on blue's policy).
     """
-    nxt = game.act_next
-    r = game.act_cost[:, k].astype(np.float64)
-    if a > 0:
-        for kp in range(game.num_graphs):
-            w = x[p_of, kp]
-            on = np.flatnonzero(w > 0) if kp != k else np.zeros(0, dtype=np.int64)
-            r[on] += gamma * w[on] * J[a - 1, kp, nxt[on]]
-    stay = x[p_of, k]
-    on = stay > 0  # one entry per choice at most: the CSR arrays directly
-    ptr = np.concatenate([[0], np.cumsum(on)])
-    Tc = sp.csr_matrix((stay[on], nxt[on], ptr), shape=(nxt.size, game.num_positions))
-    return _MDP(Tc, r, game.act_ptr, np.arange(nxt.size))
+    x = np.ascontiguousarray(x)
+    r, ptr, ind, dat = _kernels().blue_block(game.act_ptr, game.act_next, game.act_cost, x,
+                                             J[a - 1] if a > 0 else J[0], k, gamma, a > 0)
+    return _MDP(ptr, ind, dat, game.num_positions, r, game.act_ptr, np.arange(ptr.size - 1),
+                single=True)
 
 
 def _proper_start(mdp: _MDP, policy: NDArray[np.int64], fallback: NDArray[np.int64],
@@ -583,13 +613,10 @@ def _proper_start(mdp: _MDP, policy: NDArray[np.int64], fallback: NDArray[np.int
     return fallback.copy()  # pragma: no cover - the argument above rules it out
 
 
-def _segment_best(Q: NDArray[np.float64], cptr: NDArray[np.int64], maximise: bool,
-                  s_of: NDArray[np.int64]):
-    """Best Q of each state and the first choice attaining it (``s_of``: choice -> state)."""
-    red_fn = np.maximum if maximise else np.minimum
-    best = red_fn.reduceat(Q, cptr[:-1])
-    arg = _first_in_segment(best[s_of] == Q, cptr)
-    return best, arg
+def _kernels():
+    from . import _evaluation_kernels  # numba: compiled (or loaded from its cache) on first use
+
+    return _evaluation_kernels
 
 
 def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64],
@@ -598,28 +625,41 @@ def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64]
     """Howard's policy iteration on the states ``free`` (J holds the others); in place.
 
     ``policy`` holds a choice for every state of the block (the others' rows of the
-    evaluation are identity rows, so it may be anything there). Returns the steps, whether
-    it converged, and the Bellman optimality residual :math:`\\|T^*J - J\\|_\\infty` over
-    ``free`` of the last values.
+    evaluation are identity rows, so it may be anything there). Each step evaluates the
+    policy (sparse LU; for an MDP whose choices have one successor at most, ``mdp.single``,
+    by solving along the policy's functional graph), then, state by state, takes the first
+    choice of best Q value if it improves on the current one by more than
+    ``tol * max(|Q|, 1e-300)`` (compiled: :mod:`adgt._evaluation_kernels`). Returns the
+    steps, whether it converged, and the Bellman optimality residual
+    :math:`\\|T^*J - J\\|_\\infty` over ``free`` of the last values.
     """
     if not free.any():
         return 0, True, 0.0
-    s_of = np.repeat(np.arange(free.size), np.diff(mdp.cptr))
-    sign = 1.0 if maximise else -1.0
-    it, ok = 0, False
+    kern = _kernels()
+    ptr, ind, dat, cptr = mdp.indptr, mdp.indices, mdp.data, mdp.cptr
+    free = np.ascontiguousarray(free, dtype=np.bool_)
+    if mdp.single:
+        it, status, res = kern.functional_iteration(ptr, ind, dat, mdp.r, cptr, J, gamma, free,
+                                                    policy, maximise, tol, max_iter)
+        if status == 2:
+            raise SolverError("evaluation: singular linear system (a policy that never "
+                              "leaves its block)")
+        if status == 3:
+            raise SolverError("evaluation: the linear solve returned non-finite values")
+        return it, status == 0, float(res)
+    n = free.size
+    it, ok, res = 0, False, 0.0
     while it < max_iter:
         it += 1
-        J[:] = _solve_on(mdp.Tc[policy], mdp.r[policy], free, J, gamma)
-        with np.errstate(invalid="ignore"):  # inf rewards of choices off ``free``
-            Q = mdp.r + gamma * (mdp.Tc @ J)
-            best, arg = _segment_best(Q, mdp.cptr, maximise, s_of)
-            cur = Q[policy]
-            improve = free & (sign * (best - cur) > tol * np.maximum(np.abs(cur), 1e-300))
-        if not improve.any():
+        Aptr, Aind, Adat = kern.system(ptr, ind, dat, policy, free, gamma)
+        A = sp.csr_matrix((Adat, Aind, Aptr), shape=(n, n))
+        J[:] = _linear_solve(A, np.where(free, mdp.r[policy], J), free, J)
+        changed, res = kern.improve(ptr, ind, dat, mdp.r, cptr, J, gamma, free, policy,
+                                    maximise, tol)
+        if changed == 0:
             ok = True
             break
-        policy[improve] = arg[improve]
-    return it, ok, float(np.max(np.abs(best[free] - J[free])))
+    return it, ok, float(res)
 
 
 def _check_options(tol: float, max_iter: int) -> None:
@@ -764,7 +804,6 @@ def blue_best_response(game: JointStateGraph, red: RedPolicy, *, tol: float = 1e
     sec = None
     if start is None or gamma >= 1.0:
         sec = security_policy(game).act.reshape(A1, K, P)  # deterministic: one entry a state
-    p_of = np.repeat(np.arange(P), np.diff(game.act_ptr))
     J = np.zeros((A1, K, P))
     choice = np.empty((A1, K, P), dtype=np.int64)
     target = np.zeros(P, dtype=bool)
@@ -772,7 +811,7 @@ def blue_best_response(game: JointStateGraph, red: RedPolicy, *, tol: float = 1e
     num_iter, ok, res = 0, True, 0.0
     for a, k in _blocks(game):
         x = red.prob[a, k]
-        mdp = _blue_block(game, x, a, k, p_of, J, gamma)
+        mdp = _blue_block(game, x, a, k, J, gamma)
         if start is None:
             policy = sec[a, k].copy()
         else:

@@ -49,7 +49,7 @@ def _red_mdp(game: JointStateGraph, blue: BluePolicy) -> _MDP:
             r[ch] = block
     Tc = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(base[-1], game.num_states))
-    return _MDP(Tc, r, cptr.astype(np.int64), label)
+    return _MDP.from_csr(Tc, r, cptr.astype(np.int64), label)
 
 
 def _blue_choice(game: JointStateGraph, a: Any, k: Any, action: Any) -> Any:
@@ -77,7 +77,7 @@ def _blue_mdp(game: JointStateGraph, red: RedPolicy) -> _MDP:
                            for aa, kk in itertools.product(range(A1), range(K))] + [[n]])
     r = np.concatenate([game.act_cost[:, kk] for _ in range(A1) for kk in range(K)])
     label = np.tile(np.arange(A), A1 * K)
-    return _MDP(Tc, r, cptr.astype(np.int64), label)
+    return _MDP.from_csr(Tc, r, cptr.astype(np.int64), label)
 
 
 
