@@ -222,7 +222,12 @@ def _cmd_info(args: argparse.Namespace) -> int:
               if args.memory_budget is not None else resources.get_memory_budget())
     size = resources.game_size(model, reduce=reduce)
     if args.exact or size.num_actions <= 2_000_000:  # one pass over the joint positions
-        size = resources.game_size(model, reduce=reduce, exact=True)
+        secs = resources.count_seconds(size.num_actions)
+        if secs > 10 and resources.count_fits(model, size.num_positions, budget or 0) is None:
+            print(f"adgt: counting up to {resources.format_count(size.num_actions)} joint "
+                  f"actions exactly may take up to {_duration(secs)} (one pass over the joint "
+                  "positions, no game built)", file=sys.stderr, flush=True)
+        size = resources.game_size(model, reduce=reduce, exact=True, budget=budget or 0)
     fits = budget is None or size.memory_bytes <= budget
     if args.json:
         print(to_json({"model": model.name, **size.to_dict(), "memory_budget": budget,
@@ -252,6 +257,19 @@ def _cmd_info(args: argparse.Namespace) -> int:
         *[f"note:             {note}" for note in model.load_notes()],
     ]))
     return EXIT_OK
+
+
+def _duration(seconds: float) -> str:
+    """``'about 40 s'``, ``'about 12 min'``, ``'about 3.5 h'`` or ``'over 10^k years'``."""
+    if seconds < 120:
+        return f"about {seconds:.0f} s"
+    if seconds < 7200:
+        return f"about {seconds / 60:.0f} min"
+    if seconds < 1e6 * 3600:
+        return f"about {seconds / 3600:.1f} h"
+    from .resources import format_count
+
+    return format_count(int(seconds / (3600 * 24 * 365))) + " years"
 
 
 def _phase_line(need: int, budget: int | None) -> str:

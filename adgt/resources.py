@@ -20,16 +20,18 @@ When robots start on different nodes the per-robot reachable sets refine both bo
 robot. For several robots starting on one node of a graph with wait loops the position count is
 exact, and the action count an upper bound (assignments that reach the same multiset are one
 action); in general both are upper bounds, so a refusal is conservative.
-:func:`game_size` with ``exact=True`` builds the joint state graph and reports exact counts.
+:func:`game_size` with ``exact=True`` counts exactly with one pass over the joint positions
+(no game built; memory :math:`O(P M)`, :func:`count_memory`), and :func:`check_resources` does
+so before refusing a game whose bounds do not fit.
 
 The memory estimate (:func:`estimate_phases`) is an upper bound of the resident peak of each
 phase ``adgt solve`` runs: building the joint state graph, value iteration, the bracket polish
 and the equilibrium check, each what stays resident from the earlier phases (the interpreter,
 the game, the solution) plus the phase's own arrays (:func:`phase_terms`: CSR actions with K
 costs each, strategies and kept-column masks per block, value and bound arrays, the stage
-payoffs of one chunk, the best-response MDPs) times a calibration (:data:`SCALES`) fitted by
-``benchmarks/bench_memory.py --calibrate`` to measured resident peaks from 15 to 26 million
-joint actions (``docs/performance.md``).
+payoffs of one chunk, the block-wise best responses, the Markov chain of the equilibrium)
+times a calibration (:data:`SCALES`) fitted by ``benchmarks/bench_memory.py --calibrate`` to
+measured resident peaks from 15 to 64.6 million joint actions (``docs/performance.md``).
 
 The budget defaults to half of the machine's memory (the smaller of physical memory and a
 cgroup limit); set ``ADGT_MEMORY_BUDGET`` (e.g. ``8G``, ``500M``, ``0`` for no limit) or use
@@ -50,7 +52,7 @@ import networkx as nx
 
 from .errors import OptionError, ResourceError
 from .model import Model
-from .state_space import count_joint_game
+from .state_space import BATCH_CANDIDATES, count_joint_game
 
 __all__ = [
     "GameSize",
@@ -69,6 +71,9 @@ __all__ = [
     "format_count",
     "check_resources",
     "equilibrium_check_fits",
+    "count_memory",
+    "count_fits",
+    "count_seconds",
     "BUDGET_ENV",
     "CHUNK_ACTIONS",
     "POLISH_MAX_CHOICES",
@@ -84,9 +89,14 @@ _override: list[int | None] = []  # stack of budgets set by memory_budget()
 #: many floats). Defined here, below the solver, because the memory estimate depends on it.
 CHUNK_ACTIONS = 1 << 20
 #: ``solve(polish=None)`` polishes games with at most this many (state, blue action) pairs
-#: (the best-response MDPs are built over all of them); above it the check must compute the
-#: best responses itself. Defined here for the same reason (:func:`estimate_memory`).
-POLISH_MAX_CHOICES = 20_000_000
+#: ``(ammo + 1) K A``; above it the check computes the best responses itself. Since the best
+#: responses are solved one (ammo, graph) block at a time the polish's memory is a few
+#: hundred bytes per joint action of one block (checked against the budget by
+#: :func:`polish_fits`), so this limit is about time: measured (``docs/performance.md``) the
+#: polish took 1.6 times the value iteration at 16.5 M choices (10 s) and 2.1 times at 57 M
+#: (31 s); it was 20 M when the best-response MDPs were built over all the choices at once.
+#: Defined here because the estimates depend on it (:func:`game_size`).
+POLISH_MAX_CHOICES = 60_000_000
 
 _UNITS = {"": 1, "B": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
 
@@ -207,10 +217,12 @@ def phase_terms(num_positions: int, num_actions: int, *, num_graphs: int, num_ro
         builder's per-position pieces concatenated into it), ``solve`` (value iteration: red's
         dense and blue's sparse strategies per (ammo, graph) block, each block's kept-column
         mask over all actions, the value and bound arrays, the stage payoffs of one chunk of
-        at most :data:`CHUNK_ACTIONS` actions), ``polish`` and ``check`` (the best-response
-        MDPs, :math:`(\\bar\\alpha + 1) K A` choices of up to m entries each) and
-        ``check_known`` (the check when the polish left its best responses: the Markov chain
-        of the equilibrium pair only). :func:`estimate_phases` scales and sums them.
+        at most :data:`CHUNK_ACTIONS` actions), ``polish`` (the larger of both best responses,
+        solved one (ammo, graph) block of P positions at a time, and the stage games of one
+        block over all its A actions, plus the candidate strategies), ``check`` (the larger of
+        both best responses and the Markov chain of the equilibrium pair with its linear
+        solves) and ``check_known`` (the check when the polish left its best responses: the
+        Markov chain only). :func:`estimate_phases` scales and sums them.
     """
     P, A, K, M, A1 = num_positions, num_actions, num_graphs, num_robots, num_ammo
     m = K if max_red_moves is None else max_red_moves
@@ -223,12 +235,24 @@ def phase_terms(num_positions: int, num_actions: int, *, num_graphs: int, num_ro
     solve = (S * m * 3 * f + A1 * K * A  # strategies per block, kept-column masks (bool)
              + 6 * A * f + 12 * S * f + S * K * f  # the active block, values and bounds
              + 8 * m * chunk * f)  # stage payoffs of one chunk with their temporaries
-    choices = A1 * K * A
-    mdp = CHECK_PER_ENTRY * choices * m + CHECK_PER_CHOICE * choices + 200 * S
+    E = S * m  # entries of blue's strategies (a basic stage solution has at most m)
+    # both best responses, one (ammo, graph) block of P positions at a time: blue's block MDP
+    # over the A actions with its policy-iteration temporaries, red's over the block's
+    # strategy entries and P m choices; full-size values, policies and the strategies
+    br = BR_PER_ACTION * A + BR_PER_ENTRY * E + BR_PER_STATE * S
+    # the Markov chain of the equilibrium pair (up to K entries per strategy entry), its
+    # linear systems and their sparse LU factors
+    chain = CHAIN_PER_ENTRY * E * K + CHAIN_PER_STATE * S
+    # the polish's stage games at the midpoint over all columns, one block at a time: the
+    # (m, A) payoffs and the exact solver's temporaries (a few per action and red move)
+    stage = STAGE_PER_ACTION_MOVE * m * A + 4 * chunk * m * f
     return {"base": OVERHEAD_BYTES + table, "graph": graph, "result": 10 * S * f + 2 * S * m * f,
-            # the builder's pieces: a few arrays per position (1024) and per action
-            "build": graph + A * (2 * f + K * f) + 1024 * P, "solve": solve,
-            "polish": mdp, "check": mdp, "check_known": 40 * S * m * f}
+            # the builder's pieces: a few arrays per position (1024) and per action, and the
+            # candidate moves of one batch of positions
+            "build": graph + A * (2 * f + K * f) + 1024 * P + _batch_bytes(M, K),
+            "solve": solve,
+            "polish": max(br, stage) + 2 * E * 3 * f, "check": max(br, chain),
+            "check_known": chain}
 
 
 def estimate_phases(num_positions: int, num_actions: int, *, num_graphs: int, num_robots: int,
@@ -288,20 +312,42 @@ def estimate_memory(num_positions: int, num_actions: int, *, num_graphs: int, nu
     return max(est["build"], est["solve"])
 
 
-#: Bound on the joint actions below which :func:`check_resources` counts exactly (one pass
-#: over the joint positions, no game built) before refusing a game on the upper bounds.
-EXACT_COUNT_MAX_ACTIONS = 300_000_000
-#: Calibration of the best-response MDPs (polish and check): bytes per sparse entry and per
-#: (state, blue action) choice; see ``docs/performance.md`` for the measurements.
-CHECK_PER_ENTRY = 48
-CHECK_PER_CHOICE = 60
+#: :func:`check_resources` counts exactly (one pass over the joint positions, no game built,
+#: :func:`count_memory`) before refusing a game whose upper bounds do not fit, when the bound
+#: on the joint actions is at most this (the bounds overcount several robots several times:
+#: 540 M for the 64.6 M actions of the 20-node, 4-robot game of ``docs/performance.md``). The
+#: count stops as soon as the positions and actions found so far no longer fit, so it takes at
+#: most about as long as building the largest game that fits; above this bound a game is
+#: refused at once (``adgt info --exact`` still counts it).
+EXACT_COUNT_MAX_ACTIONS = 600_000_000
+#: Joint actions counted per second by :func:`~adgt.state_space.count_joint_game` (measured
+#: 0.65 M/s on the 64.6 M-action game of ``docs/performance.md``; a round lower figure).
+COUNT_ACTIONS_PER_SECOND = 500_000
+#: Bytes of the best responses (:mod:`adgt.evaluation`, solved one (ammo, graph) block at a
+#: time): per joint action (blue's block MDP: rewards, transitions, Q values and
+#: policy-iteration temporaries over the A choices of a block), per blue strategy entry (red's
+#: block MDP) and per state (values, policies, the strategies' full-size arrays). Counted
+#: from the arrays :mod:`adgt.evaluation` allocates and checked by
+#: ``benchmarks/bench_memory.py --calibrate --check``; see ``docs/performance.md``.
+BR_PER_ACTION = 120
+BR_PER_ENTRY = 100
+BR_PER_STATE = 400
+#: Bytes of :func:`~adgt.evaluation.evaluate`'s Markov chain per (strategy entry, next graph)
+#: (COO and CSR copies, the linear system and its LU factors) and per state.
+CHAIN_PER_ENTRY = 200
+CHAIN_PER_STATE = 400
+#: Bytes of the polish's stage games per (joint action, red move) of one block: the (m, A)
+#: payoffs and the exact solver's temporaries.
+STAGE_PER_ACTION_MOVE = 32
 #: Measured resident peak of a phase over the bytes of its own arrays (:func:`phase_terms`):
 #: allocator slack, transient copies and arrays not counted. Fitted by
 #: ``python benchmarks/bench_memory.py --calibrate`` (the smallest scales that keep every
 #: measured peak below its estimate, times 1.1, was build 0.97 and solve 1.15 on 15 to 26 M
 #: joint actions; the margin above it covers the growth of both with the size; polish and
-#: check were 0.78); see ``docs/performance.md``.
-SCALES: dict[str, float] = {"build": 1.2, "solve": 1.4, "polish": 1.15, "check": 1.15}
+#: check of the block-wise best responses 0.95 at 2.7 M joint actions, the largest polished
+#: and checked, so 1.4 leaves the same room for growth as the solve's); see
+#: ``docs/performance.md``.
+SCALES: dict[str, float] = {"build": 1.2, "solve": 1.4, "polish": 1.4, "check": 1.4}
 #: The interpreter with NumPy, SciPy, networkx and adgt imported (77-85 MiB measured).
 OVERHEAD_BYTES = 96 * 2**20
 #: What the solve adds whatever the size: the modules it imports and its compiled kernels
@@ -309,7 +355,8 @@ OVERHEAD_BYTES = 96 * 2**20
 SOLVE_OVERHEAD_BYTES = 160 * 2**20
 
 
-def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> GameSize:
+def game_size(model: Model, *, reduce: bool = True, exact: bool = False,
+              budget: int | str | None = None) -> GameSize:
     """Count joint positions, states and actions of a model, and estimate its memory.
 
     Parameters
@@ -321,8 +368,17 @@ def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> Game
     exact : bool
         Count exactly with one pass over the joint positions
         (:func:`~adgt.state_space.count_joint_game`: no game is built, memory
-        :math:`O(P M)`; time about that of building). Otherwise the counts are the
-        combinatorial upper bounds of the module docstring, computed in O(N + E) time.
+        :math:`O(P M)`; time about that of building, :func:`count_seconds`). Otherwise the
+        counts are the combinatorial upper bounds of the module docstring, computed in
+        O(N + E) time.
+    budget : int or str, optional
+        With ``exact``: the budget the count's own memory (:func:`count_memory`) must fit
+        (default :func:`get_memory_budget`).
+
+    Raises
+    ------
+    ResourceError
+        With ``exact``, when even the count would not fit the budget.
 
     Returns
     -------
@@ -353,11 +409,54 @@ def game_size(model: Model, *, reduce: bool = True, exact: bool = False) -> Game
         A = math.prod(Dm)
     is_exact = False
     if exact:
-        if A > EXACT_COUNT_MAX_ACTIONS:  # a long pass: only for a game the bound lets in
-            check_resources(model, reduce=reduce)
+        why = count_fits(model, P, budget=budget)
+        if why is not None:  # the count itself would not fit (its memory is O(P M))
+            raise ResourceError(why)
         P, A = count_joint_game(model, reduce=reduce)
         is_exact = True
     return _size(model, P, A, reachable=R, reduced=reduce, exact=is_exact)
+
+
+def count_memory(model: Model, num_positions: int) -> int:
+    """Upper bound of the resident peak of the exact count
+    (:func:`~adgt.state_space.count_joint_game`) of a game of at most ``num_positions`` joint
+    positions: the interpreter, the key table or position index and the queue of positions
+    (:math:`O(P M)`), and the candidate moves of one batch; no action array is kept.
+
+    Examples
+    --------
+    >>> import adgt
+    >>> count_memory(adgt.random_model(8, seed=0), 8) < 200 * 2**20
+    True
+    """
+    M, n = model.robots, model.num_nodes
+    table = 4 * n**M if n**M <= 2**25 else 0  # the builder's dense int32 key table
+    return OVERHEAD_BYTES + table + num_positions * (4 * M * 8 + 200) \
+        + _batch_bytes(M, model.num_graphs)
+
+
+def _batch_bytes(M: int, K: int) -> int:
+    """The state graph builder's candidate moves of one batch (:data:`BATCH_CANDIDATES`):
+    next positions, keys and K costs each, with a few temporaries."""
+    return BATCH_CANDIDATES * (M + K + 8) * 8 * 4
+
+
+def count_fits(model: Model, num_positions: int, budget: int | str | None = None) -> str | None:
+    """Whether the exact count of a game of at most ``num_positions`` joint positions fits the
+    budget (:func:`count_memory`): ``None``, else a one-line reason."""
+    limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
+    need = count_memory(model, num_positions)
+    if limit is None or need <= limit:
+        return None
+    return (f"resources: counting the joint actions of model '{model.name}' needs about "
+            f"{format_bytes(need)} (up to {format_count(num_positions)} joint positions), more "
+            f"than the memory budget of {format_bytes(limit)}; raise {BUDGET_ENV} to count")
+
+
+def count_seconds(num_actions: int) -> float:
+    """Rough upper bound of the seconds of the exact count of a game of at most
+    ``num_actions`` joint actions (:data:`COUNT_ACTIONS_PER_SECOND`)."""
+    return num_actions / COUNT_ACTIONS_PER_SECOND
 
 
 def _size(model: Model, P: int, A: int, *, reachable: int, reduced: bool,
@@ -521,6 +620,7 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
         With the counts, the estimate, the budget and what to change.
     """
     limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
+    stopped = ""
     if game is not None:
         size = _size(model, game.num_positions, game.num_actions,
                      reachable=len(set(game.positions.ravel().tolist())),
@@ -528,9 +628,21 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
     else:
         size = game_size(model, reduce=reduce)
         if limit is not None and size.memory_bytes > limit \
-                and size.num_actions <= EXACT_COUNT_MAX_ACTIONS:
-            # the bounds may overcount several times: count exactly (no game is built)
-            size = game_size(model, reduce=reduce, exact=True)
+                and size.num_actions <= EXACT_COUNT_MAX_ACTIONS \
+                and count_fits(model, size.num_positions, limit) is None:
+            # the bounds may overcount several times: count exactly (no game is built), and
+            # stop as soon as more actions are counted than any game could have in the budget
+            def over(P: int, A: int) -> bool:  # lower bounds of the final counts
+                return _size(model, P, A, reachable=size.reachable_nodes, reduced=reduce,
+                             exact=True).memory_bytes > limit
+
+            P, A = count_joint_game(model, reduce=reduce, stop=over)
+            if not over(P, A):
+                size = _size(model, P, A, reachable=size.reachable_nodes, reduced=reduce,
+                             exact=True)
+            else:
+                stopped = (f" (counting stopped at {format_count(P)} positions and "
+                           f"{format_count(A)} actions, already too many)")
     if limit is not None and size.memory_bytes > limit:
         hints = []
         if not size.reduced and model.robots > 1:
@@ -555,7 +667,7 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
         raise ResourceError(
             f"resources: model '{model.name}' has {fc(size.num_positions)} joint "
             f"positions, {fc(size.num_states)} states and {fc(size.num_actions)} "
-            "joint actions "
+            f"joint actions{stopped} "
             f"and needs {need}, more than the memory budget of "
             f"{format_bytes(limit)}; " + ", ".join(hints))
     return size

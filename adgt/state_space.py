@@ -34,6 +34,7 @@ asks the :class:`JointStateGraph`:
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -65,15 +66,19 @@ def _multichoose(d: int, c: int) -> NDArray[np.int64]:
                     dtype=np.int64).reshape(-1, c)
 
 
-def count_joint_game(model: Model, *, reduce: bool = True) -> tuple[int, int]:
+def count_joint_game(model: Model, *, reduce: bool = True,
+                     stop: Callable[[int, int], bool] | None = None) -> tuple[int, int]:
     """Exact numbers of joint positions P and joint actions A, without building the game.
 
     The same breadth-first search as :meth:`JointStateGraph.from_model`, keeping only the
     positions and a count of actions per position: memory :math:`O(P M)` plus the candidates
     of one batch (:data:`BATCH_CANDIDATES`), instead of the :math:`O(A K)` arrays of the
-    built game.
+    built game. ``stop(P, A)``, called with the positions found and the actions counted so
+    far (lower bounds of the final counts) after each batch, ends the search early when it
+    returns true, with those partial counts: the memory guard's way of refusing a game
+    without counting all of it.
     """
-    return JointStateGraph._explore(model, reduce, keep_actions=False)
+    return JointStateGraph._explore(model, reduce, keep_actions=False, stop=stop)
 
 
 def count_joint_positions(num_nodes: int, robots: int, reduce: bool = True) -> int:
@@ -345,9 +350,11 @@ class JointStateGraph:
         return cls._explore(model, reduce, keep_actions=True)
 
     @classmethod
-    def _explore(cls, model: Model, reduce: bool, keep_actions: bool):
+    def _explore(cls, model: Model, reduce: bool, keep_actions: bool,
+                 stop: Callable[[int, int], bool] | None = None):
         """The breadth-first search of :meth:`from_model`; without ``keep_actions`` it only
-        counts, returning ``(P, A)`` and keeping no action arrays.
+        counts, returning ``(P, A)`` and keeping no action arrays (stopping once the count
+        ``stop`` says so, see :func:`count_joint_game`).
 
         Positions are expanded in batches (:func:`_batch_moves`, at most
         :data:`BATCH_CANDIDATES` candidate moves each) in queue order, and the new positions
@@ -371,7 +378,7 @@ class JointStateGraph:
             table[start_key] = 0
         else:
             index[start_key] = 0
-        num_pos, q, window = 1, 0, 64
+        num_pos, q, window, total = 1, 0, 64, 0
         counts: list[NDArray[np.int64]] = []
         nexts: list[NDArray[np.int64]] = []
         costs: list[NDArray[np.float64]] = []
@@ -411,6 +418,10 @@ class JointStateGraph:
                 costs.append(cost)
             counts.append(cnt)
             q += b
+            if stop is not None and not keep_actions:
+                total += int(cnt.sum())
+                if stop(num_pos, total):
+                    return num_pos, total
         counts_all = np.concatenate(counts)
         if not keep_actions:
             return num_pos, int(counts_all.sum())

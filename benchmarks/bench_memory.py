@@ -11,10 +11,11 @@ after the other in that process, each keeping what the next one needs:
     value iteration and the final verification (``adgt.solve(model, game=game, polish=False)``).
 ``polish``
     the bracket polish (:func:`adgt.polish.polish_bracket`), only when ``adgt.solve`` would
-    run it (at most ``POLISH_MAX_CHOICES`` choices) and not with ``--no-polish``.
+    run it (at most ``POLISH_MAX_CHOICES`` choices, or any with ``--polish-all``) and not
+    with ``--no-polish``.
 ``check``
-    :func:`adgt.evaluation.check_equilibrium`, only when ``--check`` is given (its best
-    responses without the polish are huge above a few million joint actions).
+    :func:`adgt.evaluation.check_equilibrium`, only when ``--check`` is given (``check`` when
+    it computes both best responses, ``check_known`` when the polish left their values).
 
 The peak of a phase is the process's exact resident high-water mark (``VmHWM`` of
 ``/proc/self/status``, reset at the start of the phase through ``/proc/self/clear_refs``), so
@@ -35,9 +36,14 @@ measured peak, estimate, ratio, seconds) and, for each phase, the smallest per-u
 ``adgt.resources`` that keep every measured peak below its estimate (with ``--margin``), to
 paste into ``resources.py`` after a change of the solver's arrays.
 
+    python benchmarks/bench_memory.py --cli er-p 20 4 6 0 0.9 -- --tol 1e-6
+                                          # `adgt solve` itself, one JSON line per phase
+
 Instances: ``paper N_MAX ROBOTS AMMO SEED`` (``benchmarks/instances.paper_model``), ``er
 N ROBOTS AMMO SEED`` (``adgt.random_model``), ``dense N ROBOTS AMMO SEED`` (the same with
-edge probability 0.65) and ``grid ROWS COLS ROBOTS AMMO`` (``adgt.generators.grid_model``).
+edge probability 0.65), ``er-p N ROBOTS AMMO SEED PROB`` (any edge probability: ``er-p 20 4 6
+0 0.9`` has 64,556,308 joint actions, the stand-in of issue 12's 64.7 M-action game) and
+``grid ROWS COLS ROBOTS AMMO`` (``adgt.generators.grid_model``).
 """
 
 from __future__ import annotations
@@ -63,7 +69,7 @@ from adgt.state_space import JointStateGraph  # noqa: E402
 # 20 to 790 k joint actions, all polished
 SMALL = [("er", 6, 1, 1, 0), ("er", 12, 3, 6, 1), ("grid", 4, 4, 3, 3), ("er", 15, 3, 6, 0),
          ("er", 10, 4, 5, 0), ("er", 12, 4, 6, 2), ("er", 20, 3, 6, 0)]
-# 2.4 M to 26 M joint actions (above POLISH_MAX_CHOICES: no polish), one at a time
+# 2.4 M to 26 M joint actions (the 26 M one above POLISH_MAX_CHOICES: no polish), one at a time
 BIG = [("paper", 10, 6, 3, 0), ("paper", 15, 4, 6, 0), ("paper", 20, 4, 6, 0)]
 MiB = 2**20
 
@@ -117,20 +123,79 @@ class _Phase:
         self.peak = _hwm() if self.exact else max(self.peak, _rss())
 
 
-def _model(kind: str, a: int, b: int, c: int, d: int) -> adgt.Model:
+def _model(kind: str, a: int, b: int, c: int, d: int, prob: float | None = None) -> adgt.Model:
     if kind == "paper":
         from instances import paper_model
 
         return paper_model(a, b, c, d)
-    if kind in ("er", "dense"):  # dense: edge probability 0.65 instead of 0.5
-        return adgt.random_model(a, seed=d, robots=b, ammo=c,
-                                 edge_probability=0.65 if kind == "dense" else 0.5)
+    if kind in ("er", "dense", "er-p"):  # dense: edge probability 0.65; er-p: the sixth field
+        p = {"er": 0.5, "dense": 0.65}.get(kind, prob)
+        if p is None:
+            raise SystemExit("er-p N ROBOTS AMMO SEED PROB: the edge probability is missing")
+        return adgt.random_model(a, seed=d, robots=b, ammo=c, edge_probability=p)
     from adgt.generators import grid_model
 
     return grid_model(a, b, seed=0, robots=c, ammo=d)
 
 
-def run_one(inst: tuple, *, polish: bool = True, check: bool = False) -> dict:
+def _parse_instance(fields: list[str]) -> tuple:
+    kind, *nums = fields
+    return (kind, *(float(x) if "." in x else int(x) for x in nums))
+
+
+def run_cli(inst: tuple, argv: list[str]) -> int:
+    """Run ``adgt solve`` (the command line, in this process) on one instance, phase by phase.
+
+    The functions ``adgt solve`` calls for each phase are wrapped so that each prints one JSON
+    line to standard error when it ends (``{"phase": ..., "peak": ..., "wall_s": ...}``: the
+    exact resident high-water mark while it ran, including everything resident before),
+    so a long run shows how far it got. Phases: ``count`` (the exact count of
+    :func:`adgt.resources.check_resources`), ``build``, ``solve`` (value iteration), ``polish``,
+    ``verify`` (the final verification) and ``check`` (the equilibrium check). The budget is
+    the default one unless ``ADGT_MEMORY_BUDGET`` is set.
+    """
+    import tempfile
+
+    from adgt import cli, evaluation, shapley
+    from adgt.scenario import dumps_model
+
+    def wrap(owner, name: str, phase: str, *, static: bool = False) -> None:
+        fn = getattr(owner, name)
+        fn = fn.__func__ if static else fn
+
+        def wrapped(*a, **kw):
+            with _Phase() as ph:
+                out = fn(*a, **kw)
+            print(json.dumps({"phase": phase, "peak": ph.peak, "peak_MiB": ph.peak // MiB,
+                              "wall_s": round(ph.wall, 2), "cpu_s": round(ph.cpu, 2),
+                              "exact_peak": ph.exact}), file=sys.stderr, flush=True)
+            return out
+
+        setattr(owner, name, classmethod(wrapped) if static else wrapped)
+
+    wrap(resources, "count_joint_game", "count")
+    wrap(JointStateGraph, "from_model", "build", static=True)
+    wrap(shapley, "_layered", "solve")
+    wrap(shapley, "_full", "solve")
+    wrap(shapley, "polish_bracket", "polish")
+    wrap(shapley, "_final_verification", "verify")
+    wrap(evaluation, "check_equilibrium", "check")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "model.yaml"
+        path.write_text(dumps_model(_model(*inst)), encoding="utf-8")
+        t0 = time.perf_counter()
+        try:
+            rc = cli.main(["solve", str(path), *argv])
+        finally:
+            print(json.dumps({"phase": "total", "wall_s": round(time.perf_counter() - t0, 2),
+                              "cpu_s": round(time.process_time(), 2),
+                              "maxrss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+                              * 1024}), file=sys.stderr, flush=True)
+    return rc
+
+
+def run_one(inst: tuple, *, polish: bool = True, check: bool = False,
+            polish_all: bool = False) -> dict:
     """Measure the phases of one instance in this process (see the module docstring)."""
     from adgt.evaluation import check_equilibrium
     from adgt.polish import polish_bracket
@@ -152,7 +217,7 @@ def run_one(inst: tuple, *, polish: bool = True, check: bool = False) -> dict:
         with _Phase() as ph:
             sol = adgt.solve(model, game=game, polish=False)
         out["phases"]["solve"] = _record(ph, est["solve"])
-        if polish and size.num_choices <= resources.POLISH_MAX_CHOICES:
+        if polish and (polish_all or size.num_choices <= resources.POLISH_MAX_CHOICES):
             try:
                 with _Phase() as ph:
                     sol = polish_bracket(sol, rounds=3)
@@ -236,7 +301,8 @@ def fit(rows: list[dict], margin: float = 1.1) -> dict[str, float]:
 def _run_child(inst, args) -> dict:
     cmd = ["prlimit", f"--as={resources.parse_bytes(args.limit)}", sys.executable, __file__,
            "--one", *map(str, inst), *(["--no-polish"] if args.no_polish else []),
-           *(["--check"] if args.check else [])]
+           *(["--check"] if args.check else []),
+           *(["--polish-all"] if args.polish_all else [])]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
         if proc.stdout.strip():
@@ -249,7 +315,10 @@ def _run_child(inst, args) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--big", action="store_true", help="the ladder up to 26 M joint actions")
-    ap.add_argument("--one", nargs=5, metavar="X", help="one instance (see the docstring)")
+    ap.add_argument("--one", nargs="+", metavar="X", help="one instance (see the docstring)")
+    ap.add_argument("--cli", nargs="+", metavar="X",
+                    help="run `adgt solve` on one instance in this process, one JSON line per "
+                    "phase on standard error (see run_cli); options after `--` go to adgt")
     ap.add_argument("--calibrate", action="store_true",
                     help="print the markdown table and the suggested per-phase scales")
     ap.add_argument("--fit", metavar="JSONL", help="table and scales from saved JSON lines")
@@ -258,11 +327,16 @@ def main() -> None:
     ap.add_argument("--timeout", type=float, default=1800.0, help="seconds per instance")
     ap.add_argument("--no-polish", action="store_true", help="skip the bracket polish")
     ap.add_argument("--check", action="store_true", help="also run the equilibrium check")
-    args = ap.parse_args()
+    ap.add_argument("--polish-all", action="store_true",
+                    help="polish also above POLISH_MAX_CHOICES (to measure its cost there)")
+    argv = sys.argv[1:]
+    extra = argv[argv.index("--") + 1:] if "--" in argv else []
+    args = ap.parse_args(argv[:argv.index("--")] if "--" in argv else argv)
+    if args.cli:
+        raise SystemExit(run_cli(_parse_instance(args.cli), extra))
     if args.one:
-        kind, *nums = args.one
-        print(json.dumps(run_one((kind, *map(int, nums)), polish=not args.no_polish,
-                                 check=args.check)), flush=True)
+        print(json.dumps(run_one(_parse_instance(args.one), polish=not args.no_polish,
+                                 check=args.check, polish_all=args.polish_all)), flush=True)
         return
     if args.fit:
         rows = [json.loads(line) for line in Path(args.fit).read_text().splitlines()

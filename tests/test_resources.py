@@ -207,6 +207,60 @@ def test_refusal_on_the_bounds_is_rechecked_with_exact_counts():
         resources.check_resources(model, budget=exact.memory_bytes - 1)
 
 
+def test_refusal_counts_exactly_and_stops_once_nothing_fits(monkeypatch):
+    """A game whose bounds do not fit is counted exactly (no game built) when its bound is
+    at most EXACT_COUNT_MAX_ACTIONS, and the count stops as soon as the positions and actions
+    found so far no longer fit, so a refusal does not wait for the whole count."""
+    from adgt.state_space import count_joint_game
+
+    model = adgt.random_model(12, seed=2, robots=3, ammo=2)
+    bound, exact = resources.game_size(model), resources.game_size(model, exact=True)
+    between = (exact.memory_bytes + bound.memory_bytes) // 2
+    monkeypatch.setattr(resources, "EXACT_COUNT_MAX_ACTIONS", bound.num_actions)
+    assert resources.check_resources(model, budget=between).exact
+    seen = []
+    P, A = count_joint_game(model, stop=lambda p, a: seen.append((p, a)) or a > 100)
+    assert 100 < A < exact.num_actions and exact.num_positions > P and seen[-1] == (P, A)
+    assert count_joint_game(model, stop=lambda p, a: False) == \
+        (exact.num_positions, exact.num_actions)
+    # refused on the partial counts, which already do not fit
+    monkeypatch.setattr(resources, "count_joint_game",
+                        lambda m, reduce, stop: seen.append("counted")
+                        or count_joint_game(m, reduce=reduce, stop=stop))
+    with pytest.raises(adgt.ResourceError, match="counting stopped at .* already too many"):
+        resources.check_resources(model, budget=exact.memory_bytes - 1)
+    assert seen[-1] == "counted"
+    # a bound above EXACT_COUNT_MAX_ACTIONS is refused at once, without the count
+    monkeypatch.setattr(resources, "EXACT_COUNT_MAX_ACTIONS", bound.num_actions - 1)
+    seen.clear()
+    with pytest.raises(adgt.ResourceError, match="up to"):
+        resources.check_resources(model, budget=between)
+    assert not seen
+
+
+def test_exact_count_refused_only_when_the_count_does_not_fit():
+    model = adgt.random_model(12, seed=2, robots=3, ammo=2)
+    bound = resources.game_size(model)
+    need = resources.count_memory(model, bound.num_positions)
+    assert need < 300 * 2**20  # tiny: the interpreter, the positions and one batch
+    assert resources.count_fits(model, bound.num_positions, need) is None
+    assert resources.game_size(model, exact=True, budget=need).exact  # the game does not fit
+    assert need < bound.memory_bytes
+    with pytest.raises(adgt.ResourceError, match="counting the joint actions .* needs about"):
+        resources.game_size(model, exact=True, budget=need - 1)
+    assert resources.count_seconds(10**9) > 60  # the count's time: a rough upper bound
+
+
+def test_info_exact_counts_a_game_over_the_budget_and_says_how_long(monkeypatch, capsys):
+    monkeypatch.setattr(resources, "COUNT_ACTIONS_PER_SECOND", 1)  # as for a huge game
+    assert main(["info", TWO, "--robots", "3", "--exact", "--memory-budget", "230M"]) == 0
+    out, err = capsys.readouterr()
+    assert "exact (one pass" in out and "adgt solve would refuse this game" in out
+    assert err.startswith("adgt: counting up to ") and "may take up to about" in err
+    assert main(["info", TWO, "--robots", "3", "--exact", "--memory-budget", "1K"]) == 2
+    assert "counting the joint actions" in capsys.readouterr().err
+
+
 def test_polish_threshold_is_the_solvers():
     from adgt import shapley
 
@@ -240,8 +294,9 @@ def test_solve_skips_a_check_that_does_not_fit(monkeypatch, capsys):
     assert "exploitability" in capsys.readouterr().out
 
 
-def _phase_peaks(model) -> tuple[dict, dict]:
-    """tracemalloc peak of each phase of ``adgt solve`` (arrays, not the interpreter)."""
+def _phase_peaks(model, polish: bool = True) -> tuple[dict, dict]:
+    """tracemalloc peak of each phase of ``adgt solve`` (arrays, not the interpreter);
+    without ``polish`` the check computes both best responses itself."""
     import tracemalloc
     import warnings
 
@@ -256,6 +311,8 @@ def _phase_peaks(model) -> tuple[dict, dict]:
         peaks["build"] = tracemalloc.get_traced_memory()[1]
         for name, run in (("solve", lambda s: adgt.solve(model, game=game, polish=False)),
                           ("polish", polish_bracket), ("check", check_equilibrium)):
+            if name == "polish" and not polish:
+                continue
             tracemalloc.reset_peak()
             cur = tracemalloc.get_traced_memory()[0]
             with warnings.catch_warnings():
@@ -272,13 +329,15 @@ def _phase_peaks(model) -> tuple[dict, dict]:
     return peaks, est
 
 
+@pytest.mark.parametrize("polish", [True, False])
 @pytest.mark.parametrize(("name", "robots"), [("ten-nodes", 3), ("coordination", 4),
                                               ("bridge-and-road", 3)])
-def test_estimate_bounds_every_phase(name, robots):
+def test_estimate_bounds_every_phase(name, robots, polish):
     """Each phase's estimate, less the interpreter and the solve's modules and compiled
-    kernels (which tracemalloc does not see), bounds the arrays the phase allocates."""
+    kernels (which tracemalloc does not see), bounds the arrays the phase allocates: the
+    check with the polish's best-response values or (no polish) computing both."""
     model = adgt.load_model(MODELS / f"{name}.yaml").with_(robots=robots)
-    peaks, est = _phase_peaks(model)
+    peaks, est = _phase_peaks(model, polish)
     fixed = {"build": resources.OVERHEAD_BYTES}
     for phase, peak in peaks.items():
         own = est[phase] - fixed.get(phase, resources.OVERHEAD_BYTES
