@@ -33,8 +33,9 @@ payoffs of one chunk, the block-wise best responses, the Markov chain of the equ
 times a calibration (:data:`SCALES`) fitted by ``benchmarks/bench_memory.py --calibrate`` to
 measured resident peaks from 15 to 64.6 million joint actions (``docs/performance.md``).
 
-The budget defaults to half of the machine's memory (the smaller of physical memory and a
-cgroup limit); set ``ADGT_MEMORY_BUDGET`` (e.g. ``8G``, ``500M``, ``0`` for no limit) or use
+The budget defaults to three quarters of the machine's memory (the smaller of physical memory
+and a cgroup limit): the estimates are upper bounds of the measured peaks, so an admitted game
+leaves a quarter to the system and other processes; set ``ADGT_MEMORY_BUDGET`` (e.g. ``8G``, ``500M``, ``0`` for no limit) or use
 :func:`memory_budget` as a context manager. :func:`check_resources` is called by
 :func:`adgt.solve` before it builds anything and raises :class:`~adgt.errors.ResourceError`.
 """
@@ -552,8 +553,8 @@ def machine_memory() -> int:
 
 
 def default_budget() -> int:
-    """Half of :func:`machine_memory`."""
-    return machine_memory() // 2
+    """Three quarters of :func:`machine_memory` (the estimates are upper bounds of the peaks)."""
+    return machine_memory() * 3 // 4
 
 
 def get_memory_budget() -> int | None:

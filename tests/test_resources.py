@@ -103,7 +103,7 @@ def test_budget_from_environment(monkeypatch, two_branches):
     with pytest.raises(adgt.OptionError, match=BUDGET_ENV):
         get_memory_budget()
     monkeypatch.delenv(BUDGET_ENV)
-    assert get_memory_budget() == resources.default_budget() == resources.machine_memory() // 2
+    assert get_memory_budget() == resources.default_budget() == resources.machine_memory() * 3 // 4
 
 
 def test_memory_budget_context_nests():
