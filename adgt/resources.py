@@ -35,9 +35,10 @@ measured resident peaks from 15 to 64.6 million joint actions (``docs/performanc
 
 The budget defaults to three quarters of the machine's memory (the smaller of physical memory
 and a cgroup limit): the estimates are upper bounds of the measured peaks, so an admitted game
-leaves a quarter to the system and other processes; set ``ADGT_MEMORY_BUDGET`` (e.g. ``8G``, ``500M``, ``0`` for no limit) or use
-:func:`memory_budget` as a context manager. :func:`check_resources` is called by
-:func:`adgt.solve` before it builds anything and raises :class:`~adgt.errors.ResourceError`.
+leaves a quarter to the system and other processes; set ``ADGT_MEMORY_BUDGET`` (e.g. ``8G``,
+``500M``, ``0`` for no limit) or use :func:`memory_budget` as a context manager.
+:func:`check_resources` is called by :func:`adgt.solve` before it builds anything and raises
+:class:`~adgt.errors.ResourceError`.
 """
 
 from __future__ import annotations
