@@ -35,7 +35,8 @@ measured resident peaks from 15 to 64.6 million joint actions (``docs/performanc
 
 The budget defaults to three quarters of the machine's memory (the smaller of physical memory
 and a cgroup limit): the estimates are upper bounds of the measured peaks, so an admitted game
-leaves a quarter to the system and other processes; set ``ADGT_MEMORY_BUDGET`` (e.g. ``8G``,
+leaves a quarter to the system and other processes (and never more than is available when
+the check runs, :func:`available_memory`); set ``ADGT_MEMORY_BUDGET`` (e.g. ``8G``,
 ``500M``, ``0`` for no limit) or use :func:`memory_budget` as a context manager.
 :func:`check_resources` is called by :func:`adgt.solve` before it builds anything and raises
 :class:`~adgt.errors.ResourceError`.
@@ -65,6 +66,7 @@ __all__ = [
     "phase_fits",
     "polish_fits",
     "machine_memory",
+    "available_memory",
     "default_budget",
     "get_memory_budget",
     "memory_budget",
@@ -553,9 +555,27 @@ def machine_memory() -> int:
     return total or 8 * 2**30
 
 
+def available_memory() -> int | None:
+    """Memory this process could use now: ``MemAvailable`` of ``/proc/meminfo`` plus its own
+    resident set (the phase estimates count what the process already holds); None where the
+    system does not say (non-Linux)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            free = next((int(line.split()[1]) * 1024 for line in fh
+                         if line.startswith("MemAvailable:")), None)
+        with open("/proc/self/statm", encoding="ascii") as fh:
+            own = int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
+    return None if free is None else free + own
+
+
 def default_budget() -> int:
-    """Three quarters of :func:`machine_memory` (the estimates are upper bounds of the peaks)."""
-    return machine_memory() * 3 // 4
+    """Three quarters of :func:`machine_memory` (the estimates are upper bounds of the peaks),
+    or less when other processes leave less: at most :func:`available_memory`."""
+    budget = machine_memory() * 3 // 4
+    avail = available_memory()
+    return budget if avail is None else min(budget, avail)
 
 
 def get_memory_budget() -> int | None:

@@ -103,7 +103,17 @@ def test_budget_from_environment(monkeypatch, two_branches):
     with pytest.raises(adgt.OptionError, match=BUDGET_ENV):
         get_memory_budget()
     monkeypatch.delenv(BUDGET_ENV)
-    assert get_memory_budget() == resources.default_budget() == resources.machine_memory() * 3 // 4
+    assert 0 < get_memory_budget() <= resources.machine_memory() * 3 // 4
+    assert 0 < resources.default_budget() <= resources.machine_memory() * 3 // 4
+
+
+def test_default_budget_is_at_most_what_is_available(monkeypatch):
+    avail = resources.available_memory()  # free memory plus this process's resident set
+    assert avail is None or 0 < avail <= 2 * resources.machine_memory()
+    monkeypatch.setattr(resources, "available_memory", lambda: 2**30)
+    assert resources.default_budget() == min(2**30, resources.machine_memory() * 3 // 4)
+    monkeypatch.setattr(resources, "available_memory", lambda: None)
+    assert resources.default_budget() == resources.machine_memory() * 3 // 4
 
 
 def test_memory_budget_context_nests():
