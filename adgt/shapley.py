@@ -56,12 +56,12 @@ from .certify import (
 )
 from .errors import ConvergenceWarning, OptionError, SolverError
 from .matrix_games import SOLVERS, BlockSolver, WarmStart
-from .matrix_games.exact import _segment_argmin, undominated_mask
+from .matrix_games.exact import _segment_argmin, undominated_factored
 from .model import Model
 from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
-from .stage_games import stage_payoffs
+from .stage_games import stage_payoffs, value_rows
 from .state_space import JointStateGraph
 
 __all__ = ["solve", "METHODS", "bellman_operator", "undominated_columns", "POLISH_MAX_CHOICES"]
@@ -127,7 +127,7 @@ class _Block:
         self.iterations = 0
         #: Undominated columns (bool over all actions), or None for all of them.
         self.keep: NDArray[np.bool_] | None = None
-        self._kept: dict[int, tuple[NDArray[np.int64], NDArray[np.int64]]] = {}
+        self._kept: dict[int, tuple] = {}
 
     def set_pure(self, cols: NDArray[np.int64]) -> None:
         """Blue plays the global action ``cols[p]`` at every position p."""
@@ -180,8 +180,8 @@ class _Block:
                     continue
                 c0, c1 = int(ptr[p0]), int(ptr[p1])
                 cptr = ptr[p0:p1 + 1] - c0
-                idx_old, qptr_old = old[c]
-                idx_new, qptr_new = self.kept_columns(c, c0, c1, cptr)
+                idx_old, qptr_old, _ = old[c]
+                idx_new, qptr_new, _ = self.kept_columns(c, c0, c1, cptr, game)
                 basis = sups[c].bases
                 blue = basis >= 0
                 glob = idx_old[np.where(blue, qptr_old[:-1, None] + basis, 0)]
@@ -194,13 +194,17 @@ class _Block:
                 new[lost] = -np.arange(1, m + 1)
                 sups[c] = WarmStart(bases=new)
 
-    def kept_columns(self, c: int, c0: int, c1: int, cptr: NDArray[np.int64]):
-        """Global indices of the kept columns of chunk c and their CSR pointer (cached)."""
+    def kept_columns(self, c: int, c0: int, c1: int, cptr: NDArray[np.int64],
+                     game: JointStateGraph):
+        """Global indices of the kept columns of chunk c, their CSR pointer, and their next
+        positions and stage costs (``stage_payoffs(..., gathered=)``); cached while the
+        sub-game iterates (16 bytes per kept column besides the indices)."""
         if c not in self._kept:
             keep = self.keep[c0:c1]
             idx = c0 + np.flatnonzero(keep)
             counts = np.add.reduceat(keep.astype(np.int64), cptr[:-1])
-            self._kept[c] = (idx, np.concatenate([[0], np.cumsum(counts)]))
+            self._kept[c] = (idx, np.concatenate([[0], np.cumsum(counts)]),
+                             (game.act_next[idx], game.act_cost[idx, self.k]))
         return self._kept[c]
 
 
@@ -217,18 +221,14 @@ def undominated_columns(game: JointStateGraph, L: NDArray[np.float64], U: NDArra
     kept columns extends to the dropped ones (each is worse for blue than b in every row).
     The reference column b is always kept, and the comparison has a margin of
     :math:`10^{-9}\max(1, |\mathcal Q(U)_{rb}|)` (the round-off of the bounds themselves).
-    Returns a boolean mask over all actions; the rule runs compiled
-    (:func:`~adgt.matrix_games.exact.undominated_mask`; no arithmetic beyond the margin, so it
-    is bit-identical to the numpy formula it replaced).
+    Returns a boolean mask over all actions; the rule runs compiled, with the payoffs
+    computed on the fly (:func:`~adgt.matrix_games.exact.undominated_factored`: the same bits
+    as :func:`~adgt.stage_games.stage_payoffs`, and no arithmetic beyond the margin, so it is
+    bit-identical to the numpy formula it replaced).
     """
-    ptr = game.act_ptr
-    keep = np.ones(game.num_actions, dtype=bool)
-    for p0, p1 in _position_chunks(game):
-        c0, c1 = int(ptr[p0]), int(ptr[p1])
-        QL = stage_payoffs(game, L, k, alpha, slice(c0, c1))
-        QU = stage_payoffs(game, U, k, alpha, slice(c0, c1))
-        keep[c0:c1] = undominated_mask(QL, QU, ptr[p0:p1 + 1] - c0)
-    return keep
+    return undominated_factored(game.act_ptr, game.act_next, game.act_cost[:, k],
+                                value_rows(game, L, k, alpha), value_rows(game, U, k, alpha),
+                                game.model.discount)
 
 
 def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> None:
@@ -257,14 +257,15 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
 
         if block.keep is None:
             cols, qptr = slice(c0, c1), cptr
+            gathered = game.act_next[cols], game.act_cost[cols, k]  # views
         else:
-            cols, qptr = block.kept_columns(c, c0, c1, cptr)
-        QL = stage_payoffs(game, L, k, a, cols)
+            cols, qptr, gathered = block.kept_columns(c, c0, c1, cptr, game)
+        QL = stage_payoffs(game, L, k, a, gathered=gathered)
         solL = bs.solve(QL, qptr, block.sup_lo[c], where)
         del QL
         block.sup_lo[c] = solL.warm
         lowL, xL = solL.lower, solL.x
-        QU = stage_payoffs(game, U, k, a, cols)
+        QU = stage_payoffs(game, U, k, a, gathered=gathered)
         solU = bs.solve(QU, qptr, block.sup_up[c], where, extra_supports=solL.warm.supports)
         del QU
         block.sup_up[c] = solU.warm

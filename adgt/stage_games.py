@@ -17,22 +17,36 @@ from numpy.typing import NDArray
 
 from .state_space import JointStateGraph
 
-__all__ = ["stage_payoffs"]
+__all__ = ["stage_payoffs", "value_rows"]
+
+
+def value_rows(game: JointStateGraph, V: NDArray[np.float64], k: int, alpha: int
+               ) -> NDArray[np.float64]:
+    """The continuation values of block (k, alpha), shape (m, P): row i is
+    :math:`V(\\cdot, k^+_i, \\alpha - [k^+_i \\ne k])` for red's i-th move
+    ``game.red_rows(k, alpha)[i]``."""
+    rows = game.red_rows(k, alpha)
+    return np.stack([V[alpha if r == k else alpha - 1, r] for r in rows])
 
 
 def stage_payoffs(game: JointStateGraph, V: NDArray[np.float64], k: int,
-                  alpha: int, cols: slice | NDArray[np.int64] | None = None
+                  alpha: int, cols: slice | NDArray[np.int64] | None = None, *,
+                  gathered: tuple[NDArray[np.int64], NDArray[np.float64]] | None = None
                   ) -> NDArray[np.float64]:
     """The Q matrices of every position in graph ``k`` with ammo ``alpha``.
 
     Returns an array of shape (m, A): row i is red's i-th move ``game.red_rows(k, alpha)[i]``,
     the columns are all blue actions (CSR over positions by ``game.act_ptr``), or only the
-    actions ``cols`` (a slice or an index array of the CSR columns).
+    actions ``cols`` (a slice or an index array of the CSR columns). ``gathered``, when
+    given, is ``(game.act_next[cols], game.act_cost[cols, k])`` already gathered (a caller
+    that reads the same columns every sweep keeps them; the result is the same).
     """
     gamma = game.model.discount
-    rows = game.red_rows(k, alpha)
-    Vrows = np.stack([V[alpha if r == k else alpha - 1, r] for r in rows])  # (m, P)
-    cols = slice(None) if cols is None else cols
-    Q = gamma * np.take(Vrows, game.act_next[cols], axis=1)
-    Q += game.act_cost[cols, k]  # in place keeps Q C-ordered (row reductions stay fast)
+    Vrows = value_rows(game, V, k, alpha)
+    if gathered is None:
+        cols = slice(None) if cols is None else cols
+        gathered = game.act_next[cols], game.act_cost[cols, k]
+    nxt, cost = gathered
+    Q = gamma * np.take(Vrows, nxt, axis=1)
+    Q += cost  # in place keeps Q C-ordered (row reductions stay fast)
     return Q

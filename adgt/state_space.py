@@ -297,6 +297,17 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     return b, np.bincount(pos, minlength=b), keys, nxt, cost
 
 
+def _columns(chunks: list[NDArray[np.float64]], K: int) -> NDArray[np.float64]:
+    """The (A, K) stage costs of the batches, column-major, filled without a C-ordered copy."""
+    parts = [c.reshape(-1, K) for c in chunks]
+    out = np.empty((sum(p.shape[0] for p in parts), K), order="F")
+    at = 0
+    for p in parts:
+        out[at:at + p.shape[0]] = p
+        at += p.shape[0]
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class JointStateGraph:
     """Joint positions, blue's joint actions and red's moves of a model.
@@ -314,7 +325,8 @@ class JointStateGraph:
     act_next : ndarray, shape (A,)
         Next joint position of each action.
     act_cost : ndarray, shape (A, K)
-        Stage cost of each action in each graph.
+        Stage cost of each action in each graph, column-major (Fortran order), so that one
+        graph's costs ``act_cost[:, k]`` are contiguous: every sweep reads them graph by graph.
     terminal : int
         Index of the joint position with every robot at the goal (value 0).
     start : int
@@ -435,7 +447,7 @@ class JointStateGraph:
             positions=pos,
             act_ptr=np.concatenate([[0], np.cumsum(counts_all)]).astype(np.int64),
             act_next=np.concatenate(nexts),
-            act_cost=np.concatenate(costs, axis=0).reshape(-1, model.num_graphs),
+            act_cost=_columns(costs, model.num_graphs),
             terminal=-1,
             start=0,
             _index=lookup,

@@ -239,6 +239,32 @@ def test_block_bounds_bit_identical_to_numpy(width):
             np.testing.assert_array_equal(got, want)
 
 
+@pytest.mark.parametrize("width", [10, 130, 300, 3000, 30000])
+def test_block_bounds_sparse_strategies_bit_identical(width):
+    """The kernel multiplies only the non-zero entries of x and y (a simplex solution has at
+    most m of them per game): the sums must still be numpy's doubles, in every lane and
+    branch of the pairwise order (short games, 8 lanes, the halving above 128 entries)."""
+    rng = np.random.default_rng(100 + width)
+    for _ in range(40):
+        m = int(rng.integers(1, 6))
+        sizes = rng.integers(1, width, size=int(rng.integers(1, 12)))
+        ptr = np.r_[0, np.cumsum(sizes)]
+        A = int(ptr[-1])
+        Q = rng.random((m, A)) * rng.choice([1.0, 1e3, 1e9]) + rng.choice([0.0, 30.0])
+        x = rng.random((ptr.size - 1, m)) * (rng.random((ptr.size - 1, m)) < 0.6)
+        x[np.arange(ptr.size - 1), rng.integers(0, m, size=ptr.size - 1)] += 0.5
+        x /= x.sum(axis=1, keepdims=True)
+        y = np.zeros(A)
+        for g in range(ptr.size - 1):  # a few non-zeros per game, anywhere (also first)
+            k = int(rng.integers(1, m + 2))
+            y[rng.integers(ptr[g], ptr[g + 1], size=k)] = rng.random(k)
+        if rng.random() < 0.3:
+            y[rng.random(A) < 0.2] = rng.random()  # and denser patterns
+        for got, want in zip(block_bounds(Q, ptr, x, y), certificate_sums_numpy(Q, ptr, x, y),
+                             strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
 def test_undominated_mask_bit_identical_to_numpy():
     """The pruning kernel gives the mask of the numpy formula shapley used before it."""
     from adgt.matrix_games.exact import _segment_argmin
@@ -255,3 +281,30 @@ def test_undominated_mask_bit_identical_to_numpy():
         want = ~np.all(Qref + 1e-9 * np.maximum(1.0, np.abs(Qref)) < QL, axis=0)
         want[ref] = True
         np.testing.assert_array_equal(undominated_mask(QL, QU, ptr), want)
+
+
+def test_undominated_factored_is_the_mask_of_the_materialised_payoffs():
+    """Pruning computes the payoffs gamma V[:, nxt] + cost inside the kernel: the same bits
+    as stage_payoffs' materialised arrays, hence the same mask (also with ties and gamma 1)."""
+    from adgt.matrix_games.exact import undominated_factored
+
+    rng = np.random.default_rng(11)
+    for _ in range(60):
+        m, P = int(rng.integers(1, 6)), int(rng.integers(1, 40))
+        sizes = rng.integers(1, 200, size=int(rng.integers(1, 15)))
+        ptr = np.r_[0, np.cumsum(sizes)]
+        A = int(ptr[-1])
+        nxt = rng.integers(0, P, size=A)
+        cost = rng.choice([0.0, 1e-9, 1.0, 3.0, 7.5], size=A) * rng.choice([1.0, 1e6])
+        gamma = float(rng.choice([1.0, 0.95, 0.5]))
+        VU = np.round(rng.random((m, P)) * 20.0, int(rng.integers(0, 3)))
+        VL = VU - rng.random((m, P)) * rng.choice([0.0, 1e-6, 1.0, 10.0])
+        QL = gamma * np.take(VL, nxt, axis=1)
+        QL += cost
+        QU = gamma * np.take(VU, nxt, axis=1)
+        QU += cost
+        np.testing.assert_array_equal(undominated_factored(ptr, nxt, cost, VL, VU, gamma),
+                                      undominated_mask(QL, QU, ptr))
+    with pytest.raises(ValueError, match="nxt"):
+        undominated_factored(np.array([0, 2]), np.array([0, 5]), np.zeros(2), VL[:, :1],
+                             VU[:, :1], 1.0)

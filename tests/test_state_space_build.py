@@ -104,6 +104,7 @@ def _assert_same(model: Model, reduce: bool) -> JointStateGraph:
     assert np.array_equal(game.act_next, nxt)
     assert game.act_cost.shape == cost.shape
     assert game.act_cost.tobytes() == np.ascontiguousarray(cost).tobytes()
+    assert game.act_cost.flags.f_contiguous  # each graph's column is read contiguously
     assert game.terminal == terminal and game.start == 0
     assert count_joint_game(model, reduce=reduce) == (pos.shape[0], nxt.size)
     assert np.array_equal(game.position_indices(pos), np.arange(pos.shape[0]))

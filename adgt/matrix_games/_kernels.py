@@ -328,32 +328,46 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
 
 
 @njit(cache=True, nogil=True)
-def undominated(QL, QU, ptr, keep):  # pragma: no cover - compiled
+def undominated(ptr, nxt, cost, VL, VU, gamma, keep):  # pragma: no cover - compiled
     r"""Mask of the columns that the bracket cannot prove strictly dominated (in place).
 
-    For each game, b is the column minimising :math:`\max_r QU_{rb}` (first on ties) and
-    column j is dropped when :math:`QU_{rb} + 10^{-9}\max(1, |QU_{rb}|) < QL_{rj}` in every
-    row r; b is always kept. ``QL``, ``QU`` are float64 (m, A), ``keep`` is bool (A,).
+    The payoffs are given in factored form and computed on the fly, never stored:
+    :math:`QL_{rj} = \gamma\, VL_{r, n_j} + c_j` and :math:`QU_{rj} = \gamma\, VU_{r, n_j} + c_j`
+    (``nxt`` int64 (A,), ``cost`` float64 (A,), ``VL``, ``VU`` float64 (m, P); rounded as
+    ``fl(fl(gamma v) + c)``, the order of ``adgt.stage_games.stage_payoffs``). For each game,
+    b is the column minimising :math:`\max_r QU_{rb}` (first on ties) and column j is dropped
+    when :math:`QU_{rb} + 10^{-9}\max(1, |QU_{rb}|) < QL_{rj}` in every row r; b is always
+    kept. A dense (m, A) pair is the case ``nxt = 0..A-1``, ``cost = 0``, ``gamma = 1``
+    (exact: ``1 * v + 0 == v``). ``keep`` is bool (A,).
     """
-    m = QL.shape[0]
+    m = VL.shape[0]
     G = ptr.size - 1
+    thr = np.empty(m)
     for g in range(G):
         a = ptr[g]
         e = ptr[g + 1]
         b = a
         wb = np.inf
         for j in range(a, e):
-            w = QU[0, j]
+            n = nxt[j]
+            c = cost[j]
+            w = gamma * VU[0, n] + c
             for i in range(1, m):
-                w = max(w, QU[i, j])
+                w = max(w, gamma * VU[i, n] + c)
             if w < wb:
                 wb = w
                 b = j
+        nb = nxt[b]
+        cb = cost[b]
+        for i in range(m):
+            ref = gamma * VU[i, nb] + cb
+            thr[i] = ref + 1e-9 * max(1.0, abs(ref))
         for j in range(a, e):
+            n = nxt[j]
+            c = cost[j]
             dominated = True
             for i in range(m):
-                ref = QU[i, b]
-                if not ref + 1e-9 * max(1.0, abs(ref)) < QL[i, j]:
+                if not thr[i] < gamma * VL[i, n] + c:
                     dominated = False
                     break
             keep[j] = not dominated
@@ -362,40 +376,77 @@ def undominated(QL, QU, ptr, keep):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _pairwise_sum(a, lo, n):  # pragma: no cover - compiled
-    """``sum(a[lo:lo + n])`` in NumPy's pairwise order (``pairwise_sum`` of its float add loop).
-
-    Eight running sums over blocks of up to 128 entries, halving (at multiples of 8) above;
-    the same order as ``np.add.reduce`` on contiguous float64, so the certificate sums of
-    :func:`bounds` are bit-identical to the NumPy formula they replace.
-    """
+def _pairwise_leaf(vals, offs, t0, t1, lo, n, lane):  # pragma: no cover - compiled
+    """One leaf (n <= 128) of :func:`_pairwise_sparse`: the sequential sum, or 8 lanes."""
     if n < 8:
         res = 0.0
-        for i in range(n):
-            res += a[lo + i]
+        for t in range(t0, t1):
+            res += vals[t]
         return res
+    cut = lo + n - n % 8
+    for i in range(8):
+        lane[i] = 0.0
+    for t in range(t0, t1):
+        if offs[t] < cut:
+            lane[(offs[t] - lo) % 8] += vals[t]
+    res = ((lane[0] + lane[1]) + (lane[2] + lane[3])) + ((lane[4] + lane[5])
+                                                         + (lane[6] + lane[7]))
+    for t in range(t0, t1):
+        if offs[t] >= cut:
+            res += vals[t]
+    return res
+
+
+@njit(cache=True, nogil=True)
+def _pairwise_sparse(vals, offs, t0, t1, lo, n, lane, stk, acc):  # pragma: no cover - compiled
+    """NumPy's pairwise sum of ``a[lo:lo + n]`` for a vector a that is zero except
+    ``vals[t]`` at ``offs[t]``.
+
+    NumPy's order (``pairwise_sum`` of its float add loop, that of ``np.add.reduce`` on
+    contiguous float64): below 8 entries a sequential sum; up to 128 eight running sums (lane
+    ``i % 8``) combined as ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))``, then the
+    remaining ``n % 8`` entries in turn; above, the two halves (the first rounded down to a
+    multiple of 8) summed the same way and added. The terms ``t0 <= t < t1`` (offsets
+    sorted, inside ``[lo, lo + n)``) are added in that association: adding an exact zero
+    changes no partial sum (``s + 0 = s``, and a lane that holds only zeros contributes 0),
+    so the result is the same double, at the cost of the non-zero terms only. The halving
+    above 128 entries runs on an explicit stack (numba's cache mishandles recursion):
+    ``lane`` is a work array of 8 doubles, ``stk`` int64 (64, 5), ``acc`` float64 (64,).
+    """
     if n <= 128:
-        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-        i = 8
-        while i < n - n % 8:
-            r0 += a[lo + i]
-            r1 += a[lo + i + 1]
-            r2 += a[lo + i + 2]
-            r3 += a[lo + i + 3]
-            r4 += a[lo + i + 4]
-            r5 += a[lo + i + 5]
-            r6 += a[lo + i + 6]
-            r7 += a[lo + i + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res += a[lo + i]
-            i += 1
-        return res
-    n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise_sum(a, lo, n2) + _pairwise_sum(a, lo + n2, n - n2)
+        return _pairwise_leaf(vals, offs, t0, t1, lo, n, lane)
+    sp = 1
+    stk[0, 0], stk[0, 1], stk[0, 2], stk[0, 3], stk[0, 4] = lo, n, t0, t1, 0
+    rp = 0
+    while sp > 0:
+        q = sp - 1
+        lo_, n_, u0, u1 = stk[q, 0], stk[q, 1], stk[q, 2], stk[q, 3]
+        if u0 == u1:  # no non-zero term: the dense sum is 0
+            acc[rp] = 0.0
+            rp += 1
+            sp -= 1
+        elif n_ <= 128:
+            acc[rp] = _pairwise_leaf(vals, offs, u0, u1, lo_, n_, lane)
+            rp += 1
+            sp -= 1
+        elif stk[q, 4] == 0:
+            stk[q, 4] = 1
+            n2 = n_ // 2
+            n2 -= n2 % 8
+            tm = u0
+            while tm < u1 and offs[tm] < lo_ + n2:
+                tm += 1
+            # right half below the left one on the stack: the left result comes first
+            stk[sp, 0], stk[sp, 1], stk[sp, 2], stk[sp, 3] = lo_ + n2, n_ - n2, tm, u1
+            stk[sp, 4] = 0
+            stk[sp + 1, 0], stk[sp + 1, 1], stk[sp + 1, 2], stk[sp + 1, 3] = lo_, n2, u0, tm
+            stk[sp + 1, 4] = 0
+            sp += 2
+        else:
+            acc[rp - 2] = acc[rp - 2] + acc[rp - 1]
+            rp -= 1
+            sp -= 1
+    return acc[0]
 
 
 @njit(cache=True, nogil=True)
@@ -407,26 +458,43 @@ def bounds(Q, ptr, x, y, lower, upper):  # pragma: no cover - compiled
     ``adgt.shapley._step``), in the order of the NumPy formulas they replaced (kept in
     ``tests/test_kernel.py``, which compares them bit for bit): :math:`x^TQ` row by row,
     :math:`Qy` as ``np.add.reduceat`` sums (the first product, plus the pairwise sum of the
-    others).
+    others). Only the non-zero entries of x and y are multiplied: a zero product adds
+    nothing to a sum (:func:`_pairwise_sparse`), so the doubles are the same (for finite Q).
     """
     m = Q.shape[0]
-    prod = np.empty(Q.shape[1])
+    vals = np.empty(Q.shape[1])
+    offs = np.empty(Q.shape[1], dtype=np.int64)
+    rows = np.empty(m, dtype=np.int64)
+    lane = np.empty(8)
+    stk = np.empty((64, 5), dtype=np.int64)
+    acc = np.empty(64)
     for g in range(ptr.size - 1):
         a = ptr[g]
         e = ptr[g + 1]
+        nr = 0
+        for i in range(m):
+            if x[g, i] != 0.0:
+                rows[nr] = i
+                nr += 1
         lo = np.inf
         for j in range(a, e):
             s = 0.0
-            for i in range(m):
+            for t in range(nr):
+                i = rows[t]
                 s += x[g, i] * Q[i, j]
             lo = min(lo, s)
+        ns = 0
+        for j in range(a + 1, e):
+            if y[j] != 0.0:
+                offs[ns] = j
+                ns += 1
         hi = -np.inf
         for i in range(m):
-            for j in range(a, e):
-                prod[j] = Q[i, j] * y[j]
-            s = prod[a]
+            for t in range(ns):
+                vals[t] = Q[i, offs[t]] * y[offs[t]]
+            s = Q[i, a] * y[a]
             if e - a > 1:
-                s += _pairwise_sum(prod, a + 1, e - a - 1)
+                s += _pairwise_sparse(vals, offs, 0, ns, a + 1, e - a - 1, lane, stk, acc)
             hi = max(hi, s)
         lower[g] = lo
         upper[g] = hi

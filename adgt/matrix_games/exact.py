@@ -53,7 +53,7 @@ from numpy.typing import NDArray
 from ..errors import OptionError
 
 __all__ = ["ExactBlockSolver", "ExactBlockResult", "solve_game_exact", "undominated_mask",
-           "block_bounds"]
+           "undominated_factored", "block_bounds"]
 
 #: Reduced-cost optimality tolerance in the scaled problem (entries of Q' lie in [1, 2]).
 _EPS_D = 1e-12
@@ -289,8 +289,56 @@ def undominated_mask(QL: NDArray[np.float64], QU: NDArray[np.float64],
     _check_csr(ptr, QL.shape[1])
     if QU.shape != QL.shape:
         raise ValueError(f"QU: shape {QU.shape}, expected {QL.shape}")
-    keep = np.empty(QL.shape[1], dtype=bool)
-    return _kernels.undominated(QL, QU, ptr, keep)
+    A = QL.shape[1]
+    keep = np.empty(A, dtype=bool)
+    return _kernels.undominated(ptr, np.arange(A, dtype=np.int64), np.zeros(A), QL, QU, 1.0,
+                                keep)
+
+
+def undominated_factored(ptr: NDArray[np.int64], nxt: NDArray[np.int64],
+                         cost: NDArray[np.float64], VL: NDArray[np.float64],
+                         VU: NDArray[np.float64], gamma: float) -> NDArray[np.bool_]:
+    r""":func:`undominated_mask` of the payoffs :math:`\gamma V_{r, n_j} + c_j`, never stored.
+
+    ``QL = gamma * VL[:, nxt] + cost`` and ``QU = gamma * VU[:, nxt] + cost``, rounded in
+    that order, are computed inside the compiled loop game by game (the same rule and the
+    same bits as :func:`undominated_mask` of the materialised arrays, without their
+    2 m A floats of memory traffic).
+
+    Parameters
+    ----------
+    ptr : ndarray, shape (G + 1,)
+        CSR pointer of the games over the A columns.
+    nxt : ndarray of int, shape (A,)
+        Column j's index into the value rows.
+    cost : ndarray, shape (A,)
+        Column j's additive term.
+    VL, VU : ndarray, shape (m, P)
+        The value rows of the lower and upper iterate (row r: red's r-th move).
+    gamma : float
+        The factor of the values.
+
+    Examples
+    --------
+    >>> V = np.array([[1.0, 3.0], [0.0, 2.0]])
+    >>> undominated_factored(np.array([0, 2]), np.array([0, 1]), np.zeros(2), V, V, 1.0).tolist()
+    [True, False]
+    """
+    from . import _kernels
+
+    ptr = np.ascontiguousarray(ptr, dtype=np.int64)
+    nxt = np.ascontiguousarray(nxt, dtype=np.int64)
+    cost = np.ascontiguousarray(cost, dtype=np.float64)
+    VL = np.ascontiguousarray(VL, dtype=np.float64)
+    VU = np.ascontiguousarray(VU, dtype=np.float64)
+    _check_csr(ptr, nxt.size)
+    if nxt.size and (nxt.min() < 0 or nxt.max() >= VL.shape[1]):
+        raise ValueError(f"nxt: indices must lie in [0, {VL.shape[1]})")
+    if cost.shape != nxt.shape or VU.shape != VL.shape:
+        raise ValueError(f"cost {cost.shape} / nxt {nxt.shape}, VL {VL.shape} / VU {VU.shape}: "
+                         "shapes differ")
+    keep = np.empty(nxt.size, dtype=bool)
+    return _kernels.undominated(ptr, nxt, cost, VL, VU, float(gamma), keep)
 
 
 def block_bounds(Q: NDArray[np.float64], ptr: NDArray[np.int64], x: NDArray[np.float64],
