@@ -284,7 +284,11 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     if reduce:
         nxt = np.sort(nxt, axis=1)
         keys = base(nxt)
-        order = np.lexsort((keys, pos))
+        span = int(keys.max()) + 1 if keys.size else 1
+        if span * max(b, 1) < 2**62:  # one stable sort of (pos, key) as one integer
+            order = np.argsort(pos * span + keys, kind="stable")
+        else:
+            order = np.lexsort((keys, pos))  # the same permutation, slower
         keys, pos = keys[order], pos[order]
         first = np.ones(keys.size, dtype=bool)
         first[1:] = (keys[1:] != keys[:-1]) | (pos[1:] != pos[:-1])
