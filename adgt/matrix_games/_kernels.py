@@ -136,14 +136,19 @@ def _price(S, n, m, u, inb, bland, d):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
-                ):  # pragma: no cover - compiled
-    """Solve every game of a CSR block; writes x, y, out_basis, ok, scale in place.
+def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok,
+                scale, lower, upper):  # pragma: no cover - compiled
+    r"""Solve every game of a CSR block; writes x, y, out_basis, ok, scale, lower, upper.
 
     Parameters
     ----------
-    Q : float64 (m, A), C order
-        Payoffs, red rows maximise.
+    V, nxt, cost, gamma
+        The payoffs in factored form, :math:`Q_{ij} = \gamma V_{i, n_j} + c_j` (``V`` float64
+        (m, P), ``nxt`` int64 (A,) in [0, P), ``cost`` float64 (A,); rounded as
+        ``fl(fl(gamma v) + c)``, the bits of ``adgt.stage_games.stage_payoffs``): each game's
+        columns are computed into a work array, never stored for the block. Red rows
+        maximise. A dense (m, A) payoff array is ``V = Q``, ``nxt = 0..A-1``, ``cost = 0``,
+        ``gamma = 1`` (exact).
     ptr : int64 (G + 1,)
         CSR pointer, every game non-empty.
     basis : int64 (G, m)
@@ -155,6 +160,8 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
     x : float64 (G, m); y : float64 (A,), zero on entry; out_basis : int64 (G, m);
     ok : bool (G,); scale : float64 (G,)
         Outputs (see ``exact.ExactBlockResult``).
+    lower, upper : float64 (G,)
+        Outputs: each game's certificate sums of x and y (:func:`bounds`, the same doubles).
 
     Returns
     -------
@@ -168,11 +175,18 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
     It is kept whole so that numba compiles one frame that keeps its work arrays and scalars in
     registers, instead of calls that pass a dozen arrays per pivot.
     """
-    m = Q.shape[0]
+    m = V.shape[0]
     G = ptr.size - 1
     nmax = 1
     for g in range(G):
         nmax = max(nmax, ptr[g + 1] - ptr[g])
+    Q = np.empty((m, nmax))  # the current game's payoffs
+    vals = np.empty(nmax)
+    offs = np.empty(nmax, dtype=np.int64)
+    rows = np.empty(m, dtype=np.int64)
+    lane = np.empty(8)
+    stk = np.empty((64, 5), dtype=np.int64)
+    acc = np.empty(64)
     S = np.empty((m, nmax))
     d = np.empty(nmax)
     inb = np.zeros(nmax + m, dtype=np.bool_)
@@ -192,7 +206,8 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
         hi = -np.inf
         for i in range(m):
             for j in range(n):
-                q = Q[i, a + j]
+                q = gamma * V[i, nxt[a + j]] + cost[a + j]
+                Q[i, j] = q
                 if q < lo:
                     lo = q
                 if q > hi:
@@ -201,18 +216,20 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
         if m == 1:  # blue's best column, first on ties
             jb = 0
             for j in range(1, n):
-                if Q[0, a + j] < Q[0, a + jb]:
+                if Q[0, j] < Q[0, jb]:
                     jb = j
             x[g, 0] = 1.0
             y[a + jb] = 1.0
             out_basis[g, 0] = jb
             ok[g] = True
             warm_hits += 1
+            lower[g], upper[g] = _game_bounds(Q, 0, n, x, g, y, a, vals, offs, rows, lane,
+                                              stk, acc)
             continue
         inv_span = 1.0 / (hi - lo) if hi > lo else 1.0
         for i in range(m):
             for j in range(n):
-                S[i, j] = (Q[i, a + j] - lo) * inv_span + 1.0
+                S[i, j] = (Q[i, j] - lo) * inv_span + 1.0
 
         # ---- initial basis: the warm one where it is regular and primal feasible
         warm = False
@@ -324,6 +341,8 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
             inb[bv[r]] = False
         if warm and count == 0 and ok[g]:
             warm_hits += 1
+        lower[g], upper[g] = _game_bounds(Q, 0, n, x, g, y, a, vals, offs, rows, lane, stk,
+                                          acc)
     return total, warm_hits
 
 
@@ -450,6 +469,41 @@ def _pairwise_sparse(vals, offs, t0, t1, lo, n, lane, stk, acc):  # pragma: no c
 
 
 @njit(cache=True, nogil=True)
+def _game_bounds(Q, c0, n, x, g, y, a, vals, offs, rows, lane, stk, acc
+                 ):  # pragma: no cover - compiled
+    """:func:`bounds` of one game: its payoffs are ``Q[:, c0:c0 + n]``, its blue strategy
+    ``y[a:a + n]``, red's ``x[g]``; the rest are work arrays (of at least n, m, 8 entries
+    and the stack of :func:`_pairwise_sparse`). Returns ``(lower, upper)``."""
+    m = Q.shape[0]
+    nr = 0
+    for i in range(m):
+        if x[g, i] != 0.0:
+            rows[nr] = i
+            nr += 1
+    lo = np.inf
+    for j in range(n):
+        s = 0.0
+        for t in range(nr):
+            i = rows[t]
+            s += x[g, i] * Q[i, c0 + j]
+        lo = min(lo, s)
+    ns = 0
+    for j in range(1, n):
+        if y[a + j] != 0.0:
+            offs[ns] = j
+            ns += 1
+    hi = -np.inf
+    for i in range(m):
+        for t in range(ns):
+            vals[t] = Q[i, c0 + offs[t]] * y[a + offs[t]]
+        s = Q[i, c0] * y[a]
+        if n > 1:
+            s += _pairwise_sparse(vals, offs, 0, ns, 1, n - 1, lane, stk, acc)
+        hi = max(hi, s)
+    return lo, hi
+
+
+@njit(cache=True, nogil=True)
 def bounds(Q, ptr, x, y, lower, upper):  # pragma: no cover - compiled
     r"""Certificate sums of every game, in place: :math:`\min_j (x^TQ)_j`, :math:`\max_i (Qy)_i`.
 
@@ -462,40 +516,17 @@ def bounds(Q, ptr, x, y, lower, upper):  # pragma: no cover - compiled
     nothing to a sum (:func:`_pairwise_sparse`), so the doubles are the same (for finite Q).
     """
     m = Q.shape[0]
-    vals = np.empty(Q.shape[1])
-    offs = np.empty(Q.shape[1], dtype=np.int64)
+    nmax = 1
+    for g in range(ptr.size - 1):
+        nmax = max(nmax, ptr[g + 1] - ptr[g])
+    vals = np.empty(nmax)
+    offs = np.empty(nmax, dtype=np.int64)
     rows = np.empty(m, dtype=np.int64)
     lane = np.empty(8)
     stk = np.empty((64, 5), dtype=np.int64)
     acc = np.empty(64)
     for g in range(ptr.size - 1):
         a = ptr[g]
-        e = ptr[g + 1]
-        nr = 0
-        for i in range(m):
-            if x[g, i] != 0.0:
-                rows[nr] = i
-                nr += 1
-        lo = np.inf
-        for j in range(a, e):
-            s = 0.0
-            for t in range(nr):
-                i = rows[t]
-                s += x[g, i] * Q[i, j]
-            lo = min(lo, s)
-        ns = 0
-        for j in range(a + 1, e):
-            if y[j] != 0.0:
-                offs[ns] = j
-                ns += 1
-        hi = -np.inf
-        for i in range(m):
-            for t in range(ns):
-                vals[t] = Q[i, offs[t]] * y[offs[t]]
-            s = Q[i, a] * y[a]
-            if e - a > 1:
-                s += _pairwise_sparse(vals, offs, 0, ns, a + 1, e - a - 1, lane, stk, acc)
-            hi = max(hi, s)
-        lower[g] = lo
-        upper[g] = hi
+        lower[g], upper[g] = _game_bounds(Q, a, ptr[g + 1] - a, x, g, y, a, vals, offs, rows,
+                                          lane, stk, acc)
     return lower, upper

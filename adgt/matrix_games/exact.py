@@ -89,6 +89,9 @@ class ExactBlockResult:
         Games whose warm basis was still optimal for the new payoffs (no pivot needed).
     scale : ndarray, shape (G,)
         ``max |Q|`` of each game (for relative tolerances).
+    lower, upper : ndarray, shape (G,), or None
+        The certificate sums of x and y (:func:`block_bounds`), where the solve computed
+        them (the compiled kernel does, inside its loop; the numpy reference does not).
     """
 
     x: NDArray[np.float64]
@@ -98,6 +101,8 @@ class ExactBlockResult:
     pivots: int = 0
     warm_hits: int = 0
     scale: NDArray[np.float64] | None = None
+    lower: NDArray[np.float64] | None = None
+    upper: NDArray[np.float64] | None = None
 
 
 @dataclass
@@ -175,9 +180,39 @@ class ExactBlockSolver:
         """
         Q = np.ascontiguousarray(Q, dtype=np.float64)  # row reductions are slow on F order
         ptr = np.ascontiguousarray(ptr, dtype=np.int64)
-        if self.kernel == "numba":
-            return _solve_numba(Q, ptr, basis, self.max_pivots)
+        if self.kernel == "numba":  # Q as the factored payoffs 1 * Q[:, j] + 0 (exact)
+            A = Q.shape[1]
+            return _solve_numba(Q, np.arange(A, dtype=np.int64), np.zeros(A), 1.0, ptr, basis,
+                                self.max_pivots)
         return self._solve_numpy(Q, ptr, basis)
+
+    def solve_factored(self, V: NDArray[np.float64], nxt: NDArray[np.int64],
+                       cost: NDArray[np.float64], gamma: float, ptr: NDArray[np.int64],
+                       basis: NDArray[np.int64] | None = None) -> ExactBlockResult:
+        r""":meth:`solve` of the payoffs :math:`Q_{ij} = \gamma V_{i, n_j} + c_j`, which the
+        compiled kernel computes game by game instead of reading a stored (m, A) array.
+
+        ``V`` (m, P), ``nxt`` (A,) indices into V's columns, ``cost`` (A,); rounded as
+        ``fl(fl(gamma v) + c)`` (the bits of :func:`~adgt.stage_games.stage_payoffs`), so the
+        result equals :meth:`solve` of the materialised payoffs. The result carries the
+        certificate sums ``lower``, ``upper`` (:func:`block_bounds`, computed in the same
+        loop).
+        """
+        V = np.ascontiguousarray(V, dtype=np.float64)
+        nxt = np.ascontiguousarray(nxt, dtype=np.int64)
+        cost = np.ascontiguousarray(cost, dtype=np.float64)
+        ptr = np.ascontiguousarray(ptr, dtype=np.int64)
+        if cost.shape != nxt.shape:
+            raise ValueError(f"cost: shape {cost.shape}, expected {nxt.shape}")
+        if nxt.size and (nxt.min() < 0 or nxt.max() >= V.shape[1]):
+            raise ValueError(f"nxt: indices must lie in [0, {V.shape[1]})")
+        if self.kernel == "numba":
+            return _solve_numba(V, nxt, cost, float(gamma), ptr, basis, self.max_pivots)
+        Q = gamma * np.take(V, nxt, axis=1)
+        Q += cost
+        res = self._solve_numpy(Q, ptr, basis)
+        res.lower, res.upper = block_bounds(Q, ptr, res.x, res.y)
+        return res
 
     def _solve_numpy(self, Q: NDArray[np.float64], ptr: NDArray[np.int64],
                      basis: NDArray[np.int64] | None) -> ExactBlockResult:
@@ -230,12 +265,14 @@ class ExactBlockSolver:
         return ExactBlockResult(x, y, out_basis, ok, pivots, warm, scale)
 
 
-def _solve_numba(Q: NDArray[np.float64], ptr: NDArray[np.int64],
-                 basis: NDArray[np.int64] | None, max_pivots: int) -> ExactBlockResult:
-    """:meth:`ExactBlockSolver.solve` by the compiled kernel (C-ordered float64 Q, int64 ptr)."""
+def _solve_numba(V: NDArray[np.float64], nxt: NDArray[np.int64], cost: NDArray[np.float64],
+                 gamma: float, ptr: NDArray[np.int64], basis: NDArray[np.int64] | None,
+                 max_pivots: int) -> ExactBlockResult:
+    """:meth:`ExactBlockSolver.solve_factored` by the compiled kernel (C-ordered float64 V,
+    int64 nxt and ptr; nxt within V's columns)."""
     from . import _kernels  # numba is imported (and the kernel loaded) on the first solve
 
-    m, A = Q.shape
+    m, A = V.shape[0], nxt.size
     G = ptr.size - 1
     _check_csr(ptr, A)
     has_basis = basis is not None
@@ -248,9 +285,10 @@ def _solve_numba(Q: NDArray[np.float64], ptr: NDArray[np.int64],
     out_basis = np.empty((G, m), dtype=np.int64)
     ok = np.empty(G, dtype=bool)
     scale = np.empty(G)
-    pivots, warm = _kernels.solve_block(Q, ptr, wb, has_basis, max_pivots, x, y, out_basis, ok,
-                                        scale)
-    return ExactBlockResult(x, y, out_basis, ok, int(pivots), int(warm), scale)
+    lower, upper = np.empty(G), np.empty(G)
+    pivots, warm = _kernels.solve_block(V, nxt, cost, gamma, ptr, wb, has_basis, max_pivots, x,
+                                        y, out_basis, ok, scale, lower, upper)
+    return ExactBlockResult(x, y, out_basis, ok, int(pivots), int(warm), scale, lower, upper)
 
 
 def undominated_mask(QL: NDArray[np.float64], QU: NDArray[np.float64],
