@@ -27,6 +27,18 @@ EPS_PIV = 1e-11
 EPS_TIE = 1e-12
 #: Basis matrices with ``|det| <= DET_MIN`` count as singular (as ``exact._factor``).
 DET_MIN = 1e-13
+#: Iterative-refinement steps of ``_refined_solve`` at most (each gains -log10(cond * 2^-53)
+#: digits; it stops when the correction no longer changes the solution).
+REFINE_STEPS = 8
+#: ``refine_block``: reduced costs (over ``max(1, max |Q_g|)``) below ``-EPS_OPT`` may enter.
+EPS_OPT = 1e-13
+#: ``refine_block``: a start basis may have basic values down to ``-EPS_FEAS`` (slacks over
+#: ``max(1, max |Q_g|)``).
+EPS_FEAS = 1e-14
+#: ``refine_block`` stops where its negative reduced costs and basic values together leave
+#: less than this to the certificate, relative (the caller accepts 1e-10): no pivoting on
+#: round-off.
+EPS_GOOD = 1e-12
 
 
 @njit(cache=True, nogil=True)
@@ -325,6 +337,416 @@ def solve_block(Q, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok, scale
         if warm and count == 0 and ok[g]:
             warm_hits += 1
     return total, warm_hits
+
+
+@njit(cache=True, nogil=True)
+def _two_sum(a, b):  # pragma: no cover - compiled
+    """Knuth's TwoSum: ``s + e == a + b`` exactly, with ``s = fl(a + b)``."""
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+@njit(cache=True, nogil=True)
+def _two_prod(a, b):  # pragma: no cover - compiled
+    """Dekker's TwoProduct (Veltkamp splitting, no FMA): ``p + e == a * b`` exactly."""
+    p = a * b
+    c = 134217729.0 * a  # 2**27 + 1
+    ah = c - (c - a)
+    al = a - ah
+    c = 134217729.0 * b
+    bh = c - (c - b)
+    bl = b - bh
+    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+@njit(cache=True, nogil=True)
+def _lu(A, k, perm):  # pragma: no cover - compiled
+    """In-place LU with partial pivoting of ``A[:k, :k]`` (``P A = L U``); False if singular."""
+    for c in range(k):
+        perm[c] = c
+    for c in range(k):
+        p = c
+        best = abs(A[c, c])
+        for i in range(c + 1, k):
+            if abs(A[i, c]) > best:
+                best = abs(A[i, c])
+                p = i
+        if not best > 0.0:  # also catches nan
+            return False
+        if p != c:
+            for j in range(k):
+                t = A[c, j]
+                A[c, j] = A[p, j]
+                A[p, j] = t
+            t = perm[c]
+            perm[c] = perm[p]
+            perm[p] = t
+        for i in range(c + 1, k):
+            f = A[i, c] / A[c, c]
+            A[i, c] = f
+            for j in range(c + 1, k):
+                A[i, j] -= f * A[c, j]
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _lu_solve(LU, perm, k, b, z):  # pragma: no cover - compiled
+    """``z = A^{-1} b`` from the factors of :func:`_lu`."""
+    for i in range(k):
+        s = b[perm[i]]
+        for j in range(i):
+            s -= LU[i, j] * z[j]
+        z[i] = s
+    for i in range(k - 1, -1, -1):
+        s = z[i]
+        for j in range(i + 1, k):
+            s -= LU[i, j] * z[j]
+        z[i] = s / LU[i, i]
+
+
+@njit(cache=True, nogil=True)
+def _refined_solve(K, k, b, LU, perm, z, res, dz):  # pragma: no cover - compiled
+    """Solve ``K z = b`` to working accuracy: LU, then iterative refinement with residuals
+    ``b - K z`` summed in double-double (TwoSum / TwoProduct), which converges to the
+    correctly rounded solution whenever ``cond(K) * 2^-53 < 1`` (Higham, *Accuracy and
+    Stability of Numerical Algorithms*, section 12.1). False if ``K`` is singular."""
+    for i in range(k):
+        for j in range(k):
+            LU[i, j] = K[i, j]
+    if not _lu(LU, k, perm):
+        return False
+    _lu_solve(LU, perm, k, b, z)
+    for _ in range(REFINE_STEPS):
+        for i in range(k):
+            s = b[i]
+            e = 0.0
+            for j in range(k):
+                p, ep = _two_prod(K[i, j], z[j])
+                s, es = _two_sum(s, -p)
+                e += es - ep
+            res[i] = s + e
+        _lu_solve(LU, perm, k, res, dz)
+        big = 0.0
+        step = 0.0
+        for i in range(k):
+            z[i] += dz[i]
+            big = max(big, abs(z[i]))
+            step = max(step, abs(dz[i]))
+        if not step > 1e-17 * big:  # converged (or nan, which the caller rejects)
+            break
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _basis_system(Q, a, n, m, bv, K, KT):  # pragma: no cover - compiled
+    r"""The basis matrix of blue's LP in the payoffs of the game at column ``a``, and its transpose.
+
+    Blue's LP: :math:`\min v` s.t. :math:`Q y + s - v \mathbf 1 = 0`, :math:`\mathbf 1^T y = 1`,
+    :math:`y, s \ge 0`. Basic variable r is ``bv[r]`` (columns ``0..n-1``, slacks ``n..n+m-1``),
+    v is always basic (last), so :math:`K = \begin{pmatrix} B & -\mathbf 1 \\ c^T & 0
+    \end{pmatrix}` with B the basic columns of ``[Q_g | I]`` and c = 1 on blue columns.
+    """
+    for r in range(m):
+        v = bv[r]
+        if v < n:
+            for i in range(m):
+                K[i, r] = Q[i, a + v]
+            K[m, r] = 1.0
+        else:
+            for i in range(m):
+                K[i, r] = 0.0
+            K[v - n, r] = 1.0
+            K[m, r] = 0.0
+    for i in range(m):
+        K[i, m] = -1.0
+    K[m, m] = 0.0
+    for i in range(m + 1):
+        for j in range(m + 1):
+            KT[i, j] = K[j, i]
+
+
+@njit(cache=True, nogil=True)
+def _pure_start(Q, a, n, m, bv):  # pragma: no cover - compiled
+    """A feasible basis of blue's LP: her best pure column jb (the first minimising
+    ``max_i Q_ij``), basic in the first row ib attaining that maximum, slacks elsewhere."""
+    jb = 0
+    wb = np.inf
+    for j in range(n):
+        w = Q[0, a + j]
+        for i in range(1, m):
+            w = max(w, Q[i, a + j])
+        if w < wb:
+            wb = w
+            jb = j
+    ib = 0
+    for i in range(1, m):
+        if Q[i, a + jb] > Q[ib, a + jb]:
+            ib = i
+    for r in range(m):
+        bv[r] = n + r
+    bv[ib] = jb
+
+
+@njit(cache=True, nogil=True)
+def refine_block(Q, ptr, games, basis, max_pivots, x, y, fixed):  # pragma: no cover - compiled
+    r"""Re-solve the listed games in their own payoffs ``Q``, from their bases, to working accuracy.
+
+    :func:`solve_block` pivots on the scaled payoffs and reads x and y off its basis inverse.
+    On a nearly singular optimal basis (rows or columns that agree up to ~1e-9, as the discount
+    1 - 1e-9 produces) the round-off of the scaling, amplified by the condition number, leaves
+    certificate gaps of ~1e-8, and reduced costs of that accuracy can stall the pivoting. This
+    is a second simplex for such games, on blue's LP in the original payoffs
+    (:func:`_basis_system`): every basis solve, blue's weights and value
+    :math:`K (w, v) = e_{m+1}`, red's strategy :math:`K^T (x, -v) = -e_{m+1}` and the pivot
+    column, is done by :func:`_refined_solve` (iterative refinement with double-double
+    residuals against the exact payoffs), so x, y and the reduced costs
+    :math:`x^T Q_j - v` (columns) and :math:`x_i` (slacks) are correct to working accuracy as
+    long as ``cond(K) < 2^53``.
+
+    It starts from ``basis[g]`` (local encoding of :func:`solve_block`) where that is regular
+    and primal feasible (basic values >= ``-EPS_FEAS``): a final basis of the scaled simplex
+    usually is, and is then usually optimal already. Otherwise, and also where that basis is
+    not optimal and has a negative basic value (which a degenerate pivot on a small element
+    would divide by), it starts from :func:`_pure_start`.
+
+    Pivoting. A primal pivot while a reduced cost is below ``-EPS_OPT``: Dantzig's rule
+    (reduced costs of columns over ``max(1, max |Q_g|)``, of slacks x_i), Bland's rule on a run
+    of degenerate pivots; ratio-test ties go to the largest pivot element (Bland: the smallest
+    variable), which keeps ``det K`` (it changes by the pivot element) as far from 0 as the
+    ties allow. The ratio test skips pivot elements below ``EPS_PIV``, so a basic value can
+    end slightly negative; where that is the larger defect, a dual pivot (the most negative
+    basic value leaves, the dual ratio test picks the column) repairs it. It stops when the
+    negative reduced costs and basic values together cost the certificate less than
+    ``EPS_GOOD`` (relative), or at ``max_pivots``.
+
+    ``games`` int64 (k,): the games to redo; ``basis`` int64 (G, m); ``max_pivots`` per game.
+    Where the method ends optimal, ``x[g]``, ``y`` over the game's columns (clipped to >= 0,
+    normalised) and ``basis[g]`` are rewritten and ``fixed[g]`` (bool (G,)) is set. Nothing
+    here is trusted: the caller's certificate (:func:`bounds`) decides.
+
+    Returns the number of pivots.
+    """
+    m = Q.shape[0]
+    k = m + 1
+    nmax = 1
+    for gi in range(games.size):
+        g = games[gi]
+        nmax = max(nmax, ptr[g + 1] - ptr[g])
+    K = np.empty((k, k))
+    KT = np.empty((k, k))
+    LU = np.empty((k, k))
+    perm = np.empty(k, dtype=np.int64)
+    b = np.zeros(k)
+    z = np.empty(k)
+    t = np.empty(k)
+    col = np.empty(k)
+    dirn = np.empty(k)
+    res = np.empty(k)
+    dz = np.empty(k)
+    d = np.empty(nmax)
+    alpha = np.empty(nmax)
+    inb = np.zeros(nmax + m, dtype=np.bool_)
+    bv = np.empty(m, dtype=np.int64)
+    total = 0
+    for gi in range(games.size):
+        g = games[gi]
+        a = ptr[g]
+        n = ptr[g + 1] - a
+        sc = 1.0
+        for i in range(m):
+            for j in range(n):
+                sc = max(sc, abs(Q[i, a + j]))
+        # ---- start: the given basis where regular and primal feasible
+        start = True
+        for r in range(m):
+            v = basis[g, r]
+            if v >= n or v < -m:
+                start = False
+            bv[r] = v if v >= 0 else n - v - 1
+            for s in range(r):
+                if bv[s] == bv[r]:
+                    start = False
+        for i in range(k):
+            b[i] = 0.0
+        b[m] = 1.0
+        if start:
+            _basis_system(Q, a, n, m, bv, K, KT)
+            start = _refined_solve(K, k, b, LU, perm, z, res, dz)
+            for r in range(m):  # weights, or slacks in the units of Q
+                if not z[r] >= -EPS_FEAS * (1.0 if bv[r] < n else sc):
+                    start = False
+        if not start:
+            _pure_start(Q, a, n, m, bv)
+            _basis_system(Q, a, n, m, bv, K, KT)
+            if not _refined_solve(K, k, b, LU, perm, z, res, dz):
+                continue  # cannot happen: det K = -1
+        for r in range(m):
+            inb[bv[r]] = True
+
+        # ---- simplex (z: basic values of the current basis)
+        optimal = False
+        bland = False
+        count = 0
+        while True:
+            for i in range(k):
+                b[i] = 0.0
+            b[m] = -1.0
+            if not _refined_solve(KT, k, b, LU, perm, t, res, dz):
+                break
+            for j in range(n):
+                d[j] = t[m]
+            for i in range(m):
+                ti = t[i]
+                for j in range(n):
+                    d[j] += ti * Q[i, a + j]
+            best = -EPS_OPT  # the entering reduced cost (over sc; slacks: x_i)
+            dmin = 0.0  # the most negative one
+            q = -1
+            for j in range(n):  # Dantzig: the most negative; Bland: the first below -EPS_OPT
+                if inb[j]:
+                    continue
+                dj = d[j] / sc
+                dmin = min(dmin, dj)
+                if dj < best and not (bland and q >= 0):
+                    best = dj
+                    q = j
+            for i in range(m):
+                if inb[n + i]:
+                    continue
+                dmin = min(dmin, t[i])
+                if t[i] < best and not (bland and q >= 0):
+                    best = t[i]
+                    q = n + i
+            p = -1  # the most negative basic value (weights; slacks over sc)
+            worst = 0.0
+            infeas = 0.0
+            for r in range(m):
+                zr = z[r] if bv[r] < n else z[r] / sc
+                if zr < worst:
+                    worst = zr
+                    p = r
+                infeas -= min(zr, 0.0)
+            if infeas - dmin <= EPS_GOOD:  # what is left costs the certificate less than
+                optimal = True             # EPS_GOOD (relative): done
+                break
+            if q >= 0 and -dmin < infeas:  # repair the larger defect first
+                q = -1
+            if start and q >= 0:  # pivot only from a basis with no negative basic value
+                start = False
+                for r in range(m):
+                    start |= z[r] < 0.0
+                if start:
+                    start = False
+                    for r in range(m):
+                        inb[bv[r]] = False
+                    _pure_start(Q, a, n, m, bv)
+                    for r in range(m):
+                        inb[bv[r]] = True
+                    _basis_system(Q, a, n, m, bv, K, KT)
+                    b[m] = 1.0
+                    if not _refined_solve(K, k, b, LU, perm, z, res, dz):
+                        break
+                    continue
+            start = False
+            if count >= max_pivots:
+                break
+            if q >= 0:  # primal pivot: q enters, the first basic value to reach 0 leaves
+                if q < n:
+                    for i in range(m):
+                        col[i] = Q[i, a + q]
+                    col[m] = 1.0
+                else:
+                    for i in range(k):
+                        col[i] = 0.0
+                    col[q - n] = 1.0
+                if not _refined_solve(K, k, col, LU, perm, dirn, res, dz):
+                    break
+                rmin = np.inf
+                for r in range(m):
+                    if dirn[r] > EPS_PIV:
+                        rmin = min(rmin, max(z[r], 0.0) / dirn[r])
+                if not rmin < np.inf:  # unbounded: impossible (v >= min Q)
+                    break
+                lim = rmin * (1.0 + EPS_TIE)
+                p = -1
+                for r in range(m):
+                    if dirn[r] > EPS_PIV and max(z[r], 0.0) / dirn[r] <= lim:
+                        if p < 0:
+                            p = r
+                        elif bland:
+                            if bv[r] < bv[p]:
+                                p = r
+                        elif dirn[r] > dirn[p]:
+                            p = r
+                bland = rmin <= 1e-14
+            else:  # dual pivot: negative basic p leaves, the first reduced cost to reach 0 enters
+                for i in range(k):
+                    b[i] = 0.0
+                b[p] = 1.0
+                if not _refined_solve(KT, k, b, LU, perm, dirn, res, dz):  # row p of K^-1
+                    break
+                for j in range(n):
+                    alpha[j] = dirn[m]
+                for i in range(m):
+                    di = dirn[i]
+                    for j in range(n):
+                        alpha[j] += di * Q[i, a + j]
+                amax = 0.0
+                for j in range(n):
+                    if not inb[j]:
+                        amax = max(amax, -alpha[j])
+                for i in range(m):
+                    if not inb[n + i]:
+                        amax = max(amax, -dirn[i])
+                rmin = np.inf
+                q = -1
+                for j in range(n + m):
+                    if inb[j]:
+                        continue
+                    aj = alpha[j] if j < n else dirn[j - n]
+                    if aj < -EPS_TIE * amax:
+                        dj = max(d[j] if j < n else t[j - n], 0.0) / -aj
+                        if dj < rmin or (dj == rmin and aj < (alpha[q] if q < n else
+                                                              dirn[q - n])):
+                            rmin = dj
+                            q = j
+                if q < 0:  # no column can repair row p: infeasible, impossible
+                    break
+                bland = False
+            inb[bv[p]] = False
+            bv[p] = q
+            inb[q] = True
+            count += 1
+            _basis_system(Q, a, n, m, bv, K, KT)
+            for i in range(k):
+                b[i] = 0.0
+            b[m] = 1.0
+            if not _refined_solve(K, k, b, LU, perm, z, res, dz):
+                break
+        total += count
+
+        # ---- strategies of an optimal basis
+        if optimal:
+            sx = 0.0
+            sy = 0.0
+            for i in range(m):
+                sx += max(t[i], 0.0)
+                if bv[i] < n:
+                    sy += max(z[i], 0.0)
+            if sx > 0.0 and sy > 0.0 and sx < np.inf and sy < np.inf:
+                for i in range(m):
+                    x[g, i] = max(t[i], 0.0) / sx
+                for j in range(n):
+                    y[a + j] = 0.0
+                for r in range(m):
+                    if bv[r] < n:
+                        y[a + bv[r]] = max(z[r], 0.0) / sy
+                    basis[g, r] = bv[r] if bv[r] < n else n - bv[r] - 1
+                fixed[g] = True
+        for r in range(m):
+            inb[bv[r]] = False
+    return total
 
 
 @njit(cache=True, nogil=True)

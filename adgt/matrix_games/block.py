@@ -22,7 +22,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import OptionError
-from .exact import ExactBlockSolver, _segment_argmin, block_bounds, solve_game_exact
+from .exact import (
+    ExactBlockSolver,
+    _segment_argmin,
+    block_bounds,
+    refine_strategies,
+    solve_game_exact,
+)
 from .lp import CvxpyGameSolver, solve_with_fallback
 from .solution import (
     CVXPY_SOLVERS,
@@ -189,15 +195,28 @@ class BlockSolver:
         return sol
 
     def _solve_exact(self, Q, ptr, warm: WarmStart | None, where) -> BlockSolution:
-        """The exact backend, with an LP for every game whose certificate does not close."""
+        """The exact backend, with an LP for every game whose certificate does not close.
+
+        A game whose simplex result fails (``ok`` false or a relative gap above 1e-10) first
+        gets the strategies of its final basis re-solved in ``Q`` itself
+        (:func:`~adgt.matrix_games.exact.refine_strategies`: a nearly singular optimal basis
+        costs the scaled simplex ~1e-8); only games whose certificate still does not close go
+        to the LP.
+        """
         res = self._exact.solve(Q, ptr, None if warm is None else warm.bases)
         x, y = res.x, res.y
-        self.stats.pivots += res.pivots
         self.stats.support_hits += res.warm_hits
         lower, upper = block_bounds(Q, ptr, x, y)
         colscale = np.maximum(1.0, res.scale)
         rel = (upper - lower) / colscale
         bad = ~res.ok | (rel > 1e-10)
+        if bad.any():  # first the bases' own strategies, re-solved in Q with refinement
+            fixed = refine_strategies(Q, ptr, res, np.flatnonzero(bad), self._exact.max_pivots)
+            x, y = res.x, res.y
+            lower, upper = block_bounds(Q, ptr, x, y)
+            rel = (upper - lower) / colscale
+            bad &= ~fixed | (rel > 1e-10)  # the certificate alone judges the rewritten ones
+        self.stats.pivots += res.pivots
         if bad.any():
             for g in np.flatnonzero(bad):
                 a, b = ptr[g], ptr[g + 1]

@@ -53,7 +53,7 @@ from numpy.typing import NDArray
 from ..errors import OptionError
 
 __all__ = ["ExactBlockSolver", "ExactBlockResult", "solve_game_exact", "undominated_mask",
-           "block_bounds"]
+           "block_bounds", "refine_strategies"]
 
 #: Reduced-cost optimality tolerance in the scaled problem (entries of Q' lie in [1, 2]).
 _EPS_D = 1e-12
@@ -252,6 +252,59 @@ def _solve_numba(Q: NDArray[np.float64], ptr: NDArray[np.int64],
                                         scale)
     return ExactBlockResult(x, y, out_basis, ok, int(pivots), int(warm), scale)
 
+
+def refine_strategies(Q: NDArray[np.float64], ptr: NDArray[np.int64], res: ExactBlockResult,
+                      games: NDArray[np.int64], max_pivots: int = 200) -> NDArray[np.bool_]:
+    """Re-solve ``games`` of a block in the original payoffs with refined arithmetic, in place.
+
+    The simplex of :meth:`ExactBlockSolver.solve` pivots on scaled payoffs; on a nearly
+    singular optimal basis (rows or columns that agree up to ~1e-9) the round-off of the
+    scaling, amplified by the condition number, leaves certificate gaps of ~1e-8 or stalls the
+    pivoting. This continues those games from their bases by a simplex on blue's LP in ``Q``
+    itself whose basis solves use iterative refinement with double-double residuals
+    (``_kernels.refine_block``), and overwrites ``res.x[g]``, ``res.y`` over the game's
+    columns and ``res.basis[g]`` where it ends optimal. The caller's certificate
+    (:func:`block_bounds`) decides whether the new strategies close.
+
+    Parameters
+    ----------
+    Q, ptr
+        The block passed to :meth:`ExactBlockSolver.solve`.
+    res : ExactBlockResult
+        Its result.
+    games : ndarray of int
+        The games to redo.
+    max_pivots : int
+        Pivot limit per game.
+
+    Returns
+    -------
+    ndarray of bool, shape (G,)
+        True for the games rewritten.
+
+    Examples
+    --------
+    >>> Q = np.array([[9.0, 6.0], [3.0, 12.0]])
+    >>> res = ExactBlockSolver(max_pivots=0).solve(Q, np.array([0, 2]))
+    >>> bool(res.ok[0])
+    False
+    >>> refine_strategies(Q, np.array([0, 2]), res, np.array([0])).tolist()
+    [True]
+    >>> res.x.tolist(), res.y.tolist()
+    ([[0.75, 0.25]], [0.5, 0.5])
+    """
+    from . import _kernels
+
+    Q = np.ascontiguousarray(Q, dtype=np.float64)
+    ptr = np.ascontiguousarray(ptr, dtype=np.int64)
+    _check_csr(ptr, Q.shape[1])
+    res.x = np.ascontiguousarray(res.x, dtype=np.float64)
+    res.y = np.ascontiguousarray(res.y, dtype=np.float64)
+    res.basis = np.ascontiguousarray(res.basis, dtype=np.int64)
+    fixed = np.zeros(ptr.size - 1, dtype=bool)
+    res.pivots += int(_kernels.refine_block(Q, ptr, np.ascontiguousarray(games, dtype=np.int64),
+                                            res.basis, max_pivots, res.x, res.y, fixed))
+    return fixed
 
 def undominated_mask(QL: NDArray[np.float64], QU: NDArray[np.float64],
                      ptr: NDArray[np.int64]) -> NDArray[np.bool_]:
