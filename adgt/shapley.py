@@ -240,6 +240,7 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
     """
     k, a = block.k, block.alpha
     ptr = game.act_ptr
+    gamma = game.model.discount
     Lout = L if Lout is None else Lout
     Uout = U if Uout is None else Uout
     chunks = _position_chunks(game)
@@ -260,14 +261,13 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
             gathered = game.act_next[cols], game.act_cost[cols, k]  # views
         else:
             cols, qptr, gathered = block.kept_columns(c, c0, c1, cptr, game)
-        QL = stage_payoffs(game, L, k, a, gathered=gathered)
-        solL = bs.solve(QL, qptr, block.sup_lo[c], where)
-        del QL
+        nxt, cost = gathered  # the stage games' payoffs gamma V[:, nxt] + cost (stage_payoffs)
+        solL = bs.solve_factored(value_rows(game, L, k, a), nxt, cost, gamma, qptr,
+                                 block.sup_lo[c], where)
         block.sup_lo[c] = solL.warm
         lowL, xL = solL.lower, solL.x
-        QU = stage_payoffs(game, U, k, a, gathered=gathered)
-        solU = bs.solve(QU, qptr, block.sup_up[c], where, extra_supports=solL.warm.supports)
-        del QU
+        solU = bs.solve_factored(value_rows(game, U, k, a), nxt, cost, gamma, qptr,
+                                 block.sup_up[c], where, extra_supports=solL.warm.supports)
         block.sup_up[c] = solU.warm
         upU, yU = solU.upper, solU.y
         # outward rounding: lowL / upU are floating-point sums of non-negative terms; make

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from ..errors import OptionError
 from .exact import (
+    ExactBlockResult,
     ExactBlockSolver,
     _segment_argmin,
     block_bounds,
@@ -179,8 +180,30 @@ class BlockSolver:
         """
         self.stats.games += ptr.size - 1
         if self._exact is not None:
-            return self._solve_exact(Q, ptr, warm, where)
+            Q = np.ascontiguousarray(Q, dtype=np.float64)
+            A = Q.shape[1]  # Q as the factored payoffs 1 * Q[:, j] + 0 (exact)
+            return self._solve_exact((Q, np.arange(A, dtype=np.int64), np.zeros(A), 1.0), ptr,
+                                     warm, where)
         return self._solve_lp(Q, ptr, warm, where, extra_supports)
+
+    def solve_factored(self, V: NDArray[np.float64], nxt: NDArray[np.int64],
+                       cost: NDArray[np.float64], gamma: float, ptr: NDArray[np.int64],
+                       warm: WarmStart | None = None, where: Callable[[int], str] | None = None,
+                       extra_supports: list[Support] | None = None) -> BlockSolution:
+        r""":meth:`solve` of the payoffs :math:`Q_{ij} = \gamma V_{i, n_j} + c_j`.
+
+        ``V`` (m, P) value rows, ``nxt`` (A,) their columns per blue action, ``cost`` (A,)
+        (a block's stage games: :func:`~adgt.stage_games.stage_payoffs` with ``gathered``).
+        The exact backend computes each game's payoffs inside its compiled loop and never
+        stores the (m, A) array; the cvxpy backends get it materialised. Same result as
+        :meth:`solve` of ``gamma * V[:, nxt] + cost`` (rounded in that order).
+        """
+        if self._exact is None:
+            Q = gamma * np.take(V, nxt, axis=1)
+            Q += cost
+            return self.solve(Q, ptr, warm, where, extra_supports)
+        self.stats.games += ptr.size - 1
+        return self._solve_exact((V, nxt, cost, gamma), ptr, warm, where)
 
     def _lp_solve(self, Qg: NDArray[np.float64], g: int,
                   where: Callable[[int], str] | None) -> MatrixGameSolution:
@@ -194,39 +217,52 @@ class BlockSolver:
         self.stats.fallbacks += max(used - 1, 0)
         return sol
 
-    def _solve_exact(self, Q, ptr, warm: WarmStart | None, where) -> BlockSolution:
-        """The exact backend, with an LP for every game whose certificate does not close.
+    def _solve_exact(self, fac: tuple, ptr, warm: WarmStart | None, where) -> BlockSolution:
+        r"""The exact backend, with an LP for every game whose certificate does not close.
 
-        A game whose simplex result fails (``ok`` false or a relative gap above 1e-10) first
-        gets the strategies of its final basis re-solved in ``Q`` itself
-        (:func:`~adgt.matrix_games.exact.refine_strategies`: a nearly singular optimal basis
-        costs the scaled simplex ~1e-8); only games whose certificate still does not close go
-        to the LP.
+        ``fac = (V, nxt, cost, gamma)``: the payoffs :math:`\gamma V_{:, n_j} + c_j`, which
+        the compiled kernel computes game by game (:meth:`ExactBlockSolver.solve_factored`,
+        certificate sums included). A game whose simplex result fails (``ok`` false or a
+        relative gap above 1e-10) first gets the strategies of its final basis re-solved in
+        its payoffs themselves (:func:`~adgt.matrix_games.exact.refine_strategies`: a nearly
+        singular optimal basis costs the scaled simplex ~1e-8); only games whose certificate
+        still does not close go to the LP. Both work on the failing games' payoffs alone,
+        gathered into a small block.
         """
-        res = self._exact.solve(Q, ptr, None if warm is None else warm.bases)
-        x, y = res.x, res.y
+        V, nxt, cost, gamma = fac
+        res = self._exact.solve_factored(V, nxt, cost, gamma, ptr,
+                                         None if warm is None else warm.bases)
+        x, y, lower, upper = res.x, res.y, res.lower, res.upper
         self.stats.support_hits += res.warm_hits
-        lower, upper = block_bounds(Q, ptr, x, y)
         colscale = np.maximum(1.0, res.scale)
         rel = (upper - lower) / colscale
-        bad = ~res.ok | (rel > 1e-10)
-        if bad.any():  # first the bases' own strategies, re-solved in Q with refinement
-            fixed = refine_strategies(Q, ptr, res, np.flatnonzero(bad), self._exact.max_pivots)
-            x, y = res.x, res.y
-            lower, upper = block_bounds(Q, ptr, x, y)
-            rel = (upper - lower) / colscale
-            bad &= ~fixed | (rel > 1e-10)  # the certificate alone judges the rewritten ones
-        self.stats.pivots += res.pivots
-        if bad.any():
-            for g in np.flatnonzero(bad):
-                a, b = ptr[g], ptr[g + 1]
-                sol = self._lp_solve(Q[:, a:b], g, where)
+        bad = np.flatnonzero(~res.ok | (rel > 1e-10))
+        if bad.size:
+            sizes = ptr[bad + 1] - ptr[bad]
+            sub_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+            cols = np.repeat(ptr[bad] - sub_ptr[:-1], sizes) + np.arange(int(sub_ptr[-1]))
+            Q = gamma * np.take(V, nxt[cols], axis=1)
+            Q += cost[cols]  # the failing games' payoffs, bit for bit those of the kernel
+            sub = ExactBlockResult(x[bad], y[cols], res.basis[bad], res.ok[bad])
+            fixed = refine_strategies(Q, sub_ptr, sub, np.arange(bad.size),
+                                      self._exact.max_pivots)
+            res.pivots += sub.pivots
+            lo, up = block_bounds(Q, sub_ptr, sub.x, sub.y)
+            # the certificate alone judges the rewritten ones
+            still = ~fixed | ((up - lo) / colscale[bad] > 1e-10)
+            for t in np.flatnonzero(still):
+                a, b = sub_ptr[t], sub_ptr[t + 1]
+                sol = self._lp_solve(Q[:, a:b], bad[t], where)
                 sol = purify(Q[:, a:b], sol) or sol
-                x[g] = sol.row_strategy
-                y[a:b] = sol.col_strategy
-                res.basis[g] = -np.arange(1, Q.shape[0] + 1)  # restart from the slack basis
-            lower, upper = block_bounds(Q, ptr, x, y)
-            rel = (upper - lower) / colscale
+                sub.x[t] = sol.row_strategy
+                sub.y[a:b] = sol.col_strategy
+                sub.basis[t] = -np.arange(1, Q.shape[0] + 1)  # restart from the slack basis
+            if still.any():
+                lo, up = block_bounds(Q, sub_ptr, sub.x, sub.y)
+            x[bad], y[cols], res.basis[bad] = sub.x, sub.y, sub.basis
+            lower[bad], upper[bad] = lo, up
+            rel[bad] = (up - lo) / colscale[bad]
+        self.stats.pivots += res.pivots
         self.stats.max_gap = max(self.stats.max_gap, float(rel.max(initial=0.0)))
         return BlockSolution(lower, upper, x, y, WarmStart(bases=res.basis))
 

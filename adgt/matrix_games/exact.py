@@ -344,6 +344,7 @@ def refine_strategies(Q: NDArray[np.float64], ptr: NDArray[np.int64], res: Exact
                                             res.basis, max_pivots, res.x, res.y, fixed))
     return fixed
 
+
 def undominated_mask(QL: NDArray[np.float64], QU: NDArray[np.float64],
                      ptr: NDArray[np.int64]) -> NDArray[np.bool_]:
     r"""Columns of a CSR block that the bracket cannot prove strictly dominated (compiled).
