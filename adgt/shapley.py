@@ -61,7 +61,7 @@ from .model import Model
 from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
-from .stage_games import stage_payoffs, value_rows
+from .stage_games import value_rows
 from .state_space import JointStateGraph
 
 __all__ = ["solve", "METHODS", "bellman_operator", "undominated_columns", "POLISH_MAX_CHOICES"]
@@ -102,7 +102,8 @@ def bellman_operator(game: JointStateGraph, V: NDArray[np.float64], *,
     up = np.zeros_like(V)
     for a in range(game.num_ammo):
         for k in range(game.num_graphs):
-            sol = bs.solve(stage_payoffs(game, V, k, a), game.act_ptr)
+            sol = bs.solve_factored(value_rows(game, V, k, a), game.act_next,
+                                    game.act_cost[:, k], game.model.discount, game.act_ptr)
             lo[a, k], up[a, k] = sol.lower, sol.upper
     return 0.5 * (lo + up), lo, up
 

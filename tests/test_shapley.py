@@ -208,3 +208,28 @@ def test_many_indistinguishable_robots_use_count_keys():
     assert sol.game.num_positions == 861
     assert sol.value() == pytest.approx(40 * adgt.solve(model.with_(robots=1)).value())
     assert sol.game.position_index([0] * 20 + [1] * 20) >= 0
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_bellman_operator_is_the_value_of_every_stage_game(seed):
+    """bellman_operator (stage games in factored form, solved and certified in one compiled
+    loop) against scipy's LP on the materialised stage games, at a random V."""
+    from adgt.shapley import bellman_operator
+    from conftest import lp_value
+
+    model = tiny_random_model(5, seed, K=3, ammo=2, robots=2)
+    game = adgt.JointStateGraph.from_model(model)
+    rng = np.random.default_rng(seed)
+    V = rng.random((game.num_ammo, game.num_graphs, game.num_positions)) * 10.0
+    TV, lo, up = bellman_operator(game, V)
+    # floating-point certificate sums (outward rounding comes later, in the iteration): the
+    # same value up to round-off
+    assert np.all(lo <= up + 1e-12 * np.maximum(1.0, np.abs(up)))
+    for a in range(game.num_ammo):
+        for k in range(game.num_graphs):
+            Q = stage_payoffs(game, V, k, a)
+            for p in range(game.num_positions):
+                want = lp_value(Q[:, game.act_ptr[p]:game.act_ptr[p + 1]])
+                assert lo[a, k, p] - 1e-9 * max(1.0, abs(want)) <= want
+                assert want <= up[a, k, p] + 1e-9 * max(1.0, abs(want))
+                assert TV[a, k, p] == pytest.approx(want, rel=1e-9, abs=1e-9)
