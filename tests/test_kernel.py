@@ -308,3 +308,16 @@ def test_undominated_factored_is_the_mask_of_the_materialised_payoffs():
     with pytest.raises(ValueError, match="nxt"):
         undominated_factored(np.array([0, 2]), np.array([0, 5]), np.zeros(2), VL[:, :1],
                              VU[:, :1], 1.0)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 5])
+def test_solve_returns_the_certificate_sums_of_its_strategies(m):
+    """The compiled solve computes each game's certificate sums in its own loop: they must be
+    block_bounds of the strategies it returns, bit for bit (also the m = 1 shortcut, ties)."""
+    rng = np.random.default_rng(40 + m)
+    for kind in ("continuous", "ties"):
+        Q, ptr = block(rng, m, rng.integers(1, 300, size=25), kind)
+        res = ExactBlockSolver().solve(Q, ptr)
+        lower, upper = block_bounds(Q, ptr, res.x, res.y)
+        np.testing.assert_array_equal(res.lower, lower)
+        np.testing.assert_array_equal(res.upper, upper)

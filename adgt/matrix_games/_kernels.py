@@ -5,7 +5,8 @@ CSR block (game g owns columns ``ptr[g]:ptr[g + 1]`` of a dense (m, A) payoff ar
 iteration, with work arrays allocated once per call (none per game). The functions are compiled
 on first use and cached on disk (``cache=True``; the cache directory is ``__pycache__`` beside
 this file, or ``NUMBA_CACHE_DIR`` when set). They release the GIL (``nogil=True``), so threads
-over independent blocks run in parallel.
+over independent blocks run in parallel. Helpers only called from compiled code have no
+CPython wrapper (``no_cpython_wrapper=True``: less to compile on a cold cache).
 
 The simplex is the same method as the NumPy reference ``exact._solve_numpy`` (see the
 :mod:`adgt.matrix_games.exact` docstring for the LP): Karlin's scaling to entries in [1, 2], warm
@@ -41,7 +42,7 @@ EPS_FEAS = 1e-14
 EPS_GOOD = 1e-12
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)
 def _factor(S, n, bv, m, M, Binv, xB):  # pragma: no cover - compiled
     """Gauss-Jordan inverse of the basis ``[S | I][:, bv]`` into Binv; ``xB = Binv 1``.
 
@@ -102,7 +103,7 @@ def _factor(S, n, bv, m, M, Binv, xB):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)
 def _multipliers(Binv, bv, n, m, u):  # pragma: no cover - compiled
     """Simplex multipliers u = c_B^T B^{-1} (c_B = 1 on blue columns, 0 on slacks), into u."""
     for i in range(m):
@@ -113,7 +114,7 @@ def _multipliers(Binv, bv, n, m, u):  # pragma: no cover - compiled
         u[i] = s
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)
 def _price(S, n, m, u, inb, bland, d):  # pragma: no cover - compiled
     """Entering variable: Dantzig (largest reduced cost) or Bland (first positive); -1: optimal.
 
@@ -235,8 +236,8 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
             out_basis[g, 0] = jb
             ok[g] = True
             warm_hits += 1
-            lower[g], upper[g] = _game_bounds(Q, 0, n, x, g, y, a, vals, offs, rows, lane,
-                                              stk, acc)
+            lower[g] = Q[0, jb]  # what _game_bounds gives for x = 1, y = e_jb (exact)
+            upper[g] = Q[0, jb]
             continue
         inv_span = 1.0 / (hi - lo) if hi > lo else 1.0
         for i in range(m):
@@ -816,7 +817,7 @@ def undominated(ptr, nxt, cost, VL, VU, gamma, keep):  # pragma: no cover - comp
     return keep
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)
 def _pairwise_leaf(vals, offs, t0, t1, lo, n, lane):  # pragma: no cover - compiled
     """One leaf (n <= 128) of :func:`_pairwise_sparse`: the sequential sum, or 8 lanes."""
     if n < 8:
@@ -838,7 +839,7 @@ def _pairwise_leaf(vals, offs, t0, t1, lo, n, lane):  # pragma: no cover - compi
     return res
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)
 def _pairwise_sparse(vals, offs, t0, t1, lo, n, lane, stk, acc):  # pragma: no cover - compiled
     """NumPy's pairwise sum of ``a[lo:lo + n]`` for a vector a that is zero except
     ``vals[t]`` at ``offs[t]``.
@@ -890,7 +891,7 @@ def _pairwise_sparse(vals, offs, t0, t1, lo, n, lane, stk, acc):  # pragma: no c
     return acc[0]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)
 def _game_bounds(Q, c0, n, x, g, y, a, vals, offs, rows, lane, stk, acc
                  ):  # pragma: no cover - compiled
     """:func:`bounds` of one game: its payoffs are ``Q[:, c0:c0 + n]``, its blue strategy
