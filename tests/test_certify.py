@@ -86,3 +86,186 @@ def test_steps_to_goal_of_the_security_strategy():
     H = certify.steps_to_goal(game, sec.ptr, sec.act, sec.prob)
     assert H[game.start_state] == 2.0  # 1 -> 2 or 3 -> 4
     assert np.all(H[:, :, game.terminal] == 0)
+
+
+# ---------------------------------------------------------------- the compiled residual loops
+def _lower_reference(ptr, nxt, cost, Vs, Vrows, X, omg, n, u, tiny):
+    """The residual check of every blue action, in plain Python floats (IEEE doubles, round to
+    nearest), with ``math.nextafter`` for every margin: the loop the compiled kernel screens."""
+    import math
+    P, m = ptr.size - 1, Vrows.shape[0]
+    coef, absolute = (2 * n + 4) * u, (n + 4) * 16 * tiny
+    miss, need_out = np.zeros(P), np.zeros(P)
+    for p in range(P):
+        vs, worst, need = float(Vs[p]), 0.0, 0.0
+        for c in range(int(ptr[p]), int(ptr[p + 1])):
+            C, j = float(cost[c]), int(nxt[c])
+            S = E = 0.0
+            nz = False
+            for i in range(m):
+                xr, vn = float(X[p, i]), float(Vrows[i, j])
+                t2 = omg * vn
+                t3 = vn - vs
+                R = (C - t2) + t3
+                B = C + t2 + abs(t3)
+                S += xr * R
+                E += xr * B
+                nz = nz or (xr > 0 and B > 0)
+            margin = math.nextafter(E * coef, math.inf) + absolute if nz else 0.0
+            if not margin <= S:
+                d = margin - S if margin > S else math.inf
+                worst = max(worst, d)
+                need = max(need, d / C if C > 0 else math.inf)
+        miss[p], need_out[p] = worst, need
+    return miss, need_out
+
+
+def _upper_reference(seg, act, q, pos_of, nxt, cost, Vs, Vrows, omg, n0, u, tiny):
+    import math
+    P, m = seg.size - 1, Vrows.shape[0]
+    miss, need_out = np.zeros(P), np.zeros(P)
+    for p in range(P):
+        lo, hi = int(seg[p]), int(seg[p + 1])
+        if hi == lo:
+            continue
+        vs = float(Vs[pos_of[p]])
+        n = n0 + (hi - lo)
+        coef = (2 * n + 4) * u
+        paid = 0.0
+        for e in range(lo, hi):
+            paid += float(q[e]) * float(cost[act[e]])
+        worst = -math.inf
+        for i in range(m):
+            S = E = 0.0
+            nz = False
+            for e in range(lo, hi):
+                C, vn, y = float(cost[act[e]]), float(Vrows[i, nxt[act[e]]]), float(q[e])
+                t2 = omg * vn
+                t3 = vn - vs
+                R = (C - t2) + t3
+                B = C + t2 + abs(t3)
+                S += y * R
+                E += y * B
+                nz = nz or (y > 0 and B > 0)
+            margin = math.nextafter(E * coef, math.inf) + (n + 4) * 16 * tiny if nz else 0.0
+            t = S + margin
+            worst = max(worst, t) if t == t else math.inf
+        if worst > 0:
+            miss[p] = worst
+            need_out[p] = worst / paid if paid > 0 else math.inf
+    return miss, need_out
+
+
+def _residual_case(rng, m, P, scale, omg):
+    """Random check inputs where many actions sit on their margin: each position's value is the
+    stage payoff of one of its actions, computed in floating point (like a best response)."""
+    deg = rng.choice([1, 3, 15, 16, 17, 40], size=P)
+    ptr = np.concatenate([[0], np.cumsum(deg)]).astype(np.int64)
+    A = int(ptr[-1])
+    nxt = rng.integers(0, P, A).astype(np.int64)
+    kind = rng.integers(0, 4)
+    if kind == 0:    # subnormal and zero costs and values: the margins' subnormal terms
+        cost = rng.integers(0, 4, A) * 2.0**-1074
+        Vrows = rng.integers(0, 50, (m, P)) * 2.0**-1074
+    elif kind == 1:  # waiting nearly free next to large values
+        cost = np.where(rng.random(A) < 0.3, 1e-9, rng.choice([2.0, 4.0, 8.0], A))
+        Vrows = rng.uniform(0, scale, (m, P))
+    else:
+        cost = rng.uniform(0, 8, A) * (rng.random(A) < 0.9)
+        Vrows = rng.uniform(0, scale, (m, P))
+    X = rng.dirichlet(np.ones(m), P) * (rng.random((P, m)) < 0.8)
+    X[X.sum(axis=1) == 0, 0] = 1.0
+    Vs = np.empty(P)
+    for p in range(P):  # tie each position to one action's payoff (or push it just off)
+        c = int(rng.integers(ptr[p], ptr[p + 1]))
+        vn = float(X[p] @ Vrows[:, nxt[c]])
+        Vs[p] = (cost[c] + (1.0 - omg) * vn) * (1.0 + rng.choice([-2.0**-50, 0.0, 2.0**-50,
+                                                                   -1e-3]))
+    if kind == 3:    # the non-finite and negative corner cases
+        Vrows.flat[rng.integers(0, Vrows.size, 3)] = [np.inf, np.nan, -1.0]
+        Vs[rng.integers(0, P)] = -np.inf
+    return ptr, nxt, cost, Vs, np.ascontiguousarray(Vrows), np.ascontiguousarray(X)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 4])
+def test_lower_kernel_is_the_plain_residual_check_bit_for_bit(m):
+    # the compiled loop screens the margins (no nextafter where a sum clears them by far);
+    # deficits and relative needs must be those of checking every action exactly
+    kernels = certify._kernels()
+    rng = np.random.default_rng(m)
+    kinds = np.zeros(2, dtype=int)
+    for case in range(40):
+        omg = [0.0, 1e-9, 0.5, 0.05][case % 4]
+        ptr, nxt, cost, Vs, Vrows, X = _residual_case(rng, m, 9, 10.0 ** rng.integers(0, 10),
+                                                      omg)
+        n = 7 + m
+        want = _lower_reference(ptr, nxt, cost, Vs, Vrows, X, omg, n, certify.UNIT_ROUNDOFF,
+                                certify._TINY)
+        miss, need = np.full(9, -1.0), np.full(9, -1.0)
+        kernels.lower(ptr, nxt, cost, Vs, Vrows, X, omg, n, certify.UNIT_ROUNDOFF,
+                      certify._TINY, miss, need)
+        assert np.array_equal(miss.view(np.int64), want[0].view(np.int64)), case
+        assert np.array_equal(need.view(np.int64), want[1].view(np.int64)), case
+        kinds += [(want[0] > 0).sum(), (want[0] == 0).sum()]
+    assert kinds.min() > 20  # failing and passing positions both
+
+
+@pytest.mark.parametrize("m", [1, 3])
+def test_upper_kernel_is_the_plain_residual_check_bit_for_bit(m):
+    kernels = certify._kernels()
+    rng = np.random.default_rng(10 + m)
+    failing = 0
+    for case in range(40):
+        omg = [0.0, 1e-9, 0.5, 0.05][case % 4]
+        ptr, nxt, cost, Vs, Vrows, X = _residual_case(rng, m, 9, 10.0 ** rng.integers(0, 10),
+                                                      omg)
+        # blue's support: 1-3 of each position's actions, with probabilities
+        sup = [rng.choice(np.arange(ptr[p], ptr[p + 1]), size=min(int(rng.integers(1, 4)),
+                                                                   int(ptr[p + 1] - ptr[p])),
+                          replace=False) for p in range(9)]
+        seg = np.concatenate([[0], np.cumsum([s.size for s in sup])]).astype(np.int64)
+        act = np.concatenate(sup).astype(np.int64)
+        q = np.concatenate([rng.dirichlet(np.ones(s.size)) for s in sup])
+        # the values sit on blue's payoff against the worst red move (or just off it)
+        Vs = np.array([max(float(q[seg[p]:seg[p + 1]] @ (cost[act[seg[p]:seg[p + 1]]]
+                                                          + (1 - omg) * Vrows[i, nxt[act[
+                                                              seg[p]:seg[p + 1]]]]))
+                           for i in range(m)) for p in range(9)])
+        Vs *= 1.0 + rng.choice([-1, 0, 0, 1], 9) * 2.0**-50
+        args = (seg, act, q, np.arange(9), nxt, cost, Vs, Vrows, omg, 6,
+                certify.UNIT_ROUNDOFF, certify._TINY)
+        want = _upper_reference(*args)
+        miss, need = np.zeros(9), np.zeros(9)
+        kernels.upper(*args, miss, need)
+        assert np.array_equal(miss.view(np.int64), want[0].view(np.int64)), case
+        assert np.array_equal(need.view(np.int64), want[1].view(np.int64)), case
+        failing += int((want[0] > 0).sum())
+    assert failing > 0
+
+
+def test_the_margin_screen_never_passes_a_sum_below_the_margin():
+    # the kernels skip nextafter where S clears M' = fl(fl(e (1 + 2u)) + absolute + tiny);
+    # M' must be at least the exact margin fl(nextafter(e) + absolute) for every e >= 0 (normal,
+    # subnormal, zero, the overflow end), and negative or NaN e must not pass the screen
+    import math
+    k = certify._kernels()
+    u, tiny = certify.UNIT_ROUNDOFF, certify._TINY
+    big = np.finfo(np.float64).max
+    rng = np.random.default_rng(0)
+    es = [0.0, -0.0, tiny, 3 * tiny, 2.0**-1022 - tiny, 2.0**-1022, 2.0**-1021, 1.0, 1.5,
+          2.0 - 2.0**-52, big / 2, math.nextafter(big, 0), big, math.inf,
+          *(rng.integers(1, 2**52, 50) * tiny).tolist(), *(10.0 ** rng.uniform(-300, 300, 200))]
+    for n in (5, 8, 13, 40):
+        absolute = (n + 4) * 16 * tiny
+        up1, absolute1 = k._screen_constants(absolute, u, tiny)
+        for e in es:
+            margin = math.nextafter(e, math.inf) + absolute
+            assert k._bound(e, up1, absolute1) >= margin, (n, e)
+            for S in (margin, math.nextafter(margin, -math.inf), math.nextafter(margin, math.inf),
+                      e, e + absolute):
+                if k._clears(S, e, True, 1.0, up1, absolute1):  # (coef 1: E * coef = e)
+                    assert margin <= S, (n, e, S)
+        for e in (-tiny, -1.0, -big, -math.inf, math.nan):
+            assert not k._clears(math.inf, e, True, 1.0, up1, absolute1)
+        assert k._clears(0.0, 1.0, False, 1.0, up1, absolute1)  # no positive term: margin 0
+        assert not k._clears(-tiny, 1.0, False, 1.0, up1, absolute1)
