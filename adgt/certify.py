@@ -141,7 +141,8 @@ def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArra
     ok = np.ones(L.shape, dtype=bool)
     deficit = np.zeros(L.shape)
     need = np.zeros(L.shape)
-    ptr, nxt, cost = game.act_ptr, game.act_next, game.act_cost
+    ptr, nxt = game.act_ptr, game.act_next
+    cost = np.ascontiguousarray(game.act_cost.T)  # (K, A): graph k's costs contiguous
     layers = range(game.num_ammo) if layers is None else layers
     miss = np.zeros(game.num_positions)
     per = np.zeros(game.num_positions)
@@ -152,8 +153,8 @@ def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArra
             n = cost_roundings(game) + r_omg + 4 + m
             X = np.ascontiguousarray(red_prob[a, k][:, list(rows)])  # (P, m)
             Vrows = np.stack([L[a if r == k else a - 1, r] for r in rows])
-            _kernels().lower(ptr, nxt, np.ascontiguousarray(cost[:, k]), L[a, k], Vrows, X, omg,
-                             n, UNIT_ROUNDOFF, _TINY, miss, per)
+            _kernels().lower(ptr, nxt, cost[k], L[a, k], Vrows, X, omg, n, UNIT_ROUNDOFF, _TINY,
+                             miss, per)
             ok[a, k] = miss <= 0
             deficit[a, k] = miss
             need[a, k] = per
@@ -179,7 +180,8 @@ def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArra
     excess = np.zeros(U.shape)
     need = np.zeros(U.shape)
     layers = range(A1) if layers is None else layers
-    cost_all = game.act_cost
+    cost_all = np.ascontiguousarray(game.act_cost.T)  # (K, A)
+    pos_of = np.arange(P)
     for a in layers:
         for k in range(K):
             s0 = game.flat_index(a, k, 0)  # the block's states are s0 .. s0 + P - 1
@@ -187,8 +189,8 @@ def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArra
             miss = np.zeros(P)
             per = np.zeros(P)
             Vrows = np.stack([U[a if r == k else a - 1, r] for r in game.red_rows(k, a)])
-            _kernels().upper(seg, blue_act, blue_prob, np.arange(P), game.act_next,
-                             np.ascontiguousarray(cost_all[:, k]), U[a, k], Vrows, omg,
+            _kernels().upper(seg, blue_act, blue_prob, pos_of, game.act_next, cost_all[k],
+                             U[a, k], Vrows, omg,
                              cost_roundings(game) + r_omg + 4, UNIT_ROUNDOFF, _TINY, miss, per)
             ok[a, k] = miss <= 0
             excess[a, k] = miss
