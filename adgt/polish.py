@@ -16,16 +16,18 @@ A. J. Hoffman and R. M. Karp, "On nonterminating stochastic games", Management S
 from __future__ import annotations
 
 import warnings
-from dataclasses import replace
+import weakref
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .certify import inflate_lower, inflate_upper, verify_bracket
+from .certify import Verification, inflate_lower, inflate_upper, verify_bracket
 from .errors import ConvergenceWarning, SolverError
 from .matrix_games import BlockSolver
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
 from .stage_games import stage_payoffs
+from .state_space import JointStateGraph
 
 __all__ = ["polish_bracket", "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
 
@@ -92,6 +94,60 @@ def _current(res: SolveResult) -> dict:
             "blue_prob": res.blue_prob}
 
 
+@dataclass(frozen=True, eq=False)
+class _Proof:
+    """A :func:`~adgt.certify.verify_bracket` outcome and copies of exactly what it checked.
+
+    ``arrays``: copies of ``(L, U, red_prob, blue_ptr, blue_act, blue_prob)`` taken right
+    after the check, so that a later in-place change of the originals cannot go unnoticed.
+    """
+
+    game: JointStateGraph
+    arrays: tuple
+    verification: Verification
+
+    @classmethod
+    def of(cls, game: JointStateGraph, ver: Verification, L, U, strategies: dict) -> _Proof:
+        return cls(game, tuple(np.array(a, copy=True) for a in (L, U, *_ordered(strategies))),
+                   ver)
+
+
+def _ordered(strategies: dict) -> tuple:
+    return tuple(strategies[k] for k in ("red_prob", "blue_ptr", "blue_act", "blue_prob"))
+
+
+def _same_bits(a, b) -> bool:
+    """Whether two arrays are equal bit for bit (dtype, shape and every byte)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return (a.dtype == b.dtype and a.shape == b.shape
+            and np.array_equal(np.ascontiguousarray(a).reshape(-1).view(np.uint8),
+                               np.ascontiguousarray(b).reshape(-1).view(np.uint8)))
+
+
+#: The polish's verification of each result it returned (one entry per result, dropped with it).
+_PROOFS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def take_proof(res: SolveResult) -> Verification | None:
+    """The verification :func:`polish_bracket` computed for exactly ``res``'s bracket, or None.
+
+    The check of a bracket is a deterministic function of the game and the six arrays
+    (``v_lower``, ``v_upper`` and the strategies' ``red_prob``, ``blue_ptr``, ``blue_act``,
+    ``blue_prob``): the same inputs give the same outcome. So a check need not be repeated
+    when its record is for this very result object, on the same game object, and each array
+    is bit for bit the copy taken when it was checked. Anything else (another result, an
+    array replaced or changed in place, a result that went through pickling) returns None:
+    check again. The record is removed (used once).
+    """
+    rec = _PROOFS.pop(res, None)
+    if rec is None or rec.game is not res.game:
+        return None
+    now = (res.v_lower, res.v_upper, *_ordered(_current(res)))
+    if not all(_same_bits(a, b) for a, b in zip(rec.arrays, now, strict=True)):
+        return None
+    return rec.verification
+
+
 def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tuple | None:
     """Combine a candidate (strategies and their best-response values) with the bracket.
 
@@ -99,7 +155,8 @@ def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tup
     (:func:`~adgt.certify.inflate_lower`, :func:`~adgt.certify.inflate_upper`); then, state by
     state, the better of the old and the new bound is kept together with the strategy that
     proves it, and the combination is verified as a whole. Returns ``(L, U, strategies,
-    whole)`` or None when nothing was proved (``whole``: the candidate won everywhere).
+    whole, proof)`` or None when nothing was proved (``whole``: the candidate won everywhere;
+    ``proof``: the verification of exactly the returned arrays, :class:`_Proof`).
     """
     game = res.game
     lo, up = values
@@ -128,7 +185,7 @@ def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tup
     if not ver.ok or np.any(newL > newU):
         return None
     whole = bool(takeL.all() and takeU.all())
-    return newL, newU, strat, whole
+    return newL, newU, strat, whole, _Proof.of(game, ver, newL, newU, strat)
 
 
 def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) -> SolveResult:
@@ -152,7 +209,7 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) 
     L, U = res.v_lower, res.v_upper
     mid_lo, mid_up = L, U
     cur = _current(res)
-    polished, raw, warm = False, None, None
+    polished, raw, warm, proof = False, None, None, None
     for r in range(rounds + 1):
         gaps = relative_gap(L, U, floor)
         gap, total = float(gaps.max()), float(gaps.sum())
@@ -172,7 +229,7 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) 
             if r > 0:
                 break
             continue
-        L, U, cur, whole = out
+        L, U, cur, whole, proof = out
         polished = True
         raw = values if (r == 0 or whole) else None
         if r > 0 and float(relative_gap(L, U, floor).sum()) > progress * total:
@@ -180,5 +237,7 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) 
     if not polished:
         return res
     gap = float(relative_gap(L, U, floor).max())
-    return replace(res, v_lower=L, v_upper=U, **cur, gap=gap, polished=True,
-                   best_response_values=raw)
+    out = replace(res, v_lower=L, v_upper=U, **cur, gap=gap, polished=True,
+                  best_response_values=raw)
+    _PROOFS[out] = proof  # the last accepted candidate's check of these arrays (take_proof)
+    return out

@@ -58,7 +58,7 @@ from .errors import ConvergenceWarning, OptionError, SolverError
 from .matrix_games import SOLVERS, BlockSolver, WarmStart
 from .matrix_games.exact import _segment_argmin, undominated_mask
 from .model import Model
-from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket
+from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket, take_proof
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
 from .stage_games import stage_payoffs
@@ -677,13 +677,17 @@ def _final_verification(res: SolveResult, L0, U0, start: dict) -> SolveResult:
 
     A bracket that fails is raised/lowered by the round-off it needs with the same
     strategies; if that cannot be proved either, the verified starting bracket (the
-    security strategy's bound and 0) is returned, not converged.
+    security strategy's bound and 0) is returned, not converged. The check is not repeated
+    when the polish already made it on exactly these arrays (:func:`~adgt.polish.take_proof`:
+    the same result and game objects, every array bit for bit what was checked).
     """
     game = res.game
     floor = value_floor(res.model)
     L, U = res.v_lower, res.v_upper
     cur = _current(res)
-    ver = verify_bracket(game, L, U, **cur)
+    ver = take_proof(res)
+    if ver is None:
+        ver = verify_bracket(game, L, U, **cur)
     if not ver.ok and not ver.structure:
         if not ver.lower_ok.all():
             L, _ = inflate_lower(game, L, cur["red_prob"])
