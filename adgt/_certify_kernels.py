@@ -3,19 +3,22 @@
 ``u`` is the unit roundoff and ``tiny`` the smallest subnormal; the operations and their order
 per term are those the module notes of :mod:`adgt.certify` analyse.
 
-Screening. The rounding margin of a term sum is ``fl(nextafter(e, inf) + a)`` with
-``e = fl(E * coef)`` and ``a`` a small multiple of ``tiny``; ``nextafter`` is a library call,
-about as costly as the rest of a blue action's check. For ``e >= 0`` the bound
-``M' = fl(fl(e * (1 + 2u)) + (a + tiny))`` is never below the margin: for a normal e the exact
-product ``e + e 2^-52`` is at least ``e + ulp(e) = nextafter(e, inf)`` (an overflow rounds to
-``inf``, which is also ``nextafter(max, inf)``), so its rounding is too (rounding to nearest
-is monotone); for a subnormal or zero e, ``fl(e (1 + 2u)) >= e`` and ``nextafter(e, inf) =
-e + tiny``; ``a + tiny`` is exact (a multiple of tiny below 2^52 tiny); and ``fl(x + y)`` is
-monotone in x and y. So a term sum that clears ``M'`` clears the margin, and only the others
-(a NaN fails every comparison, so it is among them) are checked with the exact expression.
-The outputs are therefore bit-identical to checking every action with ``nextafter``. The
-lower check screens blocks of :data:`CHUNK` actions with a branch-free loop (the common case:
-every action clears its margin) and checks a block action by action only when one does not.
+Screening (:func:`lower`). The rounding margin of a term sum is ``fl(nextafter(e, inf) + a)``
+with ``e = fl(E * coef)`` and ``a`` a small multiple of ``tiny``; ``nextafter`` is a library
+call, and calling it for every blue action was about half the time of the check. For every
+``e >= 0`` (zero of either sign, subnormal, normal, ``inf``) the bound
+``M' = fl(fl(e * (1 + 2u)) + (a + tiny))`` is never below the margin: for a normal e in
+``[2^q, 2^(q+1))`` the exact product ``e + e 2^-52`` is at least ``e + 2^(q-52) =
+nextafter(e, inf)`` (a double, or the overflow to ``inf``, which is then also
+``nextafter(max, inf)``), so its rounding is too (rounding to nearest is monotone); for a
+subnormal or zero e, ``fl(e (1 + 2u)) >= e`` and ``nextafter(e, inf) = e + tiny``; ``a + tiny``
+is exact (a small multiple of tiny); and ``fl(x + y)`` is monotone in x and y. So a sum that
+clears ``M'`` clears the margin, and only the others (a NaN or a negative e fails the screen,
+so they are among them) are checked with the exact expression: the outputs are bit-identical
+to checking every action with ``nextafter`` (tested against a plain-Python loop). Blocks of
+:data:`CHUNK` actions are screened with a branch-free loop (the common case: every action
+clears its margin), and a block is checked action by action only when one does not.
+:func:`upper` runs over blue's support only and keeps the plain loop.
 """
 
 from __future__ import annotations
@@ -201,13 +204,8 @@ def lower(ptr, nxt, cost, Vs, Vrows, X, omg, n, u, tiny, miss_out,
 
 @njit(cache=True, nogil=True)
 def upper(seg, act, q, pos_of, nxt, cost, Vs, Vrows, omg, n0, u, tiny, miss_out,
-          need_out):  # pragma: no cover - compiled
-    """Per position with a blue strategy: worst excess of ``sum_j y_j R_rj`` over the rows.
-
-    Only excesses above 0 are written. A row whose screened sum ``fl(S + M')`` (module notes)
-    is at most 0 has ``fl(S + margin) <= 0`` too and cannot change a positive maximum, so it
-    is skipped; the others are computed exactly.
-    """
+          need_out):  # pragma: no cover
+    """Per position with a blue strategy: worst excess of ``sum_j y_j R_rj`` over the rows."""
     P = seg.size - 1
     m = Vrows.shape[0]
     absolute_base = 16 * tiny
@@ -218,8 +216,6 @@ def upper(seg, act, q, pos_of, nxt, cost, Vs, Vrows, omg, n0, u, tiny, miss_out,
         vs = Vs[pos_of[p]]
         n = n0 + (hi - lo)
         coef = (2 * n + 4) * u
-        absolute = (n + 4) * absolute_base
-        up1, absolute1 = _screen_constants(absolute, u, tiny)
         paid = 0.0
         for e in range(lo, hi):
             paid += q[e] * cost[act[e]]
@@ -239,13 +235,7 @@ def upper(seg, act, q, pos_of, nxt, cost, Vs, Vrows, omg, n0, u, tiny, miss_out,
                 E += q[e] * B
                 if q[e] > 0 and B > 0:
                     nz = True
-            if nz:
-                ec = E * coef
-                if ec >= 0.0 and S + _bound(ec, up1, absolute1) <= 0.0:
-                    continue
-                margin = np.nextafter(ec, np.inf) + absolute
-            else:
-                margin = 0.0
+            margin = np.nextafter(E * coef, np.inf) + (n + 4) * absolute_base if nz else 0.0
             t = S + margin
             worst = max(worst, t) if t == t else np.inf  # (a NaN fails)
         if worst > 0:
