@@ -99,7 +99,8 @@ class _Proof:
     """A :func:`~adgt.certify.verify_bracket` outcome and copies of exactly what it checked.
 
     ``arrays``: copies of ``(L, U, red_prob, blue_ptr, blue_act, blue_prob)`` taken right
-    after the check, so that a later in-place change of the originals cannot go unnoticed.
+    after the check, so that a later in-place change of the originals cannot go unnoticed
+    (about 12 doubles per state, one record at a time).
     """
 
     game: JointStateGraph
@@ -155,8 +156,8 @@ def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tup
     (:func:`~adgt.certify.inflate_lower`, :func:`~adgt.certify.inflate_upper`); then, state by
     state, the better of the old and the new bound is kept together with the strategy that
     proves it, and the combination is verified as a whole. Returns ``(L, U, strategies,
-    whole, proof)`` or None when nothing was proved (``whole``: the candidate won everywhere;
-    ``proof``: the verification of exactly the returned arrays, :class:`_Proof`).
+    whole, ver)`` or None when nothing was proved (``whole``: the candidate won everywhere;
+    ``ver``: the :class:`~adgt.certify.Verification` of exactly the returned arrays).
     """
     game = res.game
     lo, up = values
@@ -185,7 +186,7 @@ def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tup
     if not ver.ok or np.any(newL > newU):
         return None
     whole = bool(takeL.all() and takeU.all())
-    return newL, newU, strat, whole, _Proof.of(game, ver, newL, newU, strat)
+    return newL, newU, strat, whole, ver
 
 
 def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) -> SolveResult:
@@ -229,7 +230,10 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) 
             if r > 0:
                 break
             continue
-        L, U, cur, whole, proof = out
+        L, U, cur, whole, ver = out
+        # copies of what was just checked (before anything else runs; one record at a time)
+        proof = None
+        proof = _Proof.of(res.game, ver, L, U, cur)
         polished = True
         raw = values if (r == 0 or whole) else None
         if r > 0 and float(relative_gap(L, U, floor).sum()) > progress * total:
