@@ -17,7 +17,8 @@ clears ``M'`` clears the margin, and only the others (a NaN or a negative e fail
 so they are among them) are checked with the exact expression: the outputs are bit-identical
 to checking every action with ``nextafter`` (tested against a plain-Python loop). Blocks of
 :data:`CHUNK` actions are screened with a branch-free loop (the common case: every action
-clears its margin), and a block is checked action by action only when one does not.
+clears its margin; written out for three red moves, fewer padded), and a block is checked
+action by action only when one does not.
 :func:`upper` runs over blue's support only and keeps the plain loop.
 """
 
@@ -30,69 +31,6 @@ __all__ = ["lower", "upper", "CHUNK"]
 
 #: Blue actions screened together by :func:`lower` before any of them is checked exactly.
 CHUNK = 16
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _term(xr, vn, vs, C, omg):  # pragma: no cover - compiled
-    """``(x_r R, x_r B, x_r > 0 and B > 0)`` of one (action, red move) term.
-
-    The same operations, in the same order per term as the module notes of
-    :mod:`adgt.certify` describe: ``R = (C - t2) + t3``, ``B = C + t2 + |t3|`` with
-    ``t2 = (1 - gamma) V(n)``, ``t3 = V(n) - V(s)`` (numba keeps IEEE semantics: no
-    fast-math, so no reassociation).
-    """
-    t2 = omg * vn
-    t3 = vn - vs
-    R = (C - t2) + t3
-    B = C + t2 + abs(t3)
-    return xr * R, xr * B, (xr > 0) & (B > 0)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sums3(c, nxt, cost, vs, V0, V1, V2, x0, x1, x2, omg):  # pragma: no cover - compiled
-    """``(S, E, nz)`` of blue action c over three red moves, ``S = ((0 + a_0) + a_1) + a_2``.
-
-    The order of ``S = 0; S += x_r R_r`` over r (:func:`_sums`), written out.
-    """
-    C = cost[c]
-    j = nxt[c]
-    a0, b0, z0 = _term(x0, V0[j], vs, C, omg)
-    a1, b1, z1 = _term(x1, V1[j], vs, C, omg)
-    a2, b2, z2 = _term(x2, V2[j], vs, C, omg)
-    return ((0.0 + a0) + a1) + a2, ((0.0 + b0) + b1) + b2, z0 | z1 | z2
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sums2(c, nxt, cost, vs, V0, V1, x0, x1, omg):  # pragma: no cover - compiled
-    """:func:`_sums3` for two red moves."""
-    C = cost[c]
-    j = nxt[c]
-    a0, b0, z0 = _term(x0, V0[j], vs, C, omg)
-    a1, b1, z1 = _term(x1, V1[j], vs, C, omg)
-    return (0.0 + a0) + a1, (0.0 + b0) + b1, z0 | z1
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sums1(c, nxt, cost, vs, V0, x0, omg):  # pragma: no cover - compiled
-    """:func:`_sums3` for one red move."""
-    a0, b0, z0 = _term(x0, V0[nxt[c]], vs, cost[c], omg)
-    return 0.0 + a0, 0.0 + b0, z0
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _sums(c, p, nxt, cost, vs, Vrows, X, omg):  # pragma: no cover - compiled
-    """``(S, E, nz)`` of blue action c at position p over any number of red moves."""
-    C = cost[c]
-    j = nxt[c]
-    S = 0.0
-    E = 0.0
-    nz = False
-    for i in range(Vrows.shape[0]):
-        a, b, z = _term(X[p, i], Vrows[i, j], vs, C, omg)
-        S += a
-        E += b
-        nz |= z
-    return S, E, nz
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -116,26 +54,24 @@ def _clears(S, E, nz, coef, up1, absolute1):  # pragma: no cover - compiled
     return S >= 0.0
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _deficit(S, E, nz, coef, absolute):  # pragma: no cover - compiled
-    """How far S misses its exact margin ``fl(nextafter(E coef) + absolute)``; <= 0: passes."""
-    margin = np.nextafter(E * coef, np.inf) + absolute if nz else 0.0
-    if margin <= S:
-        return 0.0
-    return margin - S if margin > S else np.inf  # (a NaN fails too)
-
-
 @njit(cache=True, nogil=True)
 def lower(ptr, nxt, cost, Vs, Vrows, X, omg, n, u, tiny, miss_out,
           need_out):  # pragma: no cover - compiled
     """Per position: worst deficit of ``sum_r x_r R_rj`` against its rounding margin.
 
     ``miss_out[p]`` is the largest deficit over blue's actions (0 where all pass),
-    ``need_out[p]`` the largest ``deficit / C`` (``inf`` for a failing free action). Blocks of
-    :data:`CHUNK` actions are screened first with a branch-free loop (module notes), and only
-    a block with an action that does not clear the screen is checked action by action. The
-    sums are written out for up to three red moves (:func:`_sums3`), in the order of the loop
-    :func:`_sums`.
+    ``need_out[p]`` the largest ``deficit / C`` (``inf`` for a failing free action).
+
+    Each term is computed with the same operations, in the same order as the module notes of
+    :mod:`adgt.certify` describe: ``R = (C - t2) + t3``, ``B = C + t2 + |t3|`` with
+    ``t2 = (1 - gamma) V(n)``, ``t3 = V(n) - V(s)``, and ``S = 0; S += x_r R_r`` over the red
+    moves in order (numba keeps IEEE semantics: no fast-math, so no reassociation). Blocks of
+    :data:`CHUNK` actions are first screened (module notes) by a branch-free loop written out
+    for three red moves; with fewer, the missing moves are padded with ``x = 0`` and row 0's
+    values: a padded product ``0 * R`` is a signed zero, which leaves both sums bit for bit as
+    they are (``0 + a`` is never ``-0``, and ``s + (+-0) = s`` otherwise), or NaN where R is not
+    finite, which fails the screen. A block with an action that does not clear the screen is
+    checked action by action with the plain loop (with more than three moves, every block).
     """
     P = ptr.size - 1
     m = Vrows.shape[0]
@@ -145,58 +81,66 @@ def lower(ptr, nxt, cost, Vs, Vrows, X, omg, n, u, tiny, miss_out,
     V0 = Vrows[0]
     V1 = Vrows[min(1, m - 1)]
     V2 = Vrows[min(2, m - 1)]
-    dS = np.empty(CHUNK)  # one block's exact deficits
     for p in range(P):
         vs = Vs[p]
         x0 = X[p, 0]
-        x1 = X[p, min(1, m - 1)]
-        x2 = X[p, min(2, m - 1)]
+        x1 = X[p, 1] if m > 1 else 0.0
+        x2 = X[p, 2] if m > 2 else 0.0
         worst = 0.0
         need = 0.0
         hi = ptr[p + 1]
         for lo in range(ptr[p], hi, CHUNK):
             top = min(lo + CHUNK, hi)
-            bad = False
-            if m == 3:
-                for c in range(lo, top):
-                    S, E, nz = _sums3(c, nxt, cost, vs, V0, V1, V2, x0, x1, x2, omg)
+            bad = m > 3
+            if not bad:
+                for c in range(lo, top):  # the screen
+                    C = cost[c]
+                    j = nxt[c]
+                    vn = V0[j]
+                    t2 = omg * vn
+                    t3 = vn - vs
+                    B0 = C + t2 + abs(t3)
+                    S = 0.0 + x0 * ((C - t2) + t3)
+                    E = 0.0 + x0 * B0
+                    vn = V1[j]
+                    t2 = omg * vn
+                    t3 = vn - vs
+                    B1 = C + t2 + abs(t3)
+                    S += x1 * ((C - t2) + t3)
+                    E += x1 * B1
+                    vn = V2[j]
+                    t2 = omg * vn
+                    t3 = vn - vs
+                    B2 = C + t2 + abs(t3)
+                    S += x2 * ((C - t2) + t3)
+                    E += x2 * B2
+                    nz = ((x0 > 0) & (B0 > 0)) | ((x1 > 0) & (B1 > 0)) | ((x2 > 0) & (B2 > 0))
                     bad |= not _clears(S, E, nz, coef, up1, absolute1)
-                if bad:
-                    for c in range(lo, top):
-                        S, E, nz = _sums3(c, nxt, cost, vs, V0, V1, V2, x0, x1, x2, omg)
-                        dS[c - lo] = (0.0 if _clears(S, E, nz, coef, up1, absolute1)
-                                      else _deficit(S, E, nz, coef, absolute))
-            elif m == 2:
-                for c in range(lo, top):
-                    S, E, nz = _sums2(c, nxt, cost, vs, V0, V1, x0, x1, omg)
-                    bad |= not _clears(S, E, nz, coef, up1, absolute1)
-                if bad:
-                    for c in range(lo, top):
-                        S, E, nz = _sums2(c, nxt, cost, vs, V0, V1, x0, x1, omg)
-                        dS[c - lo] = (0.0 if _clears(S, E, nz, coef, up1, absolute1)
-                                      else _deficit(S, E, nz, coef, absolute))
-            elif m == 1:
-                for c in range(lo, top):
-                    S, E, nz = _sums1(c, nxt, cost, vs, V0, x0, omg)
-                    bad |= not _clears(S, E, nz, coef, up1, absolute1)
-                if bad:
-                    for c in range(lo, top):
-                        S, E, nz = _sums1(c, nxt, cost, vs, V0, x0, omg)
-                        dS[c - lo] = (0.0 if _clears(S, E, nz, coef, up1, absolute1)
-                                      else _deficit(S, E, nz, coef, absolute))
-            else:
-                bad = True
-                for c in range(lo, top):
-                    S, E, nz = _sums(c, p, nxt, cost, vs, Vrows, X, omg)
-                    dS[c - lo] = (0.0 if _clears(S, E, nz, coef, up1, absolute1)
-                                  else _deficit(S, E, nz, coef, absolute))
             if not bad:
                 continue
-            for c in range(lo, top):
-                d = dS[c - lo]
-                if d > 0.0:
+            for c in range(lo, top):  # the plain check
+                C = cost[c]
+                j = nxt[c]
+                S = 0.0
+                E = 0.0
+                nz = False
+                for i in range(m):
+                    xr = X[p, i]
+                    vn = Vrows[i, j]
+                    t2 = omg * vn
+                    t3 = vn - vs
+                    R = (C - t2) + t3
+                    B = C + t2 + abs(t3)
+                    S += xr * R
+                    E += xr * B
+                    if xr > 0 and B > 0:
+                        nz = True
+                if _clears(S, E, nz, coef, up1, absolute1):
+                    continue  # (the exact margin below is not smaller)
+                margin = np.nextafter(E * coef, np.inf) + absolute if nz else 0.0
+                if not margin <= S:  # (a NaN fails too)
+                    d = margin - S if margin > S else np.inf
                     worst = max(worst, d)
-                    C = cost[c]
                     need = max(need, d / C if C > 0 else np.inf)
         miss_out[p] = worst
         need_out[p] = need
