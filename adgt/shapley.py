@@ -679,13 +679,19 @@ def _final_verification(res: SolveResult, L0, U0, start: dict) -> SolveResult:
 
     A bracket that fails is raised/lowered by the round-off it needs with the same
     strategies; if that cannot be proved either, the verified starting bracket (the
-    security strategy's bound and 0) is returned, not converged.
+    security strategy's bound and 0) is returned, not converged. The check is not repeated
+    when the polish already made it on exactly these arrays (:func:`~adgt.polish.take_proof`:
+    the same result and game objects, every array bit for bit what was checked).
     """
+    from .polish import take_proof  # (here: the rest of this module is edited elsewhere)
+
     game = res.game
     floor = value_floor(res.model)
     L, U = res.v_lower, res.v_upper
     cur = _current(res)
-    ver = verify_bracket(game, L, U, **cur)
+    ver = take_proof(res)
+    if ver is None:
+        ver = verify_bracket(game, L, U, **cur)
     if not ver.ok and not ver.structure:
         if not ver.lower_ok.all():
             L, _ = inflate_lower(game, L, cur["red_prob"])
