@@ -26,7 +26,7 @@ from .certify import Verification, inflate_lower, inflate_upper, verify_bracket
 from .errors import ConvergenceWarning, SolverError
 from .matrix_games import BlockSolver
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
-from .stage_games import stage_payoffs
+from .stage_games import value_rows
 from .state_space import JointStateGraph
 
 __all__ = ["polish_bracket", "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
@@ -43,7 +43,8 @@ def _stage_strategies(res: SolveResult, V: NDArray[np.float64]) -> dict:
     def blocks():
         for a in range(game.num_ammo):
             for k in range(game.num_graphs):
-                sol = bs.solve(stage_payoffs(game, V, k, a), game.act_ptr)
+                sol = bs.solve_factored(value_rows(game, V, k, a), game.act_next,
+                                        game.act_cost[:, k], game.model.discount, game.act_ptr)
                 yield game.red_rows(k, a), sol.x, sol.y
 
     return strategy_arrays(game, blocks())

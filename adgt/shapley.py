@@ -58,7 +58,7 @@ from .errors import ConvergenceWarning, OptionError, SolverError
 from .matrix_games import SOLVERS, BlockSolver, WarmStart
 from .matrix_games.exact import _segment_argmin, undominated_factored
 from .model import Model
-from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket
+from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket, take_proof
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
 from .stage_games import value_rows
@@ -683,8 +683,6 @@ def _final_verification(res: SolveResult, L0, U0, start: dict) -> SolveResult:
     when the polish already made it on exactly these arrays (:func:`~adgt.polish.take_proof`:
     the same result and game objects, every array bit for bit what was checked).
     """
-    from .polish import take_proof  # (here: the rest of this module is edited elsewhere)
-
     game = res.game
     floor = value_floor(res.model)
     L, U = res.v_lower, res.v_upper
