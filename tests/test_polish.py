@@ -65,7 +65,7 @@ def test_solve_reuses_the_polish_check_and_returns_the_same_result(checks, monke
     assert sol.polished and sol.stage_stats["verified"] and sol.converged
     assert checks == []  # the polish's check of these very arrays was used
     assert _verify(sol).ok
-    monkeypatch.setattr(polish, "take_proof", lambda res: None)  # always check again
+    monkeypatch.setattr(shapley, "take_proof", lambda res: None)  # always check again
     ref = adgt.solve(model)
     assert len(checks) == 1
     for name in ("v_lower", "v_upper", "red_prob", "blue_ptr", "blue_act", "blue_prob"):
