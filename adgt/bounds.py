@@ -146,8 +146,9 @@ def upper_bound(game: JointStateGraph) -> NDArray[np.float64]:
     model = game.model
     Dbar = worst_case_distances(model)[game.positions].sum(axis=1)  # (P,)
     cont = Dbar[game.act_next]  # (A,)
-    vals = game.act_cost.T + cont[None, :]  # (K, A)
-    out = _segment_min(vals, game.act_ptr)
+    # graph by graph: one (A,) temporary instead of (K, A)
+    out = np.stack([_segment_min(game.act_cost[:, k] + cont, game.act_ptr)
+                    for k in range(model.num_graphs)])
     out[:, game.terminal] = 0.0
     return out
 
@@ -187,8 +188,9 @@ def red_security_scores(game: JointStateGraph) -> NDArray[np.float64]:
                   for k in range(K)])  # (K, P)
     scores = np.empty((K, K, P))
     for kp in range(K):
-        vals = game.act_cost.T + factor * D[kp][game.act_next][None, :]
-        scores[:, kp, :] = _segment_min(vals, game.act_ptr)
+        cont = factor * D[kp][game.act_next]
+        for k in range(K):  # one (A,) temporary at a time
+            scores[k, kp, :] = _segment_min(game.act_cost[:, k] + cont, game.act_ptr)
     return scores
 
 

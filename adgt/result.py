@@ -111,9 +111,7 @@ class SolveResult:
     @classmethod
     def from_blocks(cls, *, game: JointStateGraph, v_lower, v_upper, blocks, **kw) -> SolveResult:
         """Assemble the result from the solver's per-(alpha, k) blocks (internal)."""
-        strategies = strategy_arrays(
-            game, ((blocks[(a, k)].rows, blocks[(a, k)].x, blocks[(a, k)].y)
-                   for a in range(game.num_ammo) for k in range(game.num_graphs)))
+        strategies = block_strategy_arrays(game, blocks)
         rel = relative_gap(v_lower, v_upper, value_floor(game.model))
         return cls(game=game, v_lower=v_lower, v_upper=v_upper, gap=float(rel.max()),
                    **strategies, **kw)
@@ -285,19 +283,28 @@ def strategy_arrays(game: JointStateGraph, blocks) -> dict[str, NDArray]:
     """Both players' strategies as :class:`SolveResult` arrays.
 
     ``blocks`` yields ``(rows, x, y)`` per block in ``(alpha, k)`` order: red's moves, red's
-    strategies (P, m) and blue's dense strategy over all actions. Returns ``red_prob``,
+    strategies (P, m) and blue's strategy, dense over all actions or sparse as a pair
+    ``(actions, probabilities)`` (distinct global actions, any order). Returns ``red_prob``,
     ``blue_ptr``, ``blue_act`` and ``blue_prob``; the terminal position is pinned (red stays).
     """
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
     red = np.zeros((A1 * K, P, K))
-    game_of_col = np.repeat(np.arange(P), np.diff(game.act_ptr))
     counts, acts, probs = [], [], []
     for b, (rows, x, y) in enumerate(blocks):
         red[b][:, list(rows)] = x
-        nz = np.flatnonzero(y > 0)
-        counts.append(np.bincount(game_of_col[nz], minlength=P))
+        if isinstance(y, tuple):  # sparse: sorted by action, the zeros dropped
+            act, prob = y
+            order = np.argsort(act, kind="stable")
+            act, prob = act[order], prob[order]
+            nz = act[prob > 0]
+            val = prob[prob > 0]
+        else:
+            nz = np.flatnonzero(y > 0)
+            val = y[nz]
+        pos = np.searchsorted(game.act_ptr, nz, side="right") - 1
+        counts.append(np.bincount(pos, minlength=P))
         acts.append(nz)
-        probs.append(y[nz])
+        probs.append(val)
     red = red.reshape(A1, K, P, K)
     red[:, :, game.terminal, :] = 0.0
     for k in range(K):
@@ -305,6 +312,15 @@ def strategy_arrays(game: JointStateGraph, blocks) -> dict[str, NDArray]:
     ptr = np.concatenate([[0], np.cumsum(np.concatenate(counts))]).astype(np.int64)
     return {"red_prob": red, "blue_ptr": ptr, "blue_act": np.concatenate(acts),
             "blue_prob": np.concatenate(probs)}
+
+
+def block_strategy_arrays(game: JointStateGraph, blocks: dict) -> dict[str, NDArray]:
+    """:func:`strategy_arrays` of the solver's per-(alpha, k) blocks (``rows``, red's ``x``
+    and blue's sparse ``y_col``, ``y_prob``)."""
+    return strategy_arrays(game, ((blocks[(a, k)].rows, blocks[(a, k)].x,
+                                   (blocks[(a, k)].y_col, blocks[(a, k)].y_prob))
+                                  for a in range(game.num_ammo)
+                                  for k in range(game.num_graphs)))
 
 
 def _array_view(player: str, name: str, doc: str) -> property:

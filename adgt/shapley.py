@@ -60,7 +60,7 @@ from .matrix_games.exact import _segment_argmin, undominated_factored
 from .model import Model
 from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket, take_proof
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
-from .result import SolveResult, relative_gap, strategy_arrays, value_floor
+from .result import SolveResult, block_strategy_arrays, relative_gap, value_floor
 from .stage_games import value_rows
 from .state_space import JointStateGraph
 
@@ -135,13 +135,6 @@ class _Block:
         self.y_pos = np.arange(cols.size, dtype=np.int64)
         self.y_col = np.asarray(cols, dtype=np.int64).copy()
         self.y_prob = np.ones(cols.size)
-
-    @property
-    def y(self) -> NDArray[np.float64]:
-        """Blue's strategy as a dense vector over all actions (built on demand)."""
-        dense = np.zeros(self.num_actions)
-        dense[self.y_col] = self.y_prob
-        return dense
 
     def replace_blue(self, p0: int, p1: int, accept: NDArray[np.bool_], yvals: NDArray,
                      qptr: NDArray[np.int64], cols: NDArray[np.int64] | None, c0: int) -> None:
@@ -230,6 +223,29 @@ def undominated_columns(game: JointStateGraph, L: NDArray[np.float64], U: NDArra
     return undominated_factored(game.act_ptr, game.act_next, game.act_cost[:, k],
                                 value_rows(game, L, k, alpha), value_rows(game, U, k, alpha),
                                 game.model.discount)
+
+
+def _prune_kept(game: JointStateGraph, blk: _Block, L: NDArray[np.float64],
+                U: NDArray[np.float64]) -> NDArray[np.bool_]:
+    r"""``undominated_columns(game, L, U, k, alpha) & blk.keep``, computed on the kept columns.
+
+    Exactly the same mask: the bracket only shrinks, so a column dropped earlier (dominated at
+    a wider bracket, :math:`\mathcal Q(L_{old})_{rj} > \mathcal Q(U_{old})_{rb} + margin`)
+    still has :math:`\max_r \mathcal Q(U)_{rj} \ge \max_r \mathcal Q(L_{old})_{rj} >
+    \max_r \mathcal Q(U)_{rb}` (the payoffs are monotone in V, also rounded): it is never the
+    reference column, which the kept columns therefore give in the same order; the test of a
+    kept column is then the same comparison. Over the kept columns (usually 10-30 % of them)
+    instead of all.
+    """
+    k, a = blk.k, blk.alpha
+    VL, VU = value_rows(game, L, k, a), value_rows(game, U, k, a)
+    ptr = game.act_ptr
+    keep = np.zeros(game.num_actions, dtype=bool)
+    for c, (p0, p1) in enumerate(_position_chunks(game)):
+        c0, c1 = int(ptr[p0]), int(ptr[p1])
+        idx, qptr, (nxt, cost) = blk.kept_columns(c, c0, c1, ptr[p0:p1 + 1] - c0, game)
+        keep[idx[undominated_factored(qptr, nxt, cost, VL, VU, game.model.discount)]] = True
+    return keep
 
 
 def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> None:
@@ -341,7 +357,7 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
             # (only the exact backend's bases are carried over; re-pruning would
             # cost the cvxpy backends their square-support warm starts)
             # the bracket shrank: prune again (dropped columns stay dropped)
-            blk.refresh_keep(undominated_columns(game, L, U, k, a) & blk.keep, game)
+            blk.refresh_keep(_prune_kept(game, blk, L, U), game)
             kept += int(blk.keep.sum())
             pruned_at = width
         if blk.iterations >= max_iter:
@@ -530,7 +546,7 @@ def _start(game: JointStateGraph, method: str, solver: str) -> _Start:
                                     tiebreak=Dbar[game.act_next]) for k in range(K)])
     bs = BlockSolver(solver)
     blocks = {(a, k): _Block(game, k, a, sec[k]) for a in range(A1) for k in range(K)}
-    strat = _strategies(game, blocks)
+    strat = block_strategy_arrays(game, blocks)
     # a verified super-solution for the security strategy: U0 with T_y0 U0 <= U0
     U0 = np.broadcast_to(J_up if method == "layered" else Dbar, (A1, K, P)).copy()
     U0[:, :, game.terminal] = 0.0
@@ -639,13 +655,6 @@ def _check_crossing(game: JointStateGraph, L: NDArray, U: NDArray) -> None:
                           f"L = {L[a, k, p]!r} > U = {U[a, k, p]!r}; please report this model")
 
 
-def _strategies(game: JointStateGraph, blocks: dict) -> dict:
-    """Result arrays of the blocks' current strategies."""
-    return strategy_arrays(game, ((blocks[(a, k)].rows, blocks[(a, k)].x, blocks[(a, k)].y)
-                                  for a in range(game.num_ammo)
-                                  for k in range(game.num_graphs)))
-
-
 def _install_ammo_zero(game: JointStateGraph, blocks: dict, L: NDArray, U: NDArray) -> None:
     """Verified ammo-0 bracket from the discounted shortest paths (policy iteration).
 
@@ -660,7 +669,7 @@ def _install_ammo_zero(game: JointStateGraph, blocks: dict, L: NDArray, U: NDArr
     for k in range(K):
         blocks[(0, k)].set_pure(_segment_argmin(game.act_cost[:, k] + gamma * V0[k][game.act_next],
                                                 game.act_ptr, tiebreak=V0[k][game.act_next]))
-    strat = _strategies(game, blocks)
+    strat = block_strategy_arrays(game, blocks)
     Lc, Uc = L.copy(), U.copy()
     Lc[0], Uc[0] = V0, V0
     Lc[0, :, game.terminal] = Uc[0, :, game.terminal] = 0.0

@@ -548,7 +548,8 @@ def _segment_argmin(values: NDArray[np.float64], ptr: NDArray[np.int64],
         best2 = np.minimum.reduceat(second, ptr[:-1])
         is_min &= second <= best2[game_of_col]
     idx = np.flatnonzero(is_min)
-    first = np.unique(game_of_col[idx], return_index=True)[1]
+    g = game_of_col[idx]  # non-decreasing: the first of each game is where g changes
+    first = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]]))
     return idx[first]
 
 
