@@ -817,7 +817,7 @@ def undominated(ptr, nxt, cost, VL, VU, gamma, keep):  # pragma: no cover - comp
     return keep
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)
+@njit(cache=True, nogil=True, inline="always")
 def _pairwise_leaf(vals, offs, t0, t1, lo, n, lane):  # pragma: no cover - compiled
     """One leaf (n <= 128) of :func:`_pairwise_sparse`: the sequential sum, or 8 lanes."""
     if n < 8:
@@ -839,7 +839,7 @@ def _pairwise_leaf(vals, offs, t0, t1, lo, n, lane):  # pragma: no cover - compi
     return res
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)
+@njit(cache=True, nogil=True, inline="always")
 def _pairwise_sparse(vals, offs, t0, t1, lo, n, lane, stk, acc):  # pragma: no cover - compiled
     """NumPy's pairwise sum of ``a[lo:lo + n]`` for a vector a that is zero except
     ``vals[t]`` at ``offs[t]``.
@@ -891,7 +891,7 @@ def _pairwise_sparse(vals, offs, t0, t1, lo, n, lane, stk, acc):  # pragma: no c
     return acc[0]
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)
+@njit(cache=True, nogil=True, inline="always")
 def _game_bounds(Q, c0, n, x, g, y, a, vals, offs, rows, lane, stk, acc
                  ):  # pragma: no cover - compiled
     """:func:`bounds` of one game: its payoffs are ``Q[:, c0:c0 + n]``, its blue strategy
