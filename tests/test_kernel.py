@@ -321,3 +321,30 @@ def test_solve_returns_the_certificate_sums_of_its_strategies(m):
         lower, upper = block_bounds(Q, ptr, res.x, res.y)
         np.testing.assert_array_equal(res.lower, lower)
         np.testing.assert_array_equal(res.upper, upper)
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_solve_factored_is_solve_of_the_materialised_payoffs(kernel):
+    """solve_factored(V, nxt, cost, gamma) == solve(gamma * V[:, nxt] + cost), bit for bit,
+    certificate sums included, for both kernels; bad indices are refused."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        m, P = int(rng.integers(1, 5)), int(rng.integers(2, 30))
+        ptr = np.r_[0, np.cumsum(rng.integers(1, 40, size=int(rng.integers(1, 12))))]
+        A = int(ptr[-1])
+        nxt = rng.integers(0, P, size=A)
+        cost = rng.choice([0.0, 1.0, 2.5, 1e-9], size=A)
+        V = np.round(rng.random((m, P)) * 30.0, 1)
+        gamma = float(rng.choice([1.0, 0.9]))
+        Q = gamma * np.take(V, nxt, axis=1)
+        Q += cost
+        es = ExactBlockSolver(kernel=kernel)
+        got = es.solve_factored(V, nxt, cost, gamma, ptr)
+        want = es.solve(Q, ptr)
+        for name in ("x", "y", "basis", "ok"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+        lower, upper = block_bounds(Q, ptr, want.x, want.y)
+        np.testing.assert_array_equal(got.lower, lower)
+        np.testing.assert_array_equal(got.upper, upper)
+    with pytest.raises(ValueError, match="nxt"):
+        ExactBlockSolver(kernel=kernel).solve_factored(V, np.full(A, P), cost, 1.0, ptr)
