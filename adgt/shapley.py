@@ -191,7 +191,7 @@ class _Block:
     def kept_columns(self, c: int, c0: int, c1: int, cptr: NDArray[np.int64],
                      game: JointStateGraph):
         """Global indices of the kept columns of chunk c, their CSR pointer, and their next
-        positions and stage costs (``stage_payoffs(..., gathered=)``); cached while the
+        positions and stage costs (the factored payoffs of ``solve_factored``); cached while the
         sub-game iterates (16 bytes per kept column besides the indices)."""
         if c not in self._kept:
             keep = self.keep[c0:c1]

@@ -30,23 +30,19 @@ def value_rows(game: JointStateGraph, V: NDArray[np.float64], k: int, alpha: int
 
 
 def stage_payoffs(game: JointStateGraph, V: NDArray[np.float64], k: int,
-                  alpha: int, cols: slice | NDArray[np.int64] | None = None, *,
-                  gathered: tuple[NDArray[np.int64], NDArray[np.float64]] | None = None
+                  alpha: int, cols: slice | NDArray[np.int64] | None = None
                   ) -> NDArray[np.float64]:
     """The Q matrices of every position in graph ``k`` with ammo ``alpha``.
 
     Returns an array of shape (m, A): row i is red's i-th move ``game.red_rows(k, alpha)[i]``,
     the columns are all blue actions (CSR over positions by ``game.act_ptr``), or only the
-    actions ``cols`` (a slice or an index array of the CSR columns). ``gathered``, when
-    given, is ``(game.act_next[cols], game.act_cost[cols, k])`` already gathered (a caller
-    that reads the same columns every sweep keeps them; the result is the same).
+    actions ``cols`` (a slice or an index array of the CSR columns). The solver never builds
+    this array: it hands ``value_rows``, ``act_next[cols]`` and ``act_cost[cols, k]`` to
+    :meth:`~adgt.matrix_games.BlockSolver.solve_factored`, which computes the same doubles,
+    ``fl(fl(gamma v) + c)``, game by game.
     """
     gamma = game.model.discount
-    Vrows = value_rows(game, V, k, alpha)
-    if gathered is None:
-        cols = slice(None) if cols is None else cols
-        gathered = game.act_next[cols], game.act_cost[cols, k]
-    nxt, cost = gathered
-    Q = gamma * np.take(Vrows, nxt, axis=1)
-    Q += cost  # in place keeps Q C-ordered (row reductions stay fast)
+    cols = slice(None) if cols is None else cols
+    Q = gamma * np.take(value_rows(game, V, k, alpha), game.act_next[cols], axis=1)
+    Q += game.act_cost[cols, k]  # in place keeps Q C-ordered (row reductions stay fast)
     return Q
