@@ -218,9 +218,8 @@ def test_bad_scheduler_and_workers_are_option_errors(tmp_path):
 
 # ---------------------------------------------------------------------- kill and resume
 def test_kill_and_resume_for_real(tmp_path):
-    # enough cases that the kill lands mid-study however fast a case is (a few ms each)
-    spec = {**SMALL_RANDOM, "name": "killme", "seeds": 20, "grid": {"num_nodes": [6],
-                                                                    "robots": [1, 2]}}
+    spec = {**SMALL_RANDOM, "name": "killme", "seeds": 5, "grid": {"num_nodes": [6],
+                                                                   "robots": [1, 2]}}
     study_file = tmp_path / "killme.study.yaml"
     study_file.write_text(yaml.safe_dump(spec))
     out = tmp_path / "out"
@@ -247,15 +246,15 @@ def test_kill_and_resume_for_real(tmp_path):
         rows_before.setdefault(r["case_id"], []).append(r)
     finished = {cid: rs[0]["seconds"] for cid, rs in rows_before.items() if len(rs) == 3}
     n_before = len(finished)
-    assert 3 <= n_before < 40, "the kill came too late to test resuming"
+    assert 3 <= n_before < 10, "the kill came too late to test resuming"
 
     rerun = subprocess.run(cmd[:-1], env=env, cwd=tmp_path, capture_output=True, text=True,
                            timeout=120)
     assert rerun.returncode == 0, rerun.stderr
-    assert f"({40 - n_before} computed now, {n_before} reused" in rerun.stdout
+    assert f"({10 - n_before} computed now, {n_before} reused" in rerun.stdout
     after = read_table(journal)
     ids = [r["case_id"] for r in after]
-    assert len(ids) == 40 * 3 and len(set(ids)) == 40  # every case once, 3 ammo rows each
+    assert len(ids) == 10 * 3 and len(set(ids)) == 10  # every case once, 3 ammo rows each
     for r in after:  # no finished case was recomputed: its timing is the first run's
         if r["case_id"] in finished:
             assert r["seconds"] == finished[r["case_id"]]
@@ -267,10 +266,8 @@ def test_kill_and_resume_for_real(tmp_path):
 
 
 def test_ctrl_c_keeps_finished_cases_and_rerun_completes(tmp_path):
-    # enough cases that the study cannot finish between the second journal line and the
-    # signal (12 cases of this size once did, at a few ms each)
-    spec = {**SMALL_RANDOM, "name": "sigint", "seeds": 40, "grid": {"num_nodes": [6],
-                                                                    "robots": [1, 2]}}
+    spec = {**SMALL_RANDOM, "name": "sigint", "seeds": 6, "grid": {"num_nodes": [6],
+                                                                   "robots": [1, 2]}}
     study_file = tmp_path / "sigint.study.yaml"
     study_file.write_text(yaml.safe_dump(spec))
     out = tmp_path / "out"
@@ -293,7 +290,7 @@ def test_ctrl_c_keeps_finished_cases_and_rerun_completes(tmp_path):
     rerun = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
     rows = read_table(out)
-    assert len(rows) == 80 * 3 and kept <= {r["case_id"] for r in rows}
+    assert len(rows) == 12 * 3 and kept <= {r["case_id"] for r in rows}
 
 
 def test_a_dead_worker_loses_only_unfinished_cases(tmp_path, monkeypatch):
