@@ -273,8 +273,11 @@ def test_ctrl_c_keeps_finished_cases_and_rerun_completes(tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "adgt.cli", "study", str(study_file), "--out", str(out),
            "--workers", "2", "--quiet"]
+    # a test run started in the background (``cmd &``) inherits SIGINT ignored, and so would
+    # the CLI: give it the terminal's default disposition, as a user's shell does
     proc = subprocess.Popen(cmd, start_new_session=True, cwd=tmp_path,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     journal = out / "results.jsonl"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None:
