@@ -55,7 +55,7 @@ from .certify import (
     verify_bracket,
 )
 from .errors import ConvergenceWarning, OptionError, SolverError
-from .matrix_games import SOLVERS, BlockSolver, WarmStart
+from .matrix_games import SOLVERS, BlockSolution, BlockSolver, WarmStart
 from .matrix_games.exact import _segment_argmin, undominated_factored
 from .model import Model
 from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket, take_proof
@@ -248,12 +248,67 @@ def _prune_kept(game: JointStateGraph, blk: _Block, L: NDArray[np.float64],
     return keep
 
 
+#: Self-loop steps (:func:`_self_loop_step`) are tried at states where red's stay and blue's
+#: wait meet with at least this probability (below it the plain update already closes fast).
+SELF_LOOP_MIN = 0.02
+#: How far a self-loop step goes towards its predicted fixed point (1: all the way, where the
+#: certificate then fails by round-off; 0.9 was the fastest of 0.5-0.99 on the paper games).
+SELF_LOOP_REACH = 0.9
+
+
+def _self_loop_step(bs: BlockSolver, V: NDArray[np.float64], nxt, cost, gamma: float, qptr,
+                    p0: int, rs: int, sel: NDArray[np.int64], cand: NDArray[np.float64],
+                    warm: WarmStart, where) -> tuple[BlockSolution, NDArray[np.int64], NDArray]:
+    r"""Re-solve the stage games ``sel`` of a chunk with their own value replaced by ``cand``.
+
+    Game g's self entry is red's stay row ``rs`` against blue's wait column (the one whose
+    next position is g's own, ``p0 + g``): :math:`\gamma v + c` with ``v = cand`` instead of
+    ``V[rs, p0 + g]``. Each such entry gets a column of its own in a copy of ``V``, so every
+    other entry, also those naming another selected position, keeps its bits. Returns the
+    solution, the sub-block's CSR pointer and its columns in the chunk.
+    """
+    sizes = qptr[sel + 1] - qptr[sel]
+    sub_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    cols = np.repeat(qptr[sel] - sub_ptr[:-1], sizes) + np.arange(int(sub_ptr[-1]))
+    sub_nxt = nxt[cols]
+    gid = np.repeat(np.arange(sel.size), sizes)
+    own = sub_nxt == p0 + sel[gid]
+    P = V.shape[1]
+    Vx = np.empty((V.shape[0], P + sel.size))
+    Vx[:, :P] = V
+    Vx[:, P:] = V[:, p0 + sel]
+    Vx[rs, P:] = cand
+    sub_nxt = np.where(own, P + gid, sub_nxt)
+    if warm.bases is not None:
+        start = WarmStart(bases=warm.bases[sel])
+    else:
+        start = WarmStart(supports=[warm.supports[g] for g in sel.tolist()])
+    sol = bs.solve_factored(Vx, sub_nxt, cost[cols], gamma, sub_ptr, start,
+                            lambda t: where(int(sel[t])))
+    return sol, sub_ptr, cols
+
+
 def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> None:
-    """One certified update of a block from L and U, written to Lout/Uout (default in place).
+    r"""One certified update of a block from L and U, written to Lout/Uout (default in place).
 
     The block is processed in chunks of positions (:data:`CHUNK_ACTIONS`); with in-place
     output a chunk reads the values the previous chunks just wrote (Gauss-Seidel), which keeps
     the bracket valid because each update is a certified bound of a monotone operator.
+
+    Self loops. Where red stays and blue waits with probability :math:`\rho`, the plain
+    update closes the state's own error only by the factor :math:`\rho` per sweep (red making
+    blue wait is what sets the number of sweeps). There a second, certified update is tried:
+    with every other value fixed, the state's value is the fixed point of
+    :math:`\varphi(v) = \mathrm{val}\,\mathcal Q(v)` (v in the stay/wait entry only), whose
+    slope near the iterate is :math:`\rho`; a Newton step predicts it, and the stage game is
+    solved again with the step's value ``c`` in its self entry. For the lower iterate, red's
+    certificate :math:`\ell \le \varphi(c)` with :math:`\ell \ge c` proves
+    :math:`c \le v^*_\varphi` (:math:`\varphi(v) - v` decreases, as :math:`\gamma < 1`),
+    hence :math:`\ell \le \varphi(v^*_\varphi) = v^*_\varphi \le V^*(s)` (monotonicity in
+    the other values, which are lower bounds); the upper iterate is the mirror image. The new
+    strategy then satisfies :math:`T_x L \ge L` (resp. :math:`T_y U \le U`) at the state with
+    the stored value, since that value lies between ``c`` and the certificate, so the final
+    verification proves it like any other update.
     """
     k, a = block.k, block.alpha
     ptr = game.act_ptr
@@ -264,6 +319,8 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
     if block.sup_lo is None:
         block.sup_lo = [None] * len(chunks)
         block.sup_up = [None] * len(chunks)
+    rs = block.rows.index(k)
+    self_loops = len(block.rows) > 1 and gamma < 1.0
 
     for c, (p0, p1) in enumerate(chunks):
         c0, c1 = int(ptr[p0]), int(ptr[p1])
@@ -279,12 +336,12 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
         else:
             cols, qptr, gathered = block.kept_columns(c, c0, c1, cptr, game)
         nxt, cost = gathered  # the stage games' payoffs gamma V[:, nxt] + cost (stage_payoffs)
-        solL = bs.solve_factored(value_rows(game, L, k, a), nxt, cost, gamma, qptr,
-                                 block.sup_lo[c], where)
+        VL, VU = value_rows(game, L, k, a), value_rows(game, U, k, a)
+        solL = bs.solve_factored(VL, nxt, cost, gamma, qptr, block.sup_lo[c], where)
         block.sup_lo[c] = solL.warm
         lowL, xL = solL.lower, solL.x
-        solU = bs.solve_factored(value_rows(game, U, k, a), nxt, cost, gamma, qptr,
-                                 block.sup_up[c], where, extra_supports=solL.warm.supports)
+        solU = bs.solve_factored(VU, nxt, cost, gamma, qptr, block.sup_up[c], where,
+                                 extra_supports=solL.warm.supports)
         block.sup_up[c] = solU.warm
         upU, yU = solU.upper, solU.y
         # outward rounding: lowL / upU are floating-point sums of non-negative terms; make
@@ -297,10 +354,41 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
         starts = qptr[:-1]
         support = np.add.reduceat((yU > 0).astype(np.int64), starts)
         upU = round_up(upU / np.add.reduceat(yU, starts), 4 * (nq + 2 * support + 6))
+        oldL, oldU = L[a, k, p0:p1], U[a, k, p0:p1]
+        if self_loops:
+            own = nxt == p0 + np.repeat(np.arange(p1 - p0), np.diff(qptr))
+            if own.any():
+                owner = np.searchsorted(qptr, np.flatnonzero(own), side="right") - 1
+                for side in ("lower", "upper"):
+                    sol, x_red = (solL, xL) if side == "lower" else (solU, solU.x)
+                    wait = np.zeros(p1 - p0)
+                    wait[owner] = sol.y[own]
+                    rho = gamma * x_red[:, rs] / x_red.sum(axis=1) * wait
+                    new, old = (lowL, oldL) if side == "lower" else (upU, oldU)
+                    moved = new > old if side == "lower" else new < old
+                    sel = np.flatnonzero((rho > SELF_LOOP_MIN) & moved & (rho < 1.0))
+                    if not sel.size:
+                        continue
+                    cand = old[sel] + SELF_LOOP_REACH * (new[sel] - old[sel]) / (1.0 - rho[sel])
+                    V = VL if side == "lower" else VU
+                    s2, sptr, scols = _self_loop_step(bs, V, nxt, cost, gamma, qptr, p0, rs, sel,
+                                                      cand, sol.warm, where)
+                    if side == "lower":
+                        b2 = round_down(s2.lower / s2.x.sum(axis=1), 4 * (nq + 2 * m + 6))
+                        good = (b2 >= cand) & (b2 > lowL[sel])
+                        lowL[sel[good]] = b2[good]
+                        xL[sel[good]] = s2.x[good]
+                    else:
+                        sup2 = np.add.reduceat((s2.y > 0).astype(np.int64), sptr[:-1])
+                        b2 = round_up(s2.upper / np.add.reduceat(s2.y, sptr[:-1]),
+                                      4 * (nq + 2 * sup2 + 6))
+                        good = (b2 <= cand) & (b2 < upU[sel])
+                        upU[sel[good]] = b2[good]
+                        take = np.repeat(good, np.diff(sptr))
+                        yU[scols[take]] = s2.y[take]
         if p0 <= game.terminal < p1:
             lowL[game.terminal - p0] = 0.0
             upU[game.terminal - p0] = 0.0
-        oldL, oldU = L[a, k, p0:p1], U[a, k, p0:p1]
         acc_lo = lowL >= oldL
         acc_up = upU <= oldU
         Lout[a, k, p0:p1] = np.where(acc_lo, lowL, oldL)
@@ -571,7 +659,14 @@ def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, pr
     run.verify_seconds += time.perf_counter() - t1
     for a in range(A1):
         if a > 0:
-            L[a] = L[0]  # T_stay L[0] >= L[0] holds at every layer (the same inequality)
+            # V*(a) >= V*(a - 1) (red can leave ammo unused), and with red's strategies of
+            # layer a - 1 the sub-solution inequality T_x L >= L carries over: layer a's
+            # switch rows read L[a - 1] >= L[a - 2], its stay rows the same values as before
+            # (layer 1 starts from "never switch", where T_stay L[0] >= L[0] holds)
+            L[a] = L[a - 1]
+            if a > 1:
+                for k in range(K):
+                    blocks[(a, k)].x[:] = blocks[(a - 1, k)].x
         target = tol * (a + 1) / A1
         if executor is None or K == 1:
             outcomes = [_iterate_subgame(game, blocks[(a, k)], bs, L, U, target, max_iter,
