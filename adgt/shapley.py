@@ -291,9 +291,14 @@ def _self_loop_step(bs: BlockSolver, V: NDArray[np.float64], nxt, cost, gamma: f
 def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> None:
     r"""One certified update of a block from L and U, written to Lout/Uout (default in place).
 
-    The block is processed in chunks of positions (:data:`CHUNK_ACTIONS`); with in-place
-    output a chunk reads the values the previous chunks just wrote (Gauss-Seidel), which keeps
-    the bracket valid because each update is a certified bound of a monotone operator.
+    The block is processed in chunks of positions (:data:`CHUNK_ACTIONS`). With in-place
+    output the sweep is Gauss-Seidel: a chunk reads the values the previous chunks just wrote,
+    and inside a chunk the exact backend solves the games last to first (positions far from
+    the start, which are mostly those near the goal, first), each reading the certified
+    bounds of the games before it (``gauss_seidel`` of
+    :meth:`~adgt.matrix_games.BlockSolver.solve_factored`, which computes them with the
+    rounding below, bit for bit). That keeps the bracket valid because each update is a
+    certified bound of a monotone operator, and cuts the sweeps by a third on road grids.
 
     Self loops. Where red stays and blue waits with probability :math:`\rho`, the plain
     update closes the state's own error only by the factor :math:`\rho` per sweep (red making
@@ -321,6 +326,7 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
         block.sup_up = [None] * len(chunks)
     rs = block.rows.index(k)
     self_loops = len(block.rows) > 1 and gamma < 1.0
+    in_place = Lout is L and Uout is U
 
     for c, (p0, p1) in enumerate(chunks):
         c0, c1 = int(ptr[p0]), int(ptr[p1])
@@ -337,11 +343,14 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
             cols, qptr, gathered = block.kept_columns(c, c0, c1, cptr, game)
         nxt, cost = gathered  # the stage games' payoffs gamma V[:, nxt] + cost (stage_payoffs)
         VL, VU = value_rows(game, L, k, a), value_rows(game, U, k, a)
-        solL = bs.solve_factored(VL, nxt, cost, gamma, qptr, block.sup_lo[c], where)
+        nq = cost_roundings(game)
+        solL = bs.solve_factored(VL, nxt, cost, gamma, qptr, block.sup_lo[c], where,
+                                 gauss_seidel=(rs, p0, False, nq) if in_place else None)
         block.sup_lo[c] = solL.warm
         lowL, xL = solL.lower, solL.x
         solU = bs.solve_factored(VU, nxt, cost, gamma, qptr, block.sup_up[c], where,
-                                 extra_supports=solL.warm.supports)
+                                 extra_supports=solL.warm.supports,
+                                 gauss_seidel=(rs, p0, True, nq) if in_place else None)
         block.sup_up[c] = solU.warm
         upU, yU = solU.upper, solU.y
         # outward rounding: lowL / upU are floating-point sums of non-negative terms; make
@@ -349,11 +358,14 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
         # (with 4x the roundings: the slack left at each state then also covers the margin
         # of the residual-form check of adgt.certify, so the final verification passes)
         m = xL.shape[1]
-        nq = cost_roundings(game)
         lowL = round_down(lowL / xL.sum(axis=1), 4 * (nq + 2 * m + 6))
         starts = qptr[:-1]
         support = np.add.reduceat((yU > 0).astype(np.int64), starts)
         upU = round_up(upU / np.add.reduceat(yU, starts), 4 * (nq + 2 * support + 6))
+        for sol, bound in ((solL, lowL), (solU, upU)):
+            if sol.bound is not None:  # the bounds the later games of the sweep read
+                written = ~np.isnan(sol.bound)
+                bound[written] = sol.bound[written]
         oldL, oldU = L[a, k, p0:p1], U[a, k, p0:p1]
         if self_loops:
             own = nxt == p0 + np.repeat(np.arange(p1 - p0), np.diff(qptr))

@@ -348,3 +348,63 @@ def test_solve_factored_is_solve_of_the_materialised_payoffs(kernel):
         np.testing.assert_array_equal(got.upper, upper)
     with pytest.raises(ValueError, match="nxt"):
         ExactBlockSolver(kernel=kernel).solve_factored(V, np.full(A, P), cost, 1.0, ptr)
+
+
+@pytest.mark.parametrize("upper", [False, True])
+def test_gauss_seidel_is_the_sequential_sweep(upper):
+    """``gauss_seidel``: the games solved last to first, each alone with the V the games
+    after it (in the block) left, its bound ``adgt.certify.round_down`` / ``round_up`` of the
+    certificate sum over the strategy's total (summed first to last), written where it
+    improves: bit for bit, strategies, bases,
+    certificate sums, bounds and the final V; a Jacobi solve of the same block differs."""
+    from adgt.certify import round_down, round_up
+
+    rng = np.random.default_rng(11)
+    es = ExactBlockSolver()
+    differs = 0
+    for _ in range(25):
+        m = int(rng.integers(1, 5))
+        G = int(rng.integers(2, 15))
+        p0 = int(rng.integers(0, 4))
+        P = p0 + G + int(rng.integers(0, 4))
+        sizes = rng.integers(1, 12, size=G)
+        ptr = np.r_[0, np.cumsum(sizes)]
+        A = int(ptr[-1])
+        nxt = rng.integers(0, P, size=A)
+        cost = rng.choice([0.0, 1.0, 2.5, 1e-9], size=A)
+        V = np.round(rng.random((m, P)) * 30.0, 1)
+        gamma, row, nq = 0.999, int(rng.integers(0, m)), int(rng.integers(2, 5))
+        Vref = V.copy()
+        want = {name: [None] * G for name in ("x", "y", "basis", "lower", "upper", "bound")}
+        for g in range(G - 1, -1, -1):
+            a, b = ptr[g], ptr[g + 1]
+            one = es.solve_factored(Vref, nxt[a:b], cost[a:b], gamma, np.array([0, b - a]))
+            want["x"][g], want["y"][g], want["basis"][g] = one.x[0], one.y, one.basis[0]
+            want["lower"][g], want["upper"][g] = one.lower[0], one.upper[0]
+            assert one.ok[0]
+            if upper:
+                s, total = int((one.y > 0).sum()), 0.0
+                for v in one.y.tolist():  # first to last (numpy's sum is pairwise)
+                    total += v
+                bnd = float(round_up(one.upper[0] / total, 4 * (nq + 2 * s + 6)))
+                better = bnd <= Vref[row, p0 + g]
+            else:
+                bnd = float(round_down(one.lower[0] / one.x[0].sum(), 4 * (nq + 2 * m + 6)))
+                better = bnd >= Vref[row, p0 + g]
+            want["bound"][g] = bnd
+            if better:
+                Vref[row, p0 + g] = bnd
+        Vgs = V.copy()
+        got = es.solve_factored(Vgs, nxt, cost, gamma, ptr, gauss_seidel=(row, p0, upper, nq))
+        np.testing.assert_array_equal(got.x, np.array(want["x"]))
+        np.testing.assert_array_equal(got.y, np.concatenate(want["y"]))
+        np.testing.assert_array_equal(got.basis, np.array(want["basis"]))
+        np.testing.assert_array_equal(got.lower, np.array(want["lower"]))
+        np.testing.assert_array_equal(got.upper, np.array(want["upper"]))
+        np.testing.assert_array_equal(got.bound, np.array(want["bound"]))
+        np.testing.assert_array_equal(Vgs, Vref)
+        jacobi = es.solve_factored(V.copy(), nxt, cost, gamma, ptr)
+        differs += not np.array_equal(jacobi.lower, got.lower)
+    assert differs > 5
+    with pytest.raises(ValueError, match="gauss_seidel"):
+        es.solve_factored(V, nxt, cost, gamma, ptr, gauss_seidel=(m, 0, upper, 2))

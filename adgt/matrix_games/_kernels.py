@@ -150,7 +150,8 @@ def _price(S, n, m, u, inb, bland, d):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok,
-                scale, lower, upper):  # pragma: no cover - compiled
+                scale, lower, upper, gs_row, gs_pos, gs_upper, gs_n, bound
+                ):  # pragma: no cover - compiled
     r"""Solve every game of a CSR block; writes x, y, out_basis, ok, scale, lower, upper.
 
     Parameters
@@ -175,6 +176,15 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
         Outputs (see ``exact.ExactBlockResult``).
     lower, upper : float64 (G,)
         Outputs: each game's certificate sums of x and y (:func:`bounds`, the same doubles).
+    gs_row, gs_pos, gs_upper, gs_n, bound
+        Gauss-Seidel in place (``gs_row >= 0``): game g is the state whose own value is
+        ``V[gs_row, gs_pos + g]``; the games are solved last to first, and each game whose
+        certificate closes (``ok`` and a gap of at most 1e-10 relative) has its certified
+        bound written to ``bound[g]`` (:func:`gs_bound`: red's for the lower iterate, blue's
+        for the upper one when ``gs_upper``, with ``gs_n`` roundings of the payoffs) and,
+        where it improves on it, to ``V[gs_row, gs_pos + g]``, which the games solved after
+        it read. ``bound`` is NaN for the other games. ``gs_row = -1``: Jacobi, first to
+        last, ``bound`` untouched.
 
     Returns
     -------
@@ -212,7 +222,8 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
     bv = np.empty(m, dtype=np.int64)
     total = 0
     warm_hits = 0
-    for g in range(G):
+    for gi in range(G):
+        g = G - 1 - gi if gs_row >= 0 else gi
         a = ptr[g]
         n = ptr[g + 1] - a
         lo = np.inf
@@ -238,6 +249,9 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
             warm_hits += 1
             lower[g] = Q[0, jb]  # what _game_bounds gives for x = 1, y = e_jb (exact)
             upper[g] = Q[0, jb]
+            if gs_row >= 0:
+                _gs_write(V, gs_row, gs_pos + g, gs_upper, gs_n, g, x, y, a, n, lower,
+                          upper, bound)
             continue
         inv_span = 1.0 / (hi - lo) if hi > lo else 1.0
         for i in range(m):
@@ -356,7 +370,52 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
             warm_hits += 1
         lower[g], upper[g] = _game_bounds(Q, 0, n, x, g, y, a, vals, offs, rows, lane, stk,
                                           acc)
+        if gs_row >= 0 and ok[g] and (upper[g] - lower[g]) / max(1.0, scale[g]) <= 1e-10:
+            _gs_write(V, gs_row, gs_pos + g, gs_upper, gs_n, g, x, y, a, n, lower, upper,
+                      bound)
     return total, warm_hits
+
+
+#: The unit roundoff and the smallest subnormal (``adgt.certify.UNIT_ROUNDOFF``, ``_TINY``).
+UNIT_ROUNDOFF = 2.0**-53
+TINY = 2.0**-1074
+
+
+@njit(cache=True, nogil=True, inline="always")
+def gs_bound(v, n, up):  # pragma: no cover - compiled
+    """``adgt.certify.round_up(v, n)`` when ``up``, else ``round_down(v, n)``, bit for bit."""
+    if up:
+        return np.nextafter(v * (1.0 + (2 * n + 2) * UNIT_ROUNDOFF) + (n + 1) * TINY, np.inf)
+    return max(np.nextafter(v * (1.0 - (2 * n + 2) * UNIT_ROUNDOFF) - (n + 1) * TINY, -np.inf),
+               0.0)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _gs_write(V, row, p, up, nq, g, x, y, a, n, lower, upper, bound
+              ):  # pragma: no cover - compiled
+    """The certified bound of game g (``adgt.shapley._step``'s rounding: the certificate sum
+    over the strategy's total, with 4 (nq + 2 s + 6) roundings for s red rows, resp. blue's
+    support) into ``bound[g]``, and into ``V[row, p]`` where it improves on it."""
+    if up:
+        t = 0.0
+        s = 0
+        for j in range(n):
+            t += y[a + j]
+            if y[a + j] > 0.0:
+                s += 1
+        b = gs_bound(upper[g] / t, 4 * (nq + 2 * s + 6), True)
+        bound[g] = b
+        if b <= V[row, p]:
+            V[row, p] = b
+    else:
+        m = x.shape[1]
+        t = 0.0
+        for i in range(m):
+            t += x[g, i]
+        b = gs_bound(lower[g] / t, 4 * (nq + 2 * m + 6), False)
+        bound[g] = b
+        if b >= V[row, p]:
+            V[row, p] = b
 
 
 @njit(cache=True, nogil=True)

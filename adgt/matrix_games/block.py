@@ -16,7 +16,7 @@ the state is raised. Every backend returns the same objects
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -189,7 +189,9 @@ class BlockSolver:
     def solve_factored(self, V: NDArray[np.float64], nxt: NDArray[np.int64],
                        cost: NDArray[np.float64], gamma: float, ptr: NDArray[np.int64],
                        warm: WarmStart | None = None, where: Callable[[int], str] | None = None,
-                       extra_supports: list[Support] | None = None) -> BlockSolution:
+                       extra_supports: list[Support] | None = None,
+                       gauss_seidel: tuple[int, int, bool, int] | None = None
+                       ) -> BlockSolution:
         r""":meth:`solve` of the payoffs :math:`Q_{ij} = \gamma V_{i, n_j} + c_j`.
 
         ``V`` (m, P) value rows, ``nxt`` (A,) their columns per blue action, ``cost`` (A,)
@@ -197,13 +199,21 @@ class BlockSolver:
         The exact backend computes each game's payoffs inside its compiled loop and never
         stores the (m, A) array; the cvxpy backends get it materialised. Same result as
         :meth:`solve` of ``gamma * V[:, nxt] + cost`` (rounded in that order).
+
+        ``gauss_seidel``: the exact backend's in-place sweep
+        (:meth:`~adgt.matrix_games.exact.ExactBlockSolver.solve_factored`; V is modified);
+        the result's ``bound`` has the bounds written. The cvxpy backends solve the block
+        Jacobi-style (``bound`` all NaN).
         """
         if self._exact is None:
             Q = gamma * np.take(V, nxt, axis=1)
             Q += cost
-            return self.solve(Q, ptr, warm, where, extra_supports)
+            sol = self.solve(Q, ptr, warm, where, extra_supports)
+            if gauss_seidel is not None:
+                sol = replace(sol, bound=np.full(ptr.size - 1, np.nan))
+            return sol
         self.stats.games += ptr.size - 1
-        return self._solve_exact((V, nxt, cost, gamma), ptr, warm, where)
+        return self._solve_exact((V, nxt, cost, gamma), ptr, warm, where, gauss_seidel)
 
     def _lp_solve(self, Qg: NDArray[np.float64], g: int,
                   where: Callable[[int], str] | None) -> MatrixGameSolution:
@@ -217,7 +227,8 @@ class BlockSolver:
         self.stats.fallbacks += max(used - 1, 0)
         return sol
 
-    def _solve_exact(self, fac: tuple, ptr, warm: WarmStart | None, where) -> BlockSolution:
+    def _solve_exact(self, fac: tuple, ptr, warm: WarmStart | None, where,
+                     gauss_seidel: tuple[int, int, bool, int] | None = None) -> BlockSolution:
         r"""The exact backend, with an LP for every game whose certificate does not close.
 
         ``fac = (V, nxt, cost, gamma)``: the payoffs :math:`\gamma V_{:, n_j} + c_j`, which
@@ -231,7 +242,7 @@ class BlockSolver:
         """
         V, nxt, cost, gamma = fac
         res = self._exact.solve_factored(V, nxt, cost, gamma, ptr,
-                                         None if warm is None else warm.bases)
+                                         None if warm is None else warm.bases, gauss_seidel)
         x, y, lower, upper = res.x, res.y, res.lower, res.upper
         self.stats.support_hits += res.warm_hits
         colscale = np.maximum(1.0, res.scale)
@@ -264,7 +275,7 @@ class BlockSolver:
             rel[bad] = (up - lo) / colscale[bad]
         self.stats.pivots += res.pivots
         self.stats.max_gap = max(self.stats.max_gap, float(rel.max(initial=0.0)))
-        return BlockSolution(lower, upper, x, y, WarmStart(bases=res.basis))
+        return BlockSolution(lower, upper, x, y, WarmStart(bases=res.basis), res.bound)
 
     def _solve_lp(self, Q, ptr, warm: WarmStart | None, where,
                   extra_supports: list[Support] | None) -> BlockSolution:

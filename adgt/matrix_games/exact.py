@@ -92,6 +92,9 @@ class ExactBlockResult:
     lower, upper : ndarray, shape (G,), or None
         The certificate sums of x and y (:func:`block_bounds`), where the solve computed
         them (the compiled kernel does, inside its loop; the numpy reference does not).
+    bound : ndarray, shape (G,), or None
+        With ``gauss_seidel``: the certified bound written back into V for each game, NaN
+        where none was (see :meth:`ExactBlockSolver.solve_factored`).
     """
 
     x: NDArray[np.float64]
@@ -103,6 +106,7 @@ class ExactBlockResult:
     scale: NDArray[np.float64] | None = None
     lower: NDArray[np.float64] | None = None
     upper: NDArray[np.float64] | None = None
+    bound: NDArray[np.float64] | None = None
 
 
 @dataclass
@@ -183,12 +187,14 @@ class ExactBlockSolver:
         if self.kernel == "numba":  # Q as the factored payoffs 1 * Q[:, j] + 0 (exact)
             A = Q.shape[1]
             return _solve_numba(Q, np.arange(A, dtype=np.int64), np.zeros(A), 1.0, ptr, basis,
-                                self.max_pivots)
+                                self.max_pivots, None)
         return self._solve_numpy(Q, ptr, basis)
 
     def solve_factored(self, V: NDArray[np.float64], nxt: NDArray[np.int64],
                        cost: NDArray[np.float64], gamma: float, ptr: NDArray[np.int64],
-                       basis: NDArray[np.int64] | None = None) -> ExactBlockResult:
+                       basis: NDArray[np.int64] | None = None,
+                       gauss_seidel: tuple[int, int, bool, int] | None = None
+                       ) -> ExactBlockResult:
         r""":meth:`solve` of the payoffs :math:`Q_{ij} = \gamma V_{i, n_j} + c_j`, which the
         compiled kernel computes game by game instead of reading a stored (m, A) array.
 
@@ -197,6 +203,14 @@ class ExactBlockSolver:
         result equals :meth:`solve` of the materialised payoffs. The result carries the
         certificate sums ``lower``, ``upper`` (:func:`block_bounds`, computed in the same
         loop).
+
+        ``gauss_seidel = (row, p0, upper, nq)`` makes the sweep Gauss-Seidel, in place: game
+        g's own value is ``V[row, p0 + g]``, the games are solved last to first, and the
+        certified bound of each game whose certificate closes (red's, or blue's when
+        ``upper``, for payoffs rounded ``nq`` times: ``adgt.shapley._step``'s rounding) is
+        written to ``result.bound`` and, where it improves on it, into ``V`` (which must
+        then be C-ordered float64: it is modified), so the games after it read it. The numpy
+        reference ignores it (Jacobi; ``bound`` all NaN).
         """
         V = np.ascontiguousarray(V, dtype=np.float64)
         nxt = np.ascontiguousarray(nxt, dtype=np.int64)
@@ -207,11 +221,14 @@ class ExactBlockSolver:
         if nxt.size and (nxt.min() < 0 or nxt.max() >= V.shape[1]):
             raise ValueError(f"nxt: indices must lie in [0, {V.shape[1]})")
         if self.kernel == "numba":
-            return _solve_numba(V, nxt, cost, float(gamma), ptr, basis, self.max_pivots)
+            return _solve_numba(V, nxt, cost, float(gamma), ptr, basis, self.max_pivots,
+                                gauss_seidel)
         Q = gamma * np.take(V, nxt, axis=1)
         Q += cost
         res = self._solve_numpy(Q, ptr, basis)
         res.lower, res.upper = block_bounds(Q, ptr, res.x, res.y)
+        if gauss_seidel is not None:
+            res.bound = np.full(ptr.size - 1, np.nan)
         return res
 
     def _solve_numpy(self, Q: NDArray[np.float64], ptr: NDArray[np.int64],
@@ -267,7 +284,8 @@ class ExactBlockSolver:
 
 def _solve_numba(V: NDArray[np.float64], nxt: NDArray[np.int64], cost: NDArray[np.float64],
                  gamma: float, ptr: NDArray[np.int64], basis: NDArray[np.int64] | None,
-                 max_pivots: int) -> ExactBlockResult:
+                 max_pivots: int, gauss_seidel: tuple[int, int, bool, int] | None
+                 ) -> ExactBlockResult:
     """:meth:`ExactBlockSolver.solve_factored` by the compiled kernel (C-ordered float64 V,
     int64 nxt and ptr; nxt within V's columns)."""
     from . import _kernels  # numba is imported (and the kernel loaded) on the first solve
@@ -286,9 +304,19 @@ def _solve_numba(V: NDArray[np.float64], nxt: NDArray[np.int64], cost: NDArray[n
     ok = np.empty(G, dtype=bool)
     scale = np.empty(G)
     lower, upper = np.empty(G), np.empty(G)
+    if gauss_seidel is None:
+        gs_row, gs_pos, gs_up, gs_n, bound = -1, 0, False, 0, np.empty(0)
+    else:
+        gs_row, gs_pos, gs_up, gs_n = (int(v) for v in gauss_seidel)
+        if not (0 <= gs_row < m and gs_pos >= 0 and gs_pos + G <= V.shape[1]):
+            raise ValueError(f"gauss_seidel: row {gs_row} and positions [{gs_pos}, "
+                             f"{gs_pos + G}) must lie in V's shape {V.shape}")
+        bound = np.full(G, np.nan)
     pivots, warm = _kernels.solve_block(V, nxt, cost, gamma, ptr, wb, has_basis, max_pivots, x,
-                                        y, out_basis, ok, scale, lower, upper)
-    return ExactBlockResult(x, y, out_basis, ok, int(pivots), int(warm), scale, lower, upper)
+                                        y, out_basis, ok, scale, lower, upper, gs_row, gs_pos,
+                                        bool(gs_up), gs_n, bound)
+    return ExactBlockResult(x, y, out_basis, ok, int(pivots), int(warm), scale, lower, upper,
+                            None if gauss_seidel is None else bound)
 
 
 def refine_strategies(Q: NDArray[np.float64], ptr: NDArray[np.int64], res: ExactBlockResult,

@@ -87,6 +87,9 @@ class BlockSolution:
         Blue's strategies over the CSR columns (each game's slice sums to 1).
     warm : WarmStart
         Pass it back as ``warm=`` to warm-start the next solve of the same block.
+    bound : ndarray, shape (G,), or None
+        With ``gauss_seidel`` (:meth:`~adgt.matrix_games.BlockSolver.solve_factored`): the
+        certified bound each game wrote back into V, NaN where it wrote none.
     """
 
     lower: NDArray[np.float64]
@@ -94,6 +97,7 @@ class BlockSolution:
     x: NDArray[np.float64]
     y: NDArray[np.float64]
     warm: WarmStart
+    bound: NDArray[np.float64] | None = None
 
 
 def certify(Q: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64],
