@@ -288,7 +288,7 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
         # ---- simplex
         done = False
         fresh = True  # Binv, xB belong to the current basis
-        bland = False
+        bland = max_pivots < 0  # False, typed as a run-time bool: _price compiles once
         count = 0
         while True:
             if not fresh and not _factor(S, n, bv, m, M, Binv, xB):
