@@ -8,6 +8,11 @@ Typical use::
     sol.value(), sol.interval(), sol.strategies()
 """
 
+import importlib
+import sys
+import types
+from typing import Any
+
 from .errors import (
     AdgtError,
     ConvergenceWarning,
@@ -19,40 +24,63 @@ from .errors import (
     SolverError,
     StateError,
 )
-from .evaluation import (
-    BestResponse,
-    EquilibriumCheck,
-    Evaluation,
-    blue_best_response,
-    check_equilibrium,
-    evaluate,
-    exploitability,
-    red_best_response,
-)
-from .generators import random_model
-from .matrix_games import SOLVERS, MatrixGameSolution, solve_matrix_game
-from .model import AUTO_DISCOUNT, Model
-from .policy import (
-    BluePolicy,
-    RedPolicy,
-    blue_from_callable,
-    blue_from_robot_table,
-    blue_from_table,
-    equilibrium_policies,
-    naive_policy,
-    red_from_callable,
-    red_from_table,
-    red_security_policy,
-    security_policy,
-    stay_policy,
-)
-from .result import SolveResult
-from .scenario import dump_model, dumps_model, load_model, loads_model
-from .sensitivity import Sensitivity, sensitivity
-from .shapley import METHODS, solve
-from .simulate import MonteCarloSummary, Trajectory, monte_carlo, simulate
-from .state_space import JointStateGraph
-from .studies import Study, StudyResult, load_study, run_study
+
+#: Where each re-exported name lives: ``adgt.<name>`` imports its module on first use
+#: (:func:`__getattr__`), so that ``import adgt`` (and the command line, which imports only
+#: what its command needs) does not load scipy, networkx, numba and every module up front.
+_EXPORTS: dict[str, tuple[str, ...]] = {
+    "evaluation": ("BestResponse", "EquilibriumCheck", "Evaluation", "blue_best_response",
+                   "check_equilibrium", "evaluate", "exploitability", "red_best_response"),
+    "generators": ("random_model",),
+    "matrix_games": ("SOLVERS", "MatrixGameSolution", "solve_matrix_game"),
+    "model": ("AUTO_DISCOUNT", "Model"),
+    "policy": ("BluePolicy", "RedPolicy", "blue_from_callable", "blue_from_robot_table",
+               "blue_from_table", "equilibrium_policies", "naive_policy", "red_from_callable",
+               "red_from_table", "red_security_policy", "security_policy", "stay_policy"),
+    "result": ("SolveResult",),
+    "scenario": ("dump_model", "dumps_model", "load_model", "loads_model"),
+    "sensitivity": ("Sensitivity", "sensitivity"),
+    "shapley": ("METHODS", "solve"),
+    "simulate": ("MonteCarloSummary", "Trajectory", "monte_carlo", "simulate"),
+    "state_space": ("JointStateGraph",),
+    "studies": ("Study", "StudyResult", "load_study", "run_study"),
+}
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
+
+
+def __getattr__(name: str) -> Any:
+    """``adgt.solve`` & co.: import the defining module on first access (PEP 562)."""
+    module = _MODULE_OF.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+        globals()[name] = value
+        return value
+    if not name.startswith("__"):  # a submodule (adgt.bounds), as when __init__ imported all
+        try:
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_MODULE_OF))
+
+
+class _Package(types.ModuleType):
+    """The package's module type: importing ``adgt.simulate`` or ``adgt.sensitivity`` (the
+    modules) must not replace the functions of the same names re-exported here, as the
+    import system does when it binds a submodule to its parent."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if (isinstance(value, types.ModuleType) and name in _MODULE_OF
+                and value.__name__ == f"{__name__}.{name}"):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 __version__ = "0.1.0"
 

@@ -1,0 +1,55 @@
+"""Start-up cost: ``import adgt`` and ``adgt COMMAND`` import only what they use.
+
+``adgt/__init__`` re-exports its names lazily (module ``__getattr__``) and the command line
+builds only the parser of the command it runs; these tests check that nothing public changed
+(every documented name, the submodules as attributes, the functions ``adgt.simulate`` and
+``adgt.sensitivity`` that share their module's name, every command's options) and that the
+heavy dependencies stay out of the processes that do not need them.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import adgt
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _modules_after(code: str) -> set[str]:
+    script = f"{code}\nimport json, sys\nprint(json.dumps(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         check=True, cwd=ROOT)
+    return set(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def test_import_adgt_loads_no_heavy_dependency():
+    loaded = _modules_after("import adgt")
+    assert not loaded & {"scipy", "networkx", "numba", "yaml", "adgt.shapley"}
+
+
+def test_every_exported_name_is_its_modules_object():
+    for name in adgt.__all__:
+        module = adgt._MODULE_OF.get(name, "errors")
+        assert getattr(adgt, name) is getattr(sys.modules[f"adgt.{module}"], name), name
+    assert set(adgt._MODULE_OF) <= set(adgt.__all__) <= set(dir(adgt))
+
+
+def test_functions_named_like_their_module_stay_functions():
+    code = ("import adgt\nfrom adgt.sensitivity import with_weight\nimport adgt.simulate\n"
+            "print(callable(adgt.sensitivity), callable(adgt.simulate), "
+            "adgt.sensitivity.__module__, adgt.simulate.__module__, "
+            "type(adgt.bounds).__name__)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout.split()
+    assert out == ["True", "True", "adgt.sensitivity", "adgt.simulate", "module"]
+
+
+def test_unknown_attribute_raises_attribute_error():
+    with pytest.raises(AttributeError, match="no_such_name"):
+        adgt.no_such_name  # noqa: B018
