@@ -754,12 +754,16 @@ _COMMANDS: dict[str, tuple[Callable, Callable]] = {
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``adgt`` (also used to document the CLI)."""
+    return _build_parser(_COMMANDS)
+
+
+def _build_parser(commands: dict[str, tuple[Callable, Callable]]) -> argparse.ArgumentParser:
     parser = _Parser(prog="adgt", description="Adversarial graph-traversal games: certified "
                      "Nash equilibria (Berneburg et al.)")
     parser.add_argument("--version", action="version", version=f"adgt {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for add, _ in _COMMANDS.values():
+    for add, _ in commands.values():
         add(sub)
     return parser
 
@@ -770,7 +774,11 @@ def _showwarning(message, category, filename, lineno, file=None, line=None) -> N
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``adgt`` console script; returns the exit status."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # `adgt COMMAND ...`: build only that command's parser (the others' options import the
+    # modules of their defaults and choices: plots, export, explorer, ...); the same parse
+    command = _COMMANDS.get(argv[0]) if argv else None
+    parser = build_parser() if command is None else _build_parser({argv[0]: command})
     args = parser.parse_args(argv)
     old = warnings.showwarning
     warnings.showwarning = _showwarning

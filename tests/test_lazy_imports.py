@@ -9,6 +9,8 @@ heavy dependencies stay out of the processes that do not need them.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
@@ -17,6 +19,7 @@ from pathlib import Path
 import pytest
 
 import adgt
+from adgt import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,3 +56,35 @@ def test_functions_named_like_their_module_stay_functions():
 def test_unknown_attribute_raises_attribute_error():
     with pytest.raises(AttributeError, match="no_such_name"):
         adgt.no_such_name  # noqa: B018
+
+
+def _help(argv: list[str], parser) -> str:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf), pytest.raises(SystemExit):
+        parser.parse_args(argv)
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("command", sorted(cli._COMMANDS))
+def test_one_command_parser_is_the_full_parsers_part(command):
+    full = cli.build_parser()
+    one = cli._build_parser({command: cli._COMMANDS[command]})
+    assert _help([command, "--help"], one) == _help([command, "--help"], full)
+    argv = {"study": [command, "x", "--out", "o"], "random": [command],
+            "import": [command, "f", "--format", "gml", "--weights", "w", "--goal", "g",
+                       "--start", "s"],
+            "draw": [command, "m", "--out", "o.png"], "report": [command, "m", "--out", "o"],
+            "export": [command, "m", "--format", "json"],
+            "simulate": [command, "m", "--seed", "1"]}.get(command, [command, "m"])
+    assert vars(one.parse_args(argv)) == vars(full.parse_args(argv))
+
+
+def test_solve_imports_no_module_of_other_commands(tmp_path):
+    model = ROOT / "models" / "two-branches.yaml"
+    loaded = _modules_after("import contextlib, io\nfrom adgt import cli\n"
+                            "with contextlib.redirect_stdout(io.StringIO()):\n"
+                            f"    assert cli.main(['solve', {str(model)!r}]) == 0")
+    assert not loaded & {"adgt.plots", "adgt.export", "adgt.explorer", "adgt.convert",
+                         "adgt.studies", "adgt.sensitivity", "adgt.simulate", "adgt.generators",
+                         "matplotlib", "cvxpy"}
+    assert "adgt.evaluation" in loaded  # the equilibrium check ran
