@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _state_space_kernels as _kernels
 from .errors import ModelError, StateError
 from .model import Model
 
@@ -150,7 +151,8 @@ class _Moves:
         self.deg = deg
         self.w = np.ascontiguousarray(model.weights.T)[:, None, :]  # (K, 1, E)
         self.n, self.K = n, model.num_graphs
-        self._tables: dict[int, list] = {}
+        self._tables: dict[int, _GroupTable] = {}
+        self._flat: tuple | None = None
 
     def group(self, c: int, nodes: NDArray[np.int64]
               ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
@@ -173,6 +175,32 @@ class _Moves:
             tab.add(vs, self.tgt[slots].reshape(-1, c),
                     cost.transpose(1, 2, 0).reshape(-1, self.K), mc.shape[0])
         return tab.off, tab.size, *tab.arrays()
+
+    def flat(self, M: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                                    NDArray[np.float64]]:
+        """Every table built so far as one, for :func:`adgt._state_space_kernels.expand`:
+        ``(off, size, targets, cost)`` with ``off[c, v]``, ``size[c, v]`` (shape (M + 1, n))
+        the rows of c robots on node v in ``targets`` (R, M; the first c columns) and
+        ``cost`` (R, K). Rebuilt only when a table grew."""
+        stamp = tuple((c, t.rows) for c, t in sorted(self._tables.items()))
+        if self._flat is not None and self._flat[0] == stamp:
+            return self._flat[1]
+        off = np.full((M + 1, self.n), -1, dtype=np.int64)
+        size = np.zeros((M + 1, self.n), dtype=np.int64)
+        tgts, costs, at = [], [], 0
+        for c, tab in sorted(self._tables.items()):
+            t, cost = tab.arrays()
+            off[c] = np.where(tab.off >= 0, tab.off + at, -1)
+            size[c] = tab.size
+            pad = np.zeros((t.shape[0], M), dtype=np.int64)
+            pad[:, :c] = t
+            tgts.append(pad)
+            costs.append(cost)
+            at += t.shape[0]
+        flat = (off, size, np.ascontiguousarray(np.concatenate(tgts)),
+                np.ascontiguousarray(np.concatenate(costs)))
+        self._flat = (stamp, flat)
+        return flat
 
 
 class _GroupTable:
@@ -199,32 +227,6 @@ class _GroupTable:
         return self.parts[0]
 
 
-def _patterns(rows: NDArray[np.int64], reduce: bool
-              ) -> list[tuple[NDArray[np.int64], tuple[int, ...], tuple[int, ...]]]:
-    """Rows grouped by their robots' groups: ``(row indices, group starts, group sizes)``.
-
-    A group is a node and the c robots on it (sorted rows, ``reduce``); without ``reduce``
-    every robot is its own group.
-    """
-    b, M = rows.shape
-    if not reduce or M == 1:
-        return [(np.arange(b), tuple(range(M)), (1,) * M)]
-    first = np.ones((b, M), dtype=bool)
-    first[:, 1:] = rows[:, 1:] != rows[:, :-1]
-    length = np.zeros((b, M), dtype=np.int64)  # run length at the first slot of each group
-    nxt = np.full(b, M, dtype=np.int64)  # the next group's first slot
-    for j in range(M - 1, -1, -1):
-        length[:, j] = np.where(first[:, j], nxt - j, 0)
-        nxt = np.where(first[:, j], j, nxt)
-    kinds, inv = np.unique(length, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
-    out = []
-    for t, kind in enumerate(kinds.tolist()):
-        slots = tuple(j for j, c in enumerate(kind) if c)
-        out.append((np.flatnonzero(inv == t), slots, tuple(kind[j] for j in slots)))
-    return out
-
-
 #: Largest key range :math:`N^M` looked up through a dense table (int32, 128 MiB at most).
 DENSE_TABLE_MAX = 1 << 25
 #: Candidate moves enumerated per batch of joint positions (bounds the batch's memory).
@@ -232,73 +234,43 @@ BATCH_CANDIDATES = 1 << 18
 
 
 def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: bool,
-                 with_cost: bool, budget: int = BATCH_CANDIDATES
+                 with_cost: bool, budget: int, table: NDArray[np.int32] | None, num_pos: int
                  ) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
-                            NDArray[np.float64] | None]:
+                            NDArray[np.float64] | None, NDArray[np.int64]]:
     """Blue's moves from the first b of ``rows`` (b >= 1, at most ``budget`` candidates).
 
-    Returns ``(b, counts, keys, next_rows, costs)``, the moves position after position, as the
-    per-position rule gives them: for robots on one node only the multisets of their
+    Returns ``(b, counts, out, next_rows, costs, fresh)``, the moves position after position,
+    as the per-position rule gives them: for robots on one node only the multisets of their
     successors are enumerated, groups combined by a Cartesian product (first group slowest)
     and costs summed group after group; reduced, moves to the same multiset are merged
-    (sorted by key, the cheapest cost kept per graph).
+    (sorted by key, the cheapest cost kept per graph). With a dense ``table`` ``out`` holds
+    the next positions' indices, the new ones numbered from ``num_pos`` in order of
+    appearance (entered in ``table``, their rows in ``fresh``), and ``next_rows`` is empty;
+    without one ``out`` holds the next positions' keys. The loop is compiled
+    (:func:`adgt._state_space_kernels.expand`); here the tables of every group of ``rows``
+    are built first.
     """
-    pats = _patterns(rows, reduce)
-    sizes = np.ones(rows.shape[0], dtype=np.int64)
-    groups = []
-    for idx, slots, counts in pats:
-        tabs = []
-        for s, c in zip(slots, counts, strict=True):
-            v = rows[idx, s]
-            off, size, tgt, cost = moves.group(c, v)
-            tabs.append((v, off, size, tgt, cost))
-            sizes[idx] *= size[v]
-        groups.append((idx, tabs))
-    total = np.cumsum(sizes)
-    b = max(1, int(np.searchsorted(total, budget, side="right")))
-    parts_pos, parts_next, parts_cost = [], [], []
-    for idx, tabs in groups:
-        sel = idx < b
-        if not sel.any():
-            continue
-        idx = idx[sel]
-        S = np.stack([t[2][t[0][sel]] for t in tabs], axis=1)  # (nr, r) multisets per group
-        n = sizes[idx]
-        rep = np.repeat(np.arange(idx.size), n)
-        rest = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
-        digit = [None] * len(tabs)
-        for j in range(len(tabs) - 1, -1, -1):  # the last group runs fastest
-            rest, digit[j] = np.divmod(rest, S[rep, j])
-        nxt, cost = [], None
-        for (v, off, _, tgt, gc), d in zip(tabs, digit, strict=True):
-            row = off[v[sel][rep]] + d
-            nxt.append(tgt[row])
-            if with_cost:
-                cost = gc[row] if cost is None else cost + gc[row]
-        parts_pos.append(idx[rep])
-        parts_next.append(np.concatenate(nxt, axis=1) if len(nxt) > 1 else nxt[0])
-        parts_cost.append(cost)
-    pos = np.concatenate(parts_pos)
-    nxt = np.concatenate(parts_next)
-    cost = np.concatenate(parts_cost) if with_cost else None
-    if reduce:
-        nxt = np.sort(nxt, axis=1)
-        keys = base(nxt)
-        span = int(keys.max()) + 1 if keys.size else 1
-        if span * max(b, 1) < 2**62:  # one stable sort of (pos, key) as one integer
-            order = np.argsort(pos * span + keys, kind="stable")
-        else:
-            order = np.lexsort((keys, pos))  # the same permutation, slower
-        keys, pos = keys[order], pos[order]
-        first = np.ones(keys.size, dtype=bool)
-        first[1:] = (keys[1:] != keys[:-1]) | (pos[1:] != pos[:-1])
-        starts = np.flatnonzero(first)
-        if with_cost:
-            cost = np.minimum.reduceat(cost[order], starts, axis=0)
-        keys, pos, nxt = keys[starts], pos[starts], nxt[order[starts]]
+    M = rows.shape[1]
+    if reduce and M > 1:  # the robots on one node: runs of a sorted row
+        first = np.ones(rows.shape, dtype=bool)
+        first[:, 1:] = rows[:, 1:] != rows[:, :-1]
+        length = np.zeros(rows.shape, dtype=np.int64)  # run length at a run's first slot
+        nxt = np.full(rows.shape[0], M, dtype=np.int64)  # the next run's first slot
+        for j in range(M - 1, -1, -1):
+            length[:, j] = np.where(first[:, j], nxt - j, 0)
+            nxt = np.where(first[:, j], j, nxt)
+        for c in np.unique(length[first]).tolist():
+            moves.group(c, rows[length == c])
     else:
-        keys = base(nxt)
-    return b, np.bincount(pos, minlength=b), keys, nxt, cost
+        moves.group(1, rows.reshape(-1))
+    off, size, tgt, cost = moves.flat(M)
+    b, counts, out, nxt, costs, fresh = _kernels.expand(
+        rows, reduce, base.positional, base.base, off, size, tgt, cost, with_cost, budget,
+        _NO_TABLE if table is None else table, num_pos)
+    return b, counts, out, nxt, costs if with_cost else None, fresh
+
+
+_NO_TABLE = np.empty(0, dtype=np.int32)
 
 
 def _columns(chunks: list[NDArray[np.float64]], K: int) -> NDArray[np.float64]:
@@ -400,18 +372,11 @@ class JointStateGraph:
         costs: list[NDArray[np.float64]] = []
         while q < num_pos:
             rows = buf[q:min(num_pos, q + window)]
-            b, cnt, keys, nxt, cost = _batch_moves(rows, moves, base, reduce, keep_actions,
-                                                   budget)
+            b, cnt, idx, nxt, cost, fresh_rows = _batch_moves(
+                rows, moves, base, reduce, keep_actions, budget, table, num_pos)
             window = min(1 << 14, max(64, 2 * b))
-            if table is not None:
-                idx = table[keys].astype(np.int64)
-                new = fresh = np.flatnonzero(idx < 0)
-                if new.size:
-                    first = np.sort(np.unique(keys[new], return_index=True)[1])
-                    fresh = new[first]  # the new positions, in order of appearance
-                    table[keys[fresh]] = num_pos + np.arange(fresh.size)
-                    idx = table[keys].astype(np.int64)
-            else:
+            if table is None:
+                keys = idx
                 ukeys, first, inv = np.unique(keys, return_index=True, return_inverse=True)
                 found = np.empty(ukeys.size, dtype=np.int64)
                 fresh_list = []
@@ -423,12 +388,12 @@ class JointStateGraph:
                         fresh_list.append(int(first[u]))
                     found[u] = j
                 idx = found[inv.reshape(-1)]
-                fresh = np.array(fresh_list, dtype=np.int64)
-            if fresh.size:
-                while num_pos + fresh.size > buf.shape[0]:
+                fresh_rows = nxt[np.array(fresh_list, dtype=np.int64)]
+            if fresh_rows.shape[0]:
+                while num_pos + fresh_rows.shape[0] > buf.shape[0]:
                     buf = np.concatenate([buf, np.empty_like(buf)])
-                buf[num_pos:num_pos + fresh.size] = nxt[fresh]
-                num_pos += fresh.size
+                buf[num_pos:num_pos + fresh_rows.shape[0]] = fresh_rows
+                num_pos += fresh_rows.shape[0]
             if keep_actions:
                 nexts.append(idx)
                 costs.append(cost)
