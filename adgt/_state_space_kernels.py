@@ -1,11 +1,12 @@
-"""The compiled loop of the joint state graph builder of :mod:`adgt.state_space` (numba).
+"""The compiled loops of the joint state graph builder of :mod:`adgt.state_space` (numba).
 
-Compiled on first use and cached on disk (``cache=True``). One function expands a batch of
+Compiled on first use and cached on disk (``cache=True``). :func:`expand` expands a batch of
 joint positions: it enumerates each position's moves from the per-node tables of multisets of
 successors, sorts the next rows (reduced games), keys them, merges the moves to the same next
 position (the cheapest cost per graph kept) and numbers the new positions. Costs are summed
 group after group in the order of the NumPy construction it replaced, so every stage cost is
-the same to the bit.
+the same to the bit. One function of plain loops, no allocations or slice assignments, the
+output and scratch arrays passed in: numba's compile time grows quickly with all of these.
 """
 
 from __future__ import annotations
@@ -17,174 +18,117 @@ __all__ = ["expand"]
 
 
 @njit(cache=True, nogil=True)
-def expand(rows, reduce, positional, base, off, size, tgt, cost, with_cost, budget, table,
-           num_pos):  # pragma: no cover
-    """Blue's moves from the first b of ``rows`` (W, M), at most ``budget`` candidates (b >= 1).
+def expand(rows, start, size, count, tgt, cost, reduce, positional, base, with_cost, table,
+           num_pos, counts, out, nxt, acost, fresh, work, crow, ccost, bucket, prow,
+           pcost):  # pragma: no cover
+    """Blue's moves from the positions ``rows`` (b, M); returns ``(A_b, nf)``, having written
+    ``counts`` (moves per position), the first ``A_b`` entries of ``out``, ``nxt`` (rows) and
+    ``acost`` (K rows) and the first ``nf`` rows of ``fresh``.
 
-    The c robots on one node (a run of equal nodes of a sorted row when ``reduce``, else each
-    robot alone, c = 1) move by a multiset of c successors: rows ``off[c, v]:off[c, v] +
-    size[c, v]`` of ``tgt`` (targets in the first c columns) and ``cost`` (R, K). A position's
-    candidates are the Cartesian product of its groups' multisets, the first group slowest;
-    a candidate's cost is the sum of its groups' costs, left to right. Reduced, the next rows
-    are sorted, and the candidates to the same next position merged (sorted by key, stable;
-    per graph the cost kept as ``np.minimum`` keeps it, the first of equal ones). Keys are
-    ``row @ base`` (``positional``) or ``base[row].sum()``.
+    Slot j of position i starts a group of ``count[i, j]`` robots on one node (0: no group
+    starts there, ``size[i, j]`` 1) moving by one of the multisets ``start[i, j]:start[i, j]
+    + size[i, j]`` of ``tgt`` (targets in the first c columns) and ``cost``. A position's
+    candidates are the Cartesian product of its groups' multisets, the first group slowest,
+    their costs summed group after group, left to right. Reduced, the next rows are sorted and
+    the candidates to the same next position merged (sorted by key, stable; per graph the cost
+    kept as ``np.minimum`` keeps it, the first of equal ones). Keys are ``row @ base``
+    (``positional``) or ``base[row].sum()``.
 
-    With a dense ``table`` (key -> position index, -1 unknown; size 0 for none) the new next
-    positions are numbered from ``num_pos`` in order of first appearance, entered in the
-    table and returned as ``fresh``, and ``out`` holds the next position indices; without
-    one ``out`` holds the keys and ``nxt`` the next rows.
-
-    Returns ``(b, counts, out, nxt, cost, fresh)``: moves per position, then each move's
-    index or key, next row, costs (A_b, K) (empty without ``with_cost``) and the new rows.
+    With a dense ``table`` (key -> position index, -1 unknown; size 0 for none) ``out`` gets
+    the next positions' indices, the new ones numbered from ``num_pos`` in order of first
+    appearance, entered in the table and their rows written to ``fresh``; without one
+    ``out`` gets the keys and ``nxt`` the next rows. ``work`` (6, S), ``crow`` (S, M) and
+    ``ccost`` (S, K) (S at least M and one position's candidates; ``ccost`` and ``acost``
+    may be empty without ``with_cost``), ``bucket`` (2049), ``prow`` (M) and ``pcost``
+    (M, K) are scratch.
     """
-    W, M = rows.shape
+    b, M = rows.shape
     K = cost.shape[1]
     dense = table.size > 0
-    gstart = np.empty((W, M), dtype=np.int64)  # a group's first table row
-    gsize = np.empty((W, M), dtype=np.int64)  # its number of multisets
-    gcount = np.empty((W, M), dtype=np.int64)  # its number of robots
-    ngroups = np.empty(W, dtype=np.int64)
-    b, total, smax = 0, 0, 1
-    for i in range(W):
-        g, s, m = 0, 1, 0
-        while m < M:
-            v = rows[i, m]
-            c = 1
-            if reduce:
-                while m + c < M and rows[i, m + c] == v:
-                    c += 1
-            gstart[i, g] = off[c, v]
-            gsize[i, g] = size[c, v]
-            gcount[i, g] = c
-            s *= size[c, v]
-            g += 1
-            m += c
-        ngroups[i] = g
-        if i > 0 and total + s > budget:
-            break
-        total += s
-        smax = max(smax, s)
-        b = i + 1
-    counts = np.zeros(b, dtype=np.int64)
-    out = np.empty(total, dtype=np.int64)
-    nxt = np.empty((0 if dense else total, M), dtype=np.int64)
-    acost = np.empty((total if with_cost else 0, K))
-    fresh = np.empty((total if dense else 0, M), dtype=np.int64)
-    ckey = np.empty(smax, dtype=np.int64)  # one position's candidates
-    crow = np.empty((smax, M), dtype=np.int64)
-    ccost = np.empty((smax if with_cost else 0, K))
-    order = np.empty(smax, dtype=np.int64)
-    skey = np.empty(smax, dtype=np.int64)
-    tkey = np.empty(smax, dtype=np.int64)
-    torder = np.empty(smax, dtype=np.int64)
-    digit = np.zeros(M, dtype=np.int64)
+    ckey, order, torder, skey, tkey, digit = work[0], work[1], work[2], work[3], work[4], work[5]
     at, nfresh = 0, 0
     for i in range(b):
-        G = ngroups[i]
         s = 1
-        for g in range(G):
-            s *= gsize[i, g]
-        digit[:] = 0
+        for j in range(M):
+            s *= size[i, j]
+        for j in range(M):
+            digit[j] = 0
+        level = 0  # the first slot whose multiset changed
         for t in range(s):
-            m = 0
-            for g in range(G):
-                r = gstart[i, g] + digit[g]
-                for j in range(gcount[i, g]):
-                    crow[t, m] = tgt[r, j]
-                    m += 1
-                if with_cost:
-                    if g == 0:
-                        for k in range(K):
-                            ccost[t, k] = cost[r, k]
-                    else:
-                        for k in range(K):
-                            ccost[t, k] += cost[r, k]
-            if reduce:  # insertion sort of the next row
-                for j in range(1, M):
-                    v = crow[t, j]
-                    h = j - 1
-                    while h >= 0 and crow[t, h] > v:
-                        crow[t, h + 1] = crow[t, h]
-                        h -= 1
-                    crow[t, h + 1] = v
+            for j in range(level, M):
+                c = count[i, j]
+                r = start[i, j] + digit[j]
+                for h in range(c):
+                    prow[j + h] = tgt[r, h]
+                if with_cost:  # pcost[j]: the cost of the groups up to slot j
+                    for k in range(K):
+                        if j == 0:
+                            pcost[0, k] = cost[r, k]
+                        elif c == 0:
+                            pcost[j, k] = pcost[j - 1, k]
+                        else:
+                            pcost[j, k] = pcost[j - 1, k] + cost[r, k]
             key = 0
-            if positional:
-                for j in range(M):
-                    key += crow[t, j] * base[j]
-            else:
-                for j in range(M):
-                    key += base[crow[t, j]]
+            for j in range(M):
+                v = prow[j]
+                h = j - 1
+                while reduce and h >= 0 and crow[t, h] > v:  # insertion sort of the row
+                    crow[t, h + 1] = crow[t, h]
+                    h -= 1
+                crow[t, h + 1] = v
+            for j in range(M):
+                key += crow[t, j] * base[j] if positional else base[crow[t, j]]
             ckey[t] = key
             order[t] = t
-            g = G - 1  # the next candidate: the last group runs fastest
-            while g >= 0:
-                digit[g] += 1
-                if digit[g] < gsize[i, g]:
-                    break
-                digit[g] = 0
-                g -= 1
-        if reduce:  # stable sort of the candidates by key: runs of 16, then merges
-            for lo in range(0, s, 16):
-                hi = min(lo + 16, s)
-                for j in range(lo + 1, hi):
-                    t = order[j]
-                    key = ckey[t]
-                    h = j - 1
-                    while h >= lo and ckey[order[h]] > key:
-                        order[h + 1] = order[h]
-                        h -= 1
-                    order[h + 1] = t
-            for j in range(s):
-                skey[j] = ckey[order[j]]
-            width = 16
-            while width < s:
-                for lo in range(0, s, 2 * width):
-                    mid = min(lo + width, s)
-                    hi = min(lo + 2 * width, s)
-                    p, q, o = lo, mid, lo
-                    while p < mid and q < hi:
-                        if skey[q] < skey[p]:
-                            tkey[o] = skey[q]
-                            torder[o] = order[q]
-                            q += 1
-                        else:
-                            tkey[o] = skey[p]
-                            torder[o] = order[p]
-                            p += 1
-                        o += 1
-                    while p < mid:
-                        tkey[o] = skey[p]
-                        torder[o] = order[p]
-                        p += 1
-                        o += 1
-                    while q < hi:
-                        tkey[o] = skey[q]
-                        torder[o] = order[q]
-                        q += 1
-                        o += 1
+            if with_cost:
+                for k in range(K):
+                    ccost[t, k] = pcost[M - 1, k]
+            level = M - 1  # the next candidate: carry from the last slot
+            while level > 0 and digit[level] + 1 == size[i, level]:
+                digit[level] = 0
+                level -= 1
+            digit[level] += 1
+        if reduce and s > 1:  # stable radix sort of order by ckey
+            kmin, kmax = ckey[0], ckey[0]
+            for t in range(s):
+                skey[t] = ckey[t]
+                kmin = min(kmin, ckey[t])
+                kmax = max(kmax, ckey[t])
+            bits, width = 0, 4
+            while (kmax - kmin) >> bits:
+                bits += 1
+            while width < 11 and (s >> width):
+                width += 1
+            mask = (1 << width) - 1
+            for shift in range(0, bits, width):
+                for d in range(mask + 2):
+                    bucket[d] = 0
+                for j in range(s):
+                    bucket[(((skey[j] - kmin) >> shift) & mask) + 1] += 1
+                for d in range(mask + 1):
+                    bucket[d + 1] += bucket[d]
+                for j in range(s):
+                    d = ((skey[j] - kmin) >> shift) & mask
+                    tkey[bucket[d]] = skey[j]
+                    torder[bucket[d]] = order[j]
+                    bucket[d] += 1
                 for j in range(s):
                     skey[j] = tkey[j]
                     order[j] = torder[j]
-                width *= 2
-        start = at
+        first = at
         j = 0
         while j < s:
             t = order[j]
             key = ckey[t]
-            if with_cost:
-                for k in range(K):
-                    acost[at, k] = ccost[t, k]
+            for k in range(K if with_cost else 0):
+                acost[k, at] = ccost[t, k]
             j += 1
-            if reduce:
-                while j < s and ckey[order[j]] == key:
-                    u = order[j]
-                    if with_cost:
-                        for k in range(K):
-                            a = acost[at, k]
-                            if not (a <= ccost[u, k] or a != a):
-                                acost[at, k] = ccost[u, k]
-                    j += 1
+            while reduce and j < s and ckey[order[j]] == key:
+                for k in range(K if with_cost else 0):
+                    a = acost[k, at]
+                    if not (a <= ccost[order[j], k] or a != a):
+                        acost[k, at] = ccost[order[j], k]
+                j += 1
             if dense:
                 e = np.int64(table[key])
                 if e < 0:
@@ -199,6 +143,5 @@ def expand(rows, reduce, positional, base, off, size, tgt, cost, with_cost, budg
                 for h in range(M):
                     nxt[at, h] = crow[t, h]
             at += 1
-        counts[i] = at - start
-    return (b, counts, out[:at].copy(), nxt[:at].copy() if not dense else nxt,
-            acost[:at].copy() if with_cost else acost, fresh[:nfresh].copy())
+        counts[i] = at - first
+    return at, nfresh

@@ -179,14 +179,14 @@ class _Moves:
     def flat(self, M: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
                                     NDArray[np.float64]]:
         """Every table built so far as one, for :func:`adgt._state_space_kernels.expand`:
-        ``(off, size, targets, cost)`` with ``off[c, v]``, ``size[c, v]`` (shape (M + 1, n))
-        the rows of c robots on node v in ``targets`` (R, M; the first c columns) and
-        ``cost`` (R, K). Rebuilt only when a table grew."""
+        ``(off, size, targets, cost)`` with ``off[c, v]``, ``size[c, v]`` (shape (M + 1, n);
+        ``size[0]`` is 1) the rows of c robots on node v in ``targets`` (R, M; the first c
+        columns) and ``cost`` (R, K). Rebuilt only when a table grew."""
         stamp = tuple((c, t.rows) for c, t in sorted(self._tables.items()))
         if self._flat is not None and self._flat[0] == stamp:
             return self._flat[1]
         off = np.full((M + 1, self.n), -1, dtype=np.int64)
-        size = np.zeros((M + 1, self.n), dtype=np.int64)
+        size = np.ones((M + 1, self.n), dtype=np.int64)
         tgts, costs, at = [], [], 0
         for c, tab in sorted(self._tables.items()):
             t, cost = tab.arrays()
@@ -234,8 +234,8 @@ BATCH_CANDIDATES = 1 << 18
 
 
 def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: bool,
-                 with_cost: bool, budget: int, table: NDArray[np.int32] | None, num_pos: int
-                 ) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                 with_cost: bool, budget: int, table: NDArray[np.int32] | None, num_pos: int,
+                 work: dict) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
                             NDArray[np.float64] | None, NDArray[np.int64]]:
     """Blue's moves from the first b of ``rows`` (b >= 1, at most ``budget`` candidates).
 
@@ -243,44 +243,77 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     as the per-position rule gives them: for robots on one node only the multisets of their
     successors are enumerated, groups combined by a Cartesian product (first group slowest)
     and costs summed group after group; reduced, moves to the same multiset are merged
-    (sorted by key, the cheapest cost kept per graph). With a dense ``table`` ``out`` holds
-    the next positions' indices, the new ones numbered from ``num_pos`` in order of
-    appearance (entered in ``table``, their rows in ``fresh``), and ``next_rows`` is empty;
-    without one ``out`` holds the next positions' keys. The loop is compiled
-    (:func:`adgt._state_space_kernels.expand`); here the tables of every group of ``rows``
-    are built first.
+    (sorted by key, the cheapest cost kept per graph). ``costs`` is (K, A_b). With a dense
+    ``table`` ``out`` holds the next positions' indices, the new ones numbered from
+    ``num_pos`` in order of appearance (entered in ``table``, their rows in ``fresh``), and
+    ``next_rows`` is empty; without one ``out`` holds the next positions' keys. The loop is
+    compiled (:func:`adgt._state_space_kernels.expand`); here the tables of every group of
+    ``rows`` are built first. ``work`` keeps the kernel's output and scratch arrays from one
+    batch to the next (grown when a batch needs more).
     """
     M = rows.shape[1]
     if reduce and M > 1:  # the robots on one node: runs of a sorted row
         first = np.ones(rows.shape, dtype=bool)
         first[:, 1:] = rows[:, 1:] != rows[:, :-1]
-        length = np.zeros(rows.shape, dtype=np.int64)  # run length at a run's first slot
+        count = np.zeros(rows.shape, dtype=np.int64)  # run length at a run's first slot
         nxt = np.full(rows.shape[0], M, dtype=np.int64)  # the next run's first slot
         for j in range(M - 1, -1, -1):
-            length[:, j] = np.where(first[:, j], nxt - j, 0)
+            count[:, j] = np.where(first[:, j], nxt - j, 0)
             nxt = np.where(first[:, j], j, nxt)
-        for c in np.unique(length[first]).tolist():
-            moves.group(c, rows[length == c])
+        for c in np.unique(count[first]).tolist():
+            moves.group(c, rows[count == c])
     else:
+        count = np.ones(rows.shape, dtype=np.int64)
         moves.group(1, rows.reshape(-1))
     off, size, tgt, cost = moves.flat(M)
-    b, counts, out, nxt, costs, fresh = _kernels.expand(
-        rows, reduce, base.positional, base.base, off, size, tgt, cost, with_cost, budget,
-        _NO_TABLE if table is None else table, num_pos)
-    return b, counts, out, nxt, costs if with_cost else None, fresh
+    sizes = size[count, rows]  # 1 where no group starts (size[0] is 1)
+    per_row = sizes.prod(axis=1)
+    total = np.cumsum(per_row)
+    b = max(1, int(np.searchsorted(total, budget, side="right")))
+    w = _workspace(work, int(total[b - 1]), max(int(per_row[:b].max()), M), M,
+                   cost.shape[1], table is not None, with_cost)
+    out, nxt, acost, fresh = w[:4]
+    counts = np.empty(b, dtype=np.int64)
+    A, nf = _kernels.expand(
+        rows[:b], np.maximum(off[count[:b], rows[:b]], 0), sizes[:b], count[:b], tgt, cost,
+        reduce, base.positional, base.base, with_cost,
+        _NO_TABLE if table is None else table, num_pos, counts, *w)
+    return (b, counts, out[:A].copy(), nxt[:A].copy(),
+            acost[:, :A].copy() if with_cost else None, fresh[:nf].copy())
 
 
 _NO_TABLE = np.empty(0, dtype=np.int32)
 
 
+def _workspace(work: dict, moves: int, one: int, M: int, K: int, dense: bool,
+               with_cost: bool) -> tuple[NDArray[Any], ...]:
+    """The output and scratch arrays of :func:`adgt._state_space_kernels.expand` for up to
+    ``moves`` candidates in a batch and ``one`` (>= M) of one position: kept in ``work`` from
+    batch to batch, grown (at least doubled) when too small."""
+    have = work.get("size", (0, 0))
+    if have[0] < moves or have[1] < one:
+        n, s = max(moves, 2 * have[0]), max(one, 2 * have[1])
+        work["size"] = (n, s)
+        work["arrays"] = (np.empty(n, dtype=np.int64),  # out
+                          np.empty((0 if dense else n, M), dtype=np.int64),  # nxt
+                          np.empty((K, n if with_cost else 0)),  # acost
+                          np.empty((n if dense else 0, M), dtype=np.int64),  # fresh
+                          np.empty((6, s), dtype=np.int64),  # work
+                          np.empty((s, M), dtype=np.int64),  # crow
+                          np.empty((s if with_cost else 0, K)),  # ccost
+                          np.empty((1 << 11) + 1, dtype=np.int64),  # bucket
+                          np.empty(M, dtype=np.int64), np.empty((M, K)))  # prow, pcost
+    return work["arrays"]
+
+
 def _columns(chunks: list[NDArray[np.float64]], K: int) -> NDArray[np.float64]:
-    """The (A, K) stage costs of the batches, column-major, filled without a C-ordered copy."""
-    parts = [c.reshape(-1, K) for c in chunks]
-    out = np.empty((sum(p.shape[0] for p in parts), K), order="F")
+    """The (A, K) stage costs of the batches' (K, A_b) costs, column-major: each graph's
+    column filled by contiguous copies."""
+    out = np.empty((sum(c.shape[1] for c in chunks), K), order="F")
     at = 0
-    for p in parts:
-        out[at:at + p.shape[0]] = p
-        at += p.shape[0]
+    for c in chunks:
+        out[at:at + c.shape[1]] = c.T
+        at += c.shape[1]
     return out
 
 
@@ -327,13 +360,14 @@ class JointStateGraph:
         -----
         Breadth-first search over joint positions (the start is 0), expanding batches of
         positions at once. For the c robots on one node only the multisets of c of its
-        successors are enumerated (tables per node, built once), the groups are combined by a
-        Cartesian product, the next positions sorted into multisets when ``reduce``, keyed as
-        integers in base N and de-duplicated by one sort per batch (keeping the cheapest
-        assignment per graph). Keys are mapped to position indices through a dense lookup
-        table when :math:`N^M \\le 2^{25}`, a dictionary (one look-up per distinct key of a
-        batch) above that. No Python loop runs per position or per action, and the dense
-        weights ``model.W`` are never built: costs are gathered from ``model.weights``.
+        successors are enumerated (tables per node, built once in NumPy), the groups are
+        combined by a Cartesian product, the next positions sorted into multisets when
+        ``reduce``, keyed as integers in base N and de-duplicated per position by a stable
+        radix sort (keeping the cheapest assignment per graph), all in one compiled loop
+        (:func:`adgt._state_space_kernels.expand`). Keys are mapped to position indices
+        through a dense lookup table, in the same loop, when :math:`N^M \\le 2^{25}`, a
+        dictionary (one look-up per distinct key of a batch) above that. The dense weights
+        ``model.W`` are never built: costs are gathered from ``model.weights``.
         """
         return cls._explore(model, reduce, keep_actions=True)
 
@@ -355,6 +389,7 @@ class JointStateGraph:
         table = np.full(n**M, -1, dtype=np.int32) \
             if base.positional and n**M <= DENSE_TABLE_MAX else None
         index: dict[int, int] = {}
+        work: dict = {}
         budget = BATCH_CANDIDATES if base.positional else max(1, BATCH_CANDIDATES // (M * n))
 
         start_pos = np.array(sorted(model.start_positions) if reduce else model.start_positions,
@@ -373,7 +408,7 @@ class JointStateGraph:
         while q < num_pos:
             rows = buf[q:min(num_pos, q + window)]
             b, cnt, idx, nxt, cost, fresh_rows = _batch_moves(
-                rows, moves, base, reduce, keep_actions, budget, table, num_pos)
+                rows, moves, base, reduce, keep_actions, budget, table, num_pos, work)
             window = min(1 << 14, max(64, 2 * b))
             if table is None:
                 keys = idx
