@@ -31,7 +31,8 @@ def expand(rows, start, size, count, tgt, cost, reduce, positional, base, with_c
     candidates are the Cartesian product of its groups' multisets, the first group slowest,
     their costs summed group after group, left to right. Reduced, the next rows are sorted and
     the candidates to the same next position merged (sorted by key, stable; per graph the cost
-    kept as ``np.minimum`` keeps it, the first of equal ones). Keys are ``row @ base``
+    kept as ``np.minimum`` keeps it, the later of equal ones, so a -0.0 and a 0.0
+    come out as in ``np.minimum.reduceat``). Keys are ``row @ base``
     (``positional``) or ``base[row].sum()``.
 
     With a dense ``table`` (key -> position index, -1 unknown; size 0 for none) ``out`` gets
@@ -126,7 +127,7 @@ def expand(rows, start, size, count, tgt, cost, reduce, positional, base, with_c
             while reduce and j < s and ckey[order[j]] == key:
                 for k in range(K if with_cost else 0):
                     a = acost[k, at]
-                    if not (a <= ccost[order[j], k] or a != a):
+                    if not (a < ccost[order[j], k] or a != a):
                         acost[k, at] = ccost[order[j], k]
                 j += 1
             if dense:

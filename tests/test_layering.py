@@ -32,7 +32,8 @@ API = ROOT / "docs" / "api.md"
 #: Lowest layer first. A module may import the modules of the layers below its own.
 LAYERS: list[list[str]] = [
     ["errors", "_values", "report", "_certify_kernels",   # no adgt imports
-     "_evaluation_kernels", "matrix_games._kernels", "matrix_games.solution"],
+     "_evaluation_kernels", "_state_space_kernels", "matrix_games._kernels",
+     "matrix_games.solution"],
     ["model"],                                            # the validated scenario
     ["scenario", "convert", "generators", "state_space"],  # models in and out; the joint graph
     ["bounds", "resources", "certify", "stage_games",     # bounds, sizes, certificates, Q
