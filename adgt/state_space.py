@@ -42,7 +42,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _state_space_kernels as _kernels
 from .errors import ModelError, StateError
 from .model import Model
 
@@ -251,6 +250,8 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     ``rows`` are built first. ``work`` keeps the kernel's output and scratch arrays from one
     batch to the next (grown when a batch needs more).
     """
+    from . import _state_space_kernels  # numba: imported (the kernel loaded) on the first build
+
     M = rows.shape[1]
     if reduce and M > 1:  # the robots on one node: runs of a sorted row
         first = np.ones(rows.shape, dtype=bool)
@@ -274,7 +275,7 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
                    cost.shape[1], table is not None, with_cost)
     out, nxt, acost, fresh = w[:4]
     counts = np.empty(b, dtype=np.int64)
-    A, nf = _kernels.expand(
+    A, nf = _state_space_kernels.expand(
         rows[:b], np.maximum(off[count[:b], rows[:b]], 0), sizes[:b], count[:b], tgt, cost,
         reduce, base.positional, base.base, with_cost,
         _NO_TABLE if table is None else table, num_pos, counts, *w)
