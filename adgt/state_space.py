@@ -150,7 +150,8 @@ class _Moves:
         self.deg = deg
         self.w = np.ascontiguousarray(model.weights.T)[:, None, :]  # (K, 1, E)
         self.n, self.K = n, model.num_graphs
-        self._tables: dict[int, list] = {}
+        self._tables: dict[int, _GroupTable] = {}
+        self._flat: tuple | None = None
 
     def group(self, c: int, nodes: NDArray[np.int64]
               ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
@@ -173,6 +174,32 @@ class _Moves:
             tab.add(vs, self.tgt[slots].reshape(-1, c),
                     cost.transpose(1, 2, 0).reshape(-1, self.K), mc.shape[0])
         return tab.off, tab.size, *tab.arrays()
+
+    def flat(self, M: int) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                                    NDArray[np.float64]]:
+        """Every table built so far as one, for :func:`adgt._state_space_kernels.expand`:
+        ``(off, size, targets, cost)`` with ``off[c, v]``, ``size[c, v]`` (shape (M + 1, n);
+        ``size[0]`` is 1) the rows of c robots on node v in ``targets`` (R, M; the first c
+        columns) and ``cost`` (R, K). Rebuilt only when a table grew."""
+        stamp = tuple((c, t.rows) for c, t in sorted(self._tables.items()))
+        if self._flat is not None and self._flat[0] == stamp:
+            return self._flat[1]
+        off = np.full((M + 1, self.n), -1, dtype=np.int64)
+        size = np.ones((M + 1, self.n), dtype=np.int64)
+        tgts, costs, at = [], [], 0
+        for c, tab in sorted(self._tables.items()):
+            t, cost = tab.arrays()
+            off[c] = np.where(tab.off >= 0, tab.off + at, -1)
+            size[c] = tab.size
+            pad = np.zeros((t.shape[0], M), dtype=np.int64)
+            pad[:, :c] = t
+            tgts.append(pad)
+            costs.append(cost)
+            at += t.shape[0]
+        flat = (off, size, np.ascontiguousarray(np.concatenate(tgts)),
+                np.ascontiguousarray(np.concatenate(costs)))
+        self._flat = (stamp, flat)
+        return flat
 
 
 class _GroupTable:
@@ -199,32 +226,6 @@ class _GroupTable:
         return self.parts[0]
 
 
-def _patterns(rows: NDArray[np.int64], reduce: bool
-              ) -> list[tuple[NDArray[np.int64], tuple[int, ...], tuple[int, ...]]]:
-    """Rows grouped by their robots' groups: ``(row indices, group starts, group sizes)``.
-
-    A group is a node and the c robots on it (sorted rows, ``reduce``); without ``reduce``
-    every robot is its own group.
-    """
-    b, M = rows.shape
-    if not reduce or M == 1:
-        return [(np.arange(b), tuple(range(M)), (1,) * M)]
-    first = np.ones((b, M), dtype=bool)
-    first[:, 1:] = rows[:, 1:] != rows[:, :-1]
-    length = np.zeros((b, M), dtype=np.int64)  # run length at the first slot of each group
-    nxt = np.full(b, M, dtype=np.int64)  # the next group's first slot
-    for j in range(M - 1, -1, -1):
-        length[:, j] = np.where(first[:, j], nxt - j, 0)
-        nxt = np.where(first[:, j], j, nxt)
-    kinds, inv = np.unique(length, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
-    out = []
-    for t, kind in enumerate(kinds.tolist()):
-        slots = tuple(j for j, c in enumerate(kind) if c)
-        out.append((np.flatnonzero(inv == t), slots, tuple(kind[j] for j in slots)))
-    return out
-
-
 #: Largest key range :math:`N^M` looked up through a dense table (int32, 128 MiB at most).
 DENSE_TABLE_MAX = 1 << 25
 #: Candidate moves enumerated per batch of joint positions (bounds the batch's memory).
@@ -232,83 +233,88 @@ BATCH_CANDIDATES = 1 << 18
 
 
 def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: bool,
-                 with_cost: bool, budget: int = BATCH_CANDIDATES
-                 ) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
-                            NDArray[np.float64] | None]:
+                 with_cost: bool, budget: int, table: NDArray[np.int32] | None, num_pos: int,
+                 work: dict) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                            NDArray[np.float64] | None, NDArray[np.int64]]:
     """Blue's moves from the first b of ``rows`` (b >= 1, at most ``budget`` candidates).
 
-    Returns ``(b, counts, keys, next_rows, costs)``, the moves position after position, as the
-    per-position rule gives them: for robots on one node only the multisets of their
+    Returns ``(b, counts, out, next_rows, costs, fresh)``, the moves position after position,
+    as the per-position rule gives them: for robots on one node only the multisets of their
     successors are enumerated, groups combined by a Cartesian product (first group slowest)
     and costs summed group after group; reduced, moves to the same multiset are merged
-    (sorted by key, the cheapest cost kept per graph).
+    (sorted by key, the cheapest cost kept per graph). ``costs`` is (K, A_b). With a dense
+    ``table`` ``out`` holds the next positions' indices, the new ones numbered from
+    ``num_pos`` in order of appearance (entered in ``table``, their rows in ``fresh``), and
+    ``next_rows`` is empty; without one ``out`` holds the next positions' keys. The loop is
+    compiled (:func:`adgt._state_space_kernels.expand`); here the tables of every group of
+    ``rows`` are built first. ``work`` keeps the kernel's output and scratch arrays from one
+    batch to the next (grown when a batch needs more).
     """
-    pats = _patterns(rows, reduce)
-    sizes = np.ones(rows.shape[0], dtype=np.int64)
-    groups = []
-    for idx, slots, counts in pats:
-        tabs = []
-        for s, c in zip(slots, counts, strict=True):
-            v = rows[idx, s]
-            off, size, tgt, cost = moves.group(c, v)
-            tabs.append((v, off, size, tgt, cost))
-            sizes[idx] *= size[v]
-        groups.append((idx, tabs))
-    total = np.cumsum(sizes)
-    b = max(1, int(np.searchsorted(total, budget, side="right")))
-    parts_pos, parts_next, parts_cost = [], [], []
-    for idx, tabs in groups:
-        sel = idx < b
-        if not sel.any():
-            continue
-        idx = idx[sel]
-        S = np.stack([t[2][t[0][sel]] for t in tabs], axis=1)  # (nr, r) multisets per group
-        n = sizes[idx]
-        rep = np.repeat(np.arange(idx.size), n)
-        rest = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
-        digit = [None] * len(tabs)
-        for j in range(len(tabs) - 1, -1, -1):  # the last group runs fastest
-            rest, digit[j] = np.divmod(rest, S[rep, j])
-        nxt, cost = [], None
-        for (v, off, _, tgt, gc), d in zip(tabs, digit, strict=True):
-            row = off[v[sel][rep]] + d
-            nxt.append(tgt[row])
-            if with_cost:
-                cost = gc[row] if cost is None else cost + gc[row]
-        parts_pos.append(idx[rep])
-        parts_next.append(np.concatenate(nxt, axis=1) if len(nxt) > 1 else nxt[0])
-        parts_cost.append(cost)
-    pos = np.concatenate(parts_pos)
-    nxt = np.concatenate(parts_next)
-    cost = np.concatenate(parts_cost) if with_cost else None
-    if reduce:
-        nxt = np.sort(nxt, axis=1)
-        keys = base(nxt)
-        span = int(keys.max()) + 1 if keys.size else 1
-        if span * max(b, 1) < 2**62:  # one stable sort of (pos, key) as one integer
-            order = np.argsort(pos * span + keys, kind="stable")
-        else:
-            order = np.lexsort((keys, pos))  # the same permutation, slower
-        keys, pos = keys[order], pos[order]
-        first = np.ones(keys.size, dtype=bool)
-        first[1:] = (keys[1:] != keys[:-1]) | (pos[1:] != pos[:-1])
-        starts = np.flatnonzero(first)
-        if with_cost:
-            cost = np.minimum.reduceat(cost[order], starts, axis=0)
-        keys, pos, nxt = keys[starts], pos[starts], nxt[order[starts]]
+    from . import _state_space_kernels  # numba: imported (the kernel loaded) on the first build
+
+    M = rows.shape[1]
+    if reduce and M > 1:  # the robots on one node: runs of a sorted row
+        first = np.ones(rows.shape, dtype=bool)
+        first[:, 1:] = rows[:, 1:] != rows[:, :-1]
+        count = np.zeros(rows.shape, dtype=np.int64)  # run length at a run's first slot
+        nxt = np.full(rows.shape[0], M, dtype=np.int64)  # the next run's first slot
+        for j in range(M - 1, -1, -1):
+            count[:, j] = np.where(first[:, j], nxt - j, 0)
+            nxt = np.where(first[:, j], j, nxt)
+        for c in np.unique(count[first]).tolist():
+            moves.group(c, rows[count == c])
     else:
-        keys = base(nxt)
-    return b, np.bincount(pos, minlength=b), keys, nxt, cost
+        count = np.ones(rows.shape, dtype=np.int64)
+        moves.group(1, rows.reshape(-1))
+    off, size, tgt, cost = moves.flat(M)
+    sizes = size[count, rows]  # 1 where no group starts (size[0] is 1)
+    per_row = sizes.prod(axis=1)
+    total = np.cumsum(per_row)
+    b = max(1, int(np.searchsorted(total, budget, side="right")))
+    w = _workspace(work, int(total[b - 1]), max(int(per_row[:b].max()), M), M,
+                   cost.shape[1], table is not None, with_cost)
+    out, nxt, acost, fresh = w[:4]
+    counts = np.empty(b, dtype=np.int64)
+    A, nf = _state_space_kernels.expand(
+        rows[:b], np.maximum(off[count[:b], rows[:b]], 0), sizes[:b], count[:b], tgt, cost,
+        reduce, base.positional, base.base, with_cost,
+        _NO_TABLE if table is None else table, num_pos, counts, *w)
+    return (b, counts, out[:A].copy(), nxt[:A].copy(),
+            acost[:, :A].copy() if with_cost else None, fresh[:nf].copy())
+
+
+_NO_TABLE = np.empty(0, dtype=np.int32)
+
+
+def _workspace(work: dict, moves: int, one: int, M: int, K: int, dense: bool,
+               with_cost: bool) -> tuple[NDArray[Any], ...]:
+    """The output and scratch arrays of :func:`adgt._state_space_kernels.expand` for up to
+    ``moves`` candidates in a batch and ``one`` (>= M) of one position: kept in ``work`` from
+    batch to batch, grown (at least doubled) when too small."""
+    have = work.get("size", (0, 0))
+    if have[0] < moves or have[1] < one:
+        n, s = max(moves, 2 * have[0]), max(one, 2 * have[1])
+        work["size"] = (n, s)
+        work["arrays"] = (np.empty(n, dtype=np.int64),  # out
+                          np.empty((0 if dense else n, M), dtype=np.int64),  # nxt
+                          np.empty((K, n if with_cost else 0)),  # acost
+                          np.empty((n if dense else 0, M), dtype=np.int64),  # fresh
+                          np.empty((6, s), dtype=np.int64),  # work
+                          np.empty((s, M), dtype=np.int64),  # crow
+                          np.empty((s if with_cost else 0, K)),  # ccost
+                          np.empty((1 << 11) + 1, dtype=np.int64),  # bucket
+                          np.empty(M, dtype=np.int64), np.empty((M, K)))  # prow, pcost
+    return work["arrays"]
 
 
 def _columns(chunks: list[NDArray[np.float64]], K: int) -> NDArray[np.float64]:
-    """The (A, K) stage costs of the batches, column-major, filled without a C-ordered copy."""
-    parts = [c.reshape(-1, K) for c in chunks]
-    out = np.empty((sum(p.shape[0] for p in parts), K), order="F")
+    """The (A, K) stage costs of the batches' (K, A_b) costs, column-major: each graph's
+    column filled by contiguous copies."""
+    out = np.empty((sum(c.shape[1] for c in chunks), K), order="F")
     at = 0
-    for p in parts:
-        out[at:at + p.shape[0]] = p
-        at += p.shape[0]
+    for c in chunks:
+        out[at:at + c.shape[1]] = c.T
+        at += c.shape[1]
     return out
 
 
@@ -355,13 +361,14 @@ class JointStateGraph:
         -----
         Breadth-first search over joint positions (the start is 0), expanding batches of
         positions at once. For the c robots on one node only the multisets of c of its
-        successors are enumerated (tables per node, built once), the groups are combined by a
-        Cartesian product, the next positions sorted into multisets when ``reduce``, keyed as
-        integers in base N and de-duplicated by one sort per batch (keeping the cheapest
-        assignment per graph). Keys are mapped to position indices through a dense lookup
-        table when :math:`N^M \\le 2^{25}`, a dictionary (one look-up per distinct key of a
-        batch) above that. No Python loop runs per position or per action, and the dense
-        weights ``model.W`` are never built: costs are gathered from ``model.weights``.
+        successors are enumerated (tables per node, built once in NumPy), the groups are
+        combined by a Cartesian product, the next positions sorted into multisets when
+        ``reduce``, keyed as integers in base N and de-duplicated per position by a stable
+        radix sort (keeping the cheapest assignment per graph), all in one compiled loop
+        (:func:`adgt._state_space_kernels.expand`). Keys are mapped to position indices
+        through a dense lookup table, in the same loop, when :math:`N^M \\le 2^{25}`, a
+        dictionary (one look-up per distinct key of a batch) above that. The dense weights
+        ``model.W`` are never built: costs are gathered from ``model.weights``.
         """
         return cls._explore(model, reduce, keep_actions=True)
 
@@ -383,6 +390,7 @@ class JointStateGraph:
         table = np.full(n**M, -1, dtype=np.int32) \
             if base.positional and n**M <= DENSE_TABLE_MAX else None
         index: dict[int, int] = {}
+        work: dict = {}
         budget = BATCH_CANDIDATES if base.positional else max(1, BATCH_CANDIDATES // (M * n))
 
         start_pos = np.array(sorted(model.start_positions) if reduce else model.start_positions,
@@ -400,18 +408,11 @@ class JointStateGraph:
         costs: list[NDArray[np.float64]] = []
         while q < num_pos:
             rows = buf[q:min(num_pos, q + window)]
-            b, cnt, keys, nxt, cost = _batch_moves(rows, moves, base, reduce, keep_actions,
-                                                   budget)
+            b, cnt, idx, nxt, cost, fresh_rows = _batch_moves(
+                rows, moves, base, reduce, keep_actions, budget, table, num_pos, work)
             window = min(1 << 14, max(64, 2 * b))
-            if table is not None:
-                idx = table[keys].astype(np.int64)
-                new = fresh = np.flatnonzero(idx < 0)
-                if new.size:
-                    first = np.sort(np.unique(keys[new], return_index=True)[1])
-                    fresh = new[first]  # the new positions, in order of appearance
-                    table[keys[fresh]] = num_pos + np.arange(fresh.size)
-                    idx = table[keys].astype(np.int64)
-            else:
+            if table is None:
+                keys = idx
                 ukeys, first, inv = np.unique(keys, return_index=True, return_inverse=True)
                 found = np.empty(ukeys.size, dtype=np.int64)
                 fresh_list = []
@@ -423,12 +424,12 @@ class JointStateGraph:
                         fresh_list.append(int(first[u]))
                     found[u] = j
                 idx = found[inv.reshape(-1)]
-                fresh = np.array(fresh_list, dtype=np.int64)
-            if fresh.size:
-                while num_pos + fresh.size > buf.shape[0]:
+                fresh_rows = nxt[np.array(fresh_list, dtype=np.int64)]
+            if fresh_rows.shape[0]:
+                while num_pos + fresh_rows.shape[0] > buf.shape[0]:
                     buf = np.concatenate([buf, np.empty_like(buf)])
-                buf[num_pos:num_pos + fresh.size] = nxt[fresh]
-                num_pos += fresh.size
+                buf[num_pos:num_pos + fresh_rows.shape[0]] = fresh_rows
+                num_pos += fresh_rows.shape[0]
             if keep_actions:
                 nexts.append(idx)
                 costs.append(cost)
