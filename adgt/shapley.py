@@ -56,7 +56,7 @@ from .certify import (
 )
 from .errors import ConvergenceWarning, OptionError, SolverError
 from .matrix_games import SOLVERS, BlockSolution, BlockSolver, WarmStart
-from .matrix_games.exact import _segment_argmin, undominated_factored
+from .matrix_games.exact import segment_argmin_factored, undominated_factored
 from .model import Model
 from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket, take_proof
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
@@ -642,8 +642,8 @@ def _start(game: JointStateGraph, method: str, solver: str) -> _Start:
     Dbar = worst_case_distances(game.model)[game.positions].sum(axis=1)
     # blue's security action per (k, p): argmin C_k + D_bar(p+)
     # (float ties, e.g. 2e-9 + 2e9 == 2e9, go to the action closer to the goal)
-    sec = np.stack([_segment_argmin(game.act_cost[:, k] + Dbar[game.act_next], game.act_ptr,
-                                    tiebreak=Dbar[game.act_next]) for k in range(K)])
+    sec = np.stack([segment_argmin_factored(game.act_cost[:, k], Dbar, game.act_next, 1.0,
+                                            game.act_ptr) for k in range(K)])
     bs = BlockSolver(solver)
     blocks = {(a, k): _Block(game, k, a, sec[k]) for a in range(A1) for k in range(K)}
     strat = block_strategy_arrays(game, blocks)
@@ -774,8 +774,8 @@ def _install_ammo_zero(game: JointStateGraph, blocks: dict, L: NDArray, U: NDArr
     V0 = ammo_zero_values(game)
     old = {k: (blocks[(0, k)].y_col.copy()) for k in range(K)}
     for k in range(K):
-        blocks[(0, k)].set_pure(_segment_argmin(game.act_cost[:, k] + gamma * V0[k][game.act_next],
-                                                game.act_ptr, tiebreak=V0[k][game.act_next]))
+        blocks[(0, k)].set_pure(segment_argmin_factored(game.act_cost[:, k], V0[k],
+                                                        game.act_next, gamma, game.act_ptr))
     strat = block_strategy_arrays(game, blocks)
     Lc, Uc = L.copy(), U.copy()
     Lc[0], Uc[0] = V0, V0

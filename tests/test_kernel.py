@@ -408,3 +408,42 @@ def test_gauss_seidel_is_the_sequential_sweep(upper):
     assert differs > 5
     with pytest.raises(ValueError, match="gauss_seidel"):
         es.solve_factored(V, nxt, cost, gamma, ptr, gauss_seidel=(m, 0, upper, 2))
+
+
+def _segment_argmin_numpy(values, ptr, tiebreak=None):
+    """The numpy formula the compiled ``segment_argmin`` replaced (reference)."""
+    G = ptr.size - 1
+    mins = np.minimum.reduceat(values, ptr[:-1])
+    game_of_col = np.repeat(np.arange(G), np.diff(ptr))
+    is_min = values <= mins[game_of_col]
+    if tiebreak is not None:
+        second = np.where(is_min, tiebreak, np.inf)
+        best2 = np.minimum.reduceat(second, ptr[:-1])
+        is_min &= second <= best2[game_of_col]
+    idx = np.flatnonzero(is_min)
+    g = game_of_col[idx]
+    first = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]]))
+    return idx[first]
+
+
+def test_segment_argmin_is_the_numpy_formula():
+    """Plain and factored (ties to the smaller V[nxt], then the first): the indices of the
+    numpy formula on ties, signed zeros, infinities and float ties such as 2e-9 + 2e9."""
+    from adgt.matrix_games.exact import _segment_argmin, segment_argmin_factored
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        G = int(rng.integers(1, 20))
+        ptr = np.r_[0, np.cumsum(rng.integers(1, 9, size=G))]
+        A, P = int(ptr[-1]), int(rng.integers(1, 12))
+        cost = rng.choice([0.0, -0.0, 1.0, 2.0, 2e-9, 2e9, 3.5], size=A)
+        V = rng.choice([0.0, -0.0, 1.0, 2e9, 2e9 + 4.0, np.inf, 7.25], size=P)
+        nxt = rng.integers(0, P, size=A)
+        scale = float(rng.choice([1.0, 0.999999999, 0.5]))
+        np.testing.assert_array_equal(_segment_argmin(cost, ptr),
+                                      _segment_argmin_numpy(cost, ptr))
+        values = cost + scale * V[nxt]
+        if np.isnan(values).any():
+            continue
+        np.testing.assert_array_equal(segment_argmin_factored(cost, V, nxt, scale, ptr),
+                                      _segment_argmin_numpy(values, ptr, tiebreak=V[nxt]))

@@ -1012,3 +1012,34 @@ def bounds(Q, ptr, x, y, lower, upper):  # pragma: no cover - compiled
         lower[g], upper[g] = _game_bounds(Q, a, ptr[g + 1] - a, x, g, y, a, vals, offs, rows,
                                           lane, stk, acc)
     return lower, upper
+
+
+@njit(cache=True, nogil=True)
+def segment_argmin(cost, V, nxt, scale, ptr, factored, out):  # pragma: no cover - compiled
+    """Global index of the minimum of each CSR segment into ``out`` (G,).
+
+    ``factored``: the values are ``cost[j] + scale * V[nxt[j]]`` (rounded in that order) and
+    ties go to the smallest ``V[nxt[j]]``, then to the first; else the values are ``cost``
+    and ties go to the first. Every segment must be non-empty.
+    """
+    for g in range(ptr.size - 1):
+        a = ptr[g]
+        best = a
+        if factored:
+            bt = V[nxt[a]]
+            bv = cost[a] + scale * bt
+        else:
+            bt = 0.0
+            bv = cost[a]
+        for j in range(a + 1, ptr[g + 1]):
+            if factored:
+                t = V[nxt[j]]
+                v = cost[j] + scale * t
+            else:
+                t = 0.0
+                v = cost[j]
+            if v < bv or (v == bv and t < bt):
+                best = j
+                bv = v
+                bt = t
+        out[g] = best

@@ -559,26 +559,36 @@ def solve_game_exact(Q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArr
 
 
 # ---------------------------------------------------------------------- internals
-def _segment_argmin(values: NDArray[np.float64], ptr: NDArray[np.int64],
-                    tiebreak: NDArray[np.float64] | None = None) -> NDArray[np.int64]:
-    """Global index of the minimum of each CSR segment.
+def _segment_argmin(values: NDArray[np.float64], ptr: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Global index of the minimum of each (non-empty) CSR segment, the first on ties."""
+    from . import _kernels
 
-    Ties go to the smallest ``tiebreak`` (e.g. the distance still to go, so that a float tie
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    ptr = np.ascontiguousarray(ptr, dtype=np.int64)
+    out = np.empty(ptr.size - 1, dtype=np.int64)
+    _kernels.segment_argmin(values, values[:0], np.zeros(0, dtype=np.int64), 1.0, ptr, False,
+                            out)
+    return out
+
+
+def segment_argmin_factored(cost: NDArray[np.float64], V: NDArray[np.float64],
+                            nxt: NDArray[np.int64], scale: float, ptr: NDArray[np.int64]
+                            ) -> NDArray[np.int64]:
+    """Global index of the minimum of ``cost[j] + scale * V[nxt[j]]`` in each CSR segment.
+
+    Ties go to the smallest ``V[nxt[j]]`` (e.g. the distance still to go, so that a float tie
     between waiting and moving, ``2e-9 + 2e9 == 2e9``, is broken towards progress), then to
-    the first one.
+    the first one. The values are rounded as ``cost + scale * V[nxt]`` in numpy, and no
+    (A,) array is built.
     """
-    G = ptr.size - 1
-    mins = np.minimum.reduceat(values, ptr[:-1])
-    game_of_col = np.repeat(np.arange(G), np.diff(ptr))
-    is_min = values <= mins[game_of_col]
-    if tiebreak is not None:
-        second = np.where(is_min, tiebreak, np.inf)
-        best2 = np.minimum.reduceat(second, ptr[:-1])
-        is_min &= second <= best2[game_of_col]
-    idx = np.flatnonzero(is_min)
-    g = game_of_col[idx]  # non-decreasing: the first of each game is where g changes
-    first = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]]))
-    return idx[first]
+    from . import _kernels
+
+    out = np.empty(ptr.size - 1, dtype=np.int64)
+    _kernels.segment_argmin(np.ascontiguousarray(cost, dtype=np.float64),
+                            np.ascontiguousarray(V, dtype=np.float64),
+                            np.ascontiguousarray(nxt, dtype=np.int64), float(scale),
+                            np.ascontiguousarray(ptr, dtype=np.int64), True, out)
+    return out
 
 
 def _solve_chunk(S: NDArray[np.float64], sizes: NDArray[np.int64],
