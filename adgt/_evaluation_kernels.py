@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["blue_block", "improve", "system", "functional_solve", "functional_iteration"]
+__all__ = ["blue_block", "improve", "system", "functional_solve", "functional_iteration",
+           "avoid_sets", "red_block", "blue_iteration", "canonical"]
 
 
 @njit(cache=True, nogil=True)
@@ -242,3 +243,337 @@ def functional_iteration(indptr, indices, data, r, cptr, J, gamma, free, policy,
         if changed == 0:
             return it, 0, res
     return it, 1, res
+
+
+@njit(cache=True, nogil=True)
+def _segment_any(x, cptr, out):  # pragma: no cover
+    """``out[s] = any(x[cptr[s]:cptr[s + 1]])`` (the segments must not be empty)."""
+    for s in range(cptr.size - 1):
+        v = False
+        for c in range(cptr[s], cptr[s + 1]):
+            if x[c]:
+                v = True
+                break
+        out[s] = v
+
+
+@njit(cache=True, nogil=True)
+def _first_true(x, cptr, s):  # pragma: no cover
+    """Index of the first True of segment s, -1 where none."""
+    for c in range(cptr[s], cptr[s + 1]):
+        if x[c]:
+            return c
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def avoid_sets(indptr, indices, data, cptr, target):  # pragma: no cover
+    """The graph fixpoints of ``evaluation._avoid_sets`` on CSR arrays ``(indptr, indices,
+    data)`` of shape (choices, states), every segment of ``cptr`` non-empty.
+
+    The products are summed row by row in entry order from 0.0, as scipy's CSR matrix-vector
+    product does, and compared as there (``<= 0``, ``> 0``), so the sets are those of the
+    numpy/scipy code also for data that is not a probability. Returns ``(never, sure, trap)``.
+    """
+    n = target.size
+    nc = indptr.size - 1
+    X = np.empty(n, dtype=np.bool_)
+    for s in range(n):
+        X[s] = not target[s]
+    good = np.empty(nc, dtype=np.bool_)
+    keep = np.empty(n, dtype=np.bool_)
+    while True:  # greatest fixpoint: keep states with a choice that stays in X
+        for c in range(nc):
+            acc = 0.0
+            for jj in range(indptr[c], indptr[c + 1]):
+                acc += data[jj] * (0.0 if X[indices[jj]] else 1.0)
+            good[c] = acc <= 0
+        _segment_any(good, cptr, keep)
+        same = True
+        for s in range(n):
+            keep[s] = X[s] and keep[s]
+            if keep[s] != X[s]:
+                same = False
+        if same:
+            break
+        X[:] = keep
+    trap = np.full(n, -1, dtype=np.int64)
+    for s in range(n):
+        if X[s]:
+            trap[s] = _first_true(good, cptr, s)
+    Y = X.copy()
+    hit = np.empty(nc, dtype=np.bool_)
+    seg = np.empty(n, dtype=np.bool_)
+    new = np.empty(n, dtype=np.bool_)
+    while True:  # least fixpoint: states with a choice entering Y with positive probability
+        for c in range(nc):
+            acc = 0.0
+            for jj in range(indptr[c], indptr[c + 1]):
+                acc += data[jj] * (1.0 if Y[indices[jj]] else 0.0)
+            hit[c] = acc > 0
+        _segment_any(hit, cptr, seg)
+        any_new = False
+        for s in range(n):
+            new[s] = (not Y[s]) and (not target[s]) and seg[s]
+            if new[s]:
+                any_new = True
+        if not any_new:
+            break
+        for s in range(n):
+            if new[s]:
+                trap[s] = _first_true(hit, cptr, s)
+                Y[s] = True
+    sure = np.empty(n, dtype=np.bool_)
+    for s in range(n):
+        sure[s] = not Y[s]
+    return X, sure, trap
+
+
+@njit(cache=True, nogil=True)
+def red_block(seg, nxt_e, y_e, c_e, moves, k, Jprev, gamma, P):  # pragma: no cover
+    """Red's MDP on one block against blue's entries (``seg``: their CSR pointer over the P
+    positions, from 0; ``nxt_e``, ``y_e``, ``c_e``: next position, probability, cost).
+
+    Returns ``(indptr, indices, data, r, dup)``: the canonical CSR rows (by increasing
+    column) and rewards of ``evaluation._red_block``, computed with the operations, in the
+    order, of its numpy code (``np.bincount`` sums each position's entries in entry order from
+    0.0); ``dup``: some position has two entries with the same next position (then the
+    canonical rows need a sum of duplicates: the caller uses the numpy code instead).
+    """
+    m = moves.size
+    n = P * m
+    ne = nxt_e.size
+    c = np.zeros(P)
+    for p in range(P):
+        for e in range(seg[p], seg[p + 1]):
+            c[p] += y_e[e] * c_e[e]
+    nnz = 2
+    for i in range(m):
+        nnz += ne if moves[i] == k else P
+    indptr = np.empty(n + 3, dtype=np.int64)
+    indices = np.empty(nnz, dtype=np.int64)
+    data = np.empty(nnz)
+    r = np.empty(n + 2)
+    order = np.empty(ne, dtype=np.int64)
+    for p in range(P):  # each position's entries by increasing next position (insertion sort)
+        lo, hi = seg[p], seg[p + 1]
+        for e in range(lo, hi):
+            order[e] = e
+            t = e
+            while t > lo and nxt_e[order[t - 1]] > nxt_e[e]:
+                order[t] = order[t - 1]
+                t -= 1
+            order[t] = e
+        for e in range(lo + 1, hi):
+            if nxt_e[order[e]] == nxt_e[order[e - 1]]:
+                return indptr, indices, data, r, True
+    t = 0
+    indptr[0] = 0
+    for p in range(P):
+        for i in range(m):
+            kp = moves[i]
+            ch = p * m + i
+            if kp == k:
+                for e in range(seg[p], seg[p + 1]):
+                    indices[t] = nxt_e[order[e]]
+                    data[t] = y_e[order[e]]
+                    t += 1
+                r[ch] = c[p]
+            else:
+                cont = 0.0
+                bad = False
+                for e in range(seg[p], seg[p + 1]):
+                    v = Jprev[kp, nxt_e[e]]
+                    if not np.isfinite(v) and y_e[e] > 0:
+                        bad = True
+                        cont += 0.0
+                    else:
+                        cont += y_e[e] * v
+                indices[t] = P + 1 if bad else P
+                data[t] = 1.0
+                t += 1
+                r[ch] = np.inf if bad else c[p] + gamma * cont
+            indptr[ch + 1] = t
+    for i in range(2):
+        indices[t] = P + i
+        data[t] = 1.0
+        t += 1
+        indptr[n + i + 1] = t
+        r[n + i] = 0.0
+    return indptr, indices, data, r, False
+
+
+@njit(cache=True, nogil=True)
+def _blue_solve(act_next, r, stay, policy, free, J, gamma):  # pragma: no cover
+    """:func:`functional_solve` on blue's block MDP without its CSR arrays: the choice
+    ``policy[s]`` of state s has the one successor ``act_next[policy[s]]`` with probability
+    ``stay[s]`` when ``stay[s] > 0`` (red stays), none otherwise (the same operations)."""
+    n = policy.size
+    state = np.zeros(n, dtype=np.int8)  # 0 new, 1 on the current path, 2 solved
+    path = np.empty(n, dtype=np.int64)
+    for s in range(n):
+        if not free[s]:
+            state[s] = 2
+    for s0 in range(n):
+        if state[s0] == 2:
+            continue
+        L = 0
+        s = s0
+        cyc = -1
+        while True:  # walk until a solved state, the end of the path, or a cycle
+            state[s] = 1
+            path[L] = s
+            L += 1
+            if not stay[s] > 0:
+                break
+            t = act_next[policy[s]]
+            if state[t] == 2:
+                break
+            if state[t] == 1:
+                cyc = t
+                break
+            s = t
+        end = L
+        if cyc >= 0:
+            i0 = 0
+            while path[i0] != cyc:
+                i0 += 1
+            num = 0.0
+            prod = 1.0
+            for i in range(i0, L):
+                u = path[i]
+                c = policy[u]
+                num += prod * r[c]
+                prod *= gamma * stay[u]
+            den = 1.0 - prod
+            if not den > 0.0:
+                return False
+            J[cyc] = num / den
+            state[cyc] = 2
+            for i in range(L - 1, i0, -1):  # back along the cycle: successors solved
+                u = path[i]
+                c = policy[u]
+                J[u] = r[c] + (gamma * stay[u]) * J[act_next[c]]
+                state[u] = 2
+            end = i0
+        for i in range(end - 1, -1, -1):
+            u = path[i]
+            c = policy[u]
+            if not stay[u] > 0:
+                J[u] = r[c]
+            else:
+                J[u] = r[c] + (gamma * stay[u]) * J[act_next[c]]
+            state[u] = 2
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _blue_improve(act_ptr, act_next, r, stay, J, gamma, free, policy,
+                  tol):  # pragma: no cover
+    """:func:`improve` (minimising) on blue's block MDP without its CSR arrays: the same Q
+    values ``r[c] + gamma * (0.0 + stay * J[next])`` (``r[c] + gamma * 0.0`` without a
+    successor), the first minimum, NaN propagated as there; every ``policy[s]`` of ``free``
+    must be a choice of s."""
+    changed = 0
+    res = 0.0
+    for s in range(act_ptr.size - 1):
+        if not free[s]:
+            continue
+        lo, hi = act_ptr[s], act_ptr[s + 1]
+        pc = policy[s]
+        st = stay[s]
+        if st > 0:
+            best = r[lo] + gamma * (0.0 + st * J[act_next[lo]])
+            arg = lo
+            nan = best != best
+            for c in range(lo + 1, hi):
+                q = r[c] + gamma * (0.0 + st * J[act_next[c]])
+                if q < best:
+                    best = q
+                    arg = c
+                elif q != q:
+                    nan = True
+            cur = r[pc] + gamma * (0.0 + st * J[act_next[pc]])
+        else:
+            z = gamma * 0.0
+            best = r[lo] + z
+            arg = lo
+            nan = best != best
+            for c in range(lo + 1, hi):
+                q = r[c] + z
+                if q < best:
+                    best = q
+                    arg = c
+                elif q != q:
+                    nan = True
+            cur = r[pc] + z
+        if nan:
+            best = np.nan
+        d = abs(best - J[s])
+        if res == res and not d <= res:  # the largest; NaN propagates
+            res = d
+        if not nan and -1.0 * (best - cur) > tol * max(abs(cur), 1e-300):
+            policy[s] = arg
+            changed += 1
+    return changed, res
+
+
+@njit(cache=True, nogil=True)
+def blue_iteration(act_ptr, act_next, act_cost, x, Jprev, k, gamma, below, free, policy, J,
+                   tol, max_iter):  # pragma: no cover
+    """Blue's block (:func:`blue_block`) and its policy iteration
+    (:func:`functional_iteration`, minimising) in one call, without the block's CSR arrays:
+    the same rewards, evaluations, Q values and steps, so the same bits.
+
+    Returns ``(steps, status)`` as :func:`functional_iteration`, and the residual; status 4
+    (nothing done) when some ``policy[s]`` of ``free`` is not a choice of s.
+    """
+    P, K = x.shape
+    for s in range(P):
+        if free[s] and not (act_ptr[s] <= policy[s] < act_ptr[s + 1]):
+            return 0, 4, 0.0
+    n = act_next.size
+    r = np.empty(n)
+    stay = np.empty(P)
+    ks = np.empty(K, dtype=np.int64)
+    gw = np.empty(K)
+    for p in range(P):
+        stay[p] = x[p, k]
+        nk = 0
+        if below:
+            for kp in range(K):
+                w = x[p, kp]
+                if kp != k and w > 0:
+                    ks[nk] = kp
+                    gw[nk] = gamma * w
+                    nk += 1
+        for c in range(act_ptr[p], act_ptr[p + 1]):
+            j = act_next[c]
+            rc = act_cost[c, k]
+            for i in range(nk):
+                rc += gw[i] * Jprev[ks[i], j]
+            r[c] = rc
+    it = 0
+    res = 0.0
+    while it < max_iter:
+        it += 1
+        if not _blue_solve(act_next, r, stay, policy, free, J, gamma):
+            return it, 2, res
+        for s in range(free.size):
+            if free[s] and not np.isfinite(J[s]):
+                return it, 3, res
+        changed, res = _blue_improve(act_ptr, act_next, r, stay, J, gamma, free, policy, tol)
+        if changed == 0:
+            return it, 0, res
+    return it, 1, res
+
+
+@njit(cache=True, nogil=True)
+def canonical(indptr, indices):  # pragma: no cover
+    """Whether every CSR row has strictly increasing column indices (scipy's canonical
+    format, also without duplicates)."""
+    for i in range(indptr.size - 1):
+        for jj in range(indptr[i] + 1, indptr[i + 1]):
+            if indices[jj] <= indices[jj - 1]:
+                return False
+    return True

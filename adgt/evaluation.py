@@ -322,6 +322,17 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
     probability 1; ``trap`` a choice per state of ``~sure`` realising a positive probability
     of missing the target (-1 elsewhere). A Markov chain is the case of one choice per state.
     """
+    cptr = np.asarray(cptr)
+    if (Tc.format == "csr" and Tc.dtype == np.float64 and target.dtype == np.bool_
+            and cptr.size == target.size + 1 and Tc.shape == (int(cptr[-1]), target.size)
+            and np.all(np.diff(cptr) > 0)):  # (else the numpy code's reduceat semantics)
+        return _kernels().avoid_sets(Tc.indptr, Tc.indices, Tc.data, cptr, target)
+    return _avoid_sets_numpy(Tc, cptr, target)
+
+
+def _avoid_sets_numpy(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.bool_]):
+    """:func:`_avoid_sets` with sparse products and segment reductions (the reference of its
+    compiled loops, and the path for empty segments)."""
     X = ~target
     while True:  # greatest fixpoint: keep states with a choice that stays in X
         good = np.asarray(Tc @ (~X).astype(np.float64)) <= 0
@@ -365,16 +376,69 @@ def _linear_solve(A: sp.csr_matrix, b: NDArray[np.float64], free: NDArray[np.boo
     """``A^{-1} b`` by sparse LU on ``free``, ``known`` elsewhere (A's rows there: identity);
     SolverError when A is singular or the solution is not finite."""
     n = free.size
+    if n > 1 and A.format == "csr" and A.dtype == np.float64 and b.dtype == np.float64:
+        A.sum_duplicates()  # (as spsolve does)
+        return _csr_solve(A.data, A.indices, A.indptr, b, free, known)
     with warnings.catch_warnings():
         warnings.simplefilter("error", spla.MatrixRankWarning)
         try:
             x = spla.spsolve(A, b) if n > 1 else b / A.toarray()[0]
         except (spla.MatrixRankWarning, RuntimeError) as exc:
             raise SolverError(f"evaluation: singular linear system ({exc})") from None
+    return _checked(x, free, known)
+
+
+def _checked(x, free: NDArray[np.bool_], known: NDArray[np.float64]) -> NDArray[np.float64]:
     x = np.atleast_1d(np.asarray(x, dtype=np.float64))
     if not np.all(np.isfinite(x[free])):
         raise SolverError("evaluation: the linear solve returned non-finite values")
     return np.where(free, x, known)
+
+
+def _superlu_gssv():
+    """scipy's SuperLU driver as ``spsolve`` calls it, or None where ``spsolve`` would take
+    another route (scikit-umfpack installed) or scipy's layout is not the expected one."""
+    try:
+        from scipy.sparse.linalg._dsolve import _superlu, linsolve
+    except ImportError:  # pragma: no cover - another scipy layout
+        return None
+    if not getattr(linsolve, "noScikit", False) or not hasattr(_superlu, "gssv"):
+        return None  # pragma: no cover - spsolve would use UMFPACK
+    return _superlu.gssv
+
+
+_GSSV: list = []  # [gssv or None], looked up on first use
+
+
+def _csr_solve(data: NDArray[np.float64], indices: NDArray, indptr: NDArray,
+               b: NDArray[np.float64], free: NDArray[np.bool_],
+               known: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`_linear_solve` of the canonical CSR matrix ``(data, indices, indptr)`` (n > 1):
+    the SuperLU call of ``scipy.sparse.linalg.spsolve`` with its arguments, without building
+    the sparse matrix object (the same bits); ``spsolve`` itself where that call is not
+    available."""
+    n = free.size
+    if not _GSSV:
+        _GSSV.append(_superlu_gssv())
+    gssv = _GSSV[0]
+    if gssv is None:  # pragma: no cover - see _superlu_gssv
+        A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", spla.MatrixRankWarning)
+            try:
+                x = spla.spsolve(A, b)
+            except (spla.MatrixRankWarning, RuntimeError) as exc:
+                raise SolverError(f"evaluation: singular linear system ({exc})") from None
+        return _checked(x, free, known)
+    try:
+        x, info = gssv(n, data.size, data, indices.astype(np.intc, copy=False),
+                       indptr.astype(np.intc, copy=False), b, 0,
+                       options={"ColPerm": "COLAMD"})
+    except RuntimeError as exc:
+        raise SolverError(f"evaluation: singular linear system ({exc})") from None
+    if info != 0:
+        raise SolverError("evaluation: singular linear system (Matrix is exactly singular)")
+    return _checked(x.ravel(), free, known)
 
 
 # ---------------------------------------------------------------------- evaluation
@@ -534,16 +598,39 @@ def _blocks(game: JointStateGraph):
     return itertools.product(range(game.num_ammo), range(game.num_graphs))
 
 
-def _red_block(game: JointStateGraph, a: int, k: int, p_e: NDArray[np.int64],
+def _red_block(game: JointStateGraph, a: int, k: int, seg: NDArray[np.int64],
                nxt_e: NDArray[np.int64], y_e: NDArray[np.float64], c_e: NDArray[np.float64],
                J: NDArray[np.float64], gamma: float) -> _MDP:
-    """Red's MDP on block (a, k) against blue's entries ``(p_e, nxt_e, y_e, c_e)`` there.
+    """Red's MDP on block (a, k) against blue's entries ``(nxt_e, y_e, c_e)`` there (next
+    position, probability, cost; position p's are ``seg[p]:seg[p + 1]``).
 
     States: the P positions, then two exits, ``P`` (the known finite value of layer a - 1,
     folded into the choice's reward) and ``P + 1`` (a switch with positive probability of an
     infinite value of layer a - 1, :math:`\\gamma = 1`: red keeps blue from the goal).
     Choices of position p: ``p * m + i`` for red's i-th move ``game.red_rows(k, a)[i]``.
+    Compiled (:func:`adgt._evaluation_kernels.red_block`, the same bits); the numpy code
+    where a position has two entries with the same next position.
     """
+    P = game.num_positions
+    moves = np.asarray(game.red_rows(k, a), dtype=np.int64)
+    Jprev = J[a - 1] if a > 0 else J[0]
+    seg = np.ascontiguousarray(seg, dtype=np.int64)
+    indptr, indices, data, r, dup = _kernels().red_block(
+        seg, np.ascontiguousarray(nxt_e, dtype=np.int64), np.ascontiguousarray(y_e),
+        np.ascontiguousarray(c_e), moves, k, Jprev, gamma, P)
+    if dup:
+        p_e = np.repeat(np.arange(P), np.diff(seg))
+        return _red_block_numpy(game, a, k, p_e, nxt_e, y_e, c_e, J, gamma)
+    m = moves.size
+    cptr = np.concatenate([np.arange(P) * m, [P * m, P * m + 1, P * m + 2]]).astype(np.int64)
+    label = np.concatenate([np.tile(moves, P), [k, k]])
+    return _MDP(indptr, indices, data, P + 2, r, cptr, label)
+
+
+def _red_block_numpy(game: JointStateGraph, a: int, k: int, p_e: NDArray[np.int64],
+                     nxt_e: NDArray[np.int64], y_e: NDArray[np.float64],
+                     c_e: NDArray[np.float64], J: NDArray[np.float64], gamma: float) -> _MDP:
+    """:func:`_red_block` with numpy and scipy (``p_e``: each entry's position)."""
     P = game.num_positions
     moves = game.red_rows(k, a)
     m = len(moves)
@@ -641,25 +728,34 @@ def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64]
     if mdp.single:
         it, status, res = kern.functional_iteration(ptr, ind, dat, mdp.r, cptr, J, gamma, free,
                                                     policy, maximise, tol, max_iter)
-        if status == 2:
-            raise SolverError("evaluation: singular linear system (a policy that never "
-                              "leaves its block)")
-        if status == 3:
-            raise SolverError("evaluation: the linear solve returned non-finite values")
+        _raise_status(status)
         return it, status == 0, float(res)
     n = free.size
+    canonical = kern.canonical(ptr, ind)  # then so is every system (no sum of duplicates)
     it, ok, res = 0, False, 0.0
     while it < max_iter:
         it += 1
         Aptr, Aind, Adat = kern.system(ptr, ind, dat, policy, free, gamma)
-        A = sp.csr_matrix((Adat, Aind, Aptr), shape=(n, n))
-        J[:] = _linear_solve(A, np.where(free, mdp.r[policy], J), free, J)
+        b = np.where(free, mdp.r[policy], J)
+        if n > 1 and canonical:  # (what spsolve would do with the csr_matrix of these arrays)
+            J[:] = _csr_solve(Adat, Aind, Aptr, b, free, J)
+        else:
+            J[:] = _linear_solve(sp.csr_matrix((Adat, Aind, Aptr), shape=(n, n)), b, free, J)
         changed, res = kern.improve(ptr, ind, dat, mdp.r, cptr, J, gamma, free, policy,
                                     maximise, tol)
         if changed == 0:
             ok = True
             break
     return it, ok, float(res)
+
+
+def _raise_status(status: int) -> None:
+    """SolverError for the failures of the compiled functional iterations (status 2, 3)."""
+    if status == 2:
+        raise SolverError("evaluation: singular linear system (a policy that never "
+                          "leaves its block)")
+    if status == 3:
+        raise SolverError("evaluation: the linear solve returned non-finite values")
 
 
 def _check_options(tol: float, max_iter: int) -> None:
@@ -735,10 +831,10 @@ def red_best_response(game: JointStateGraph, blue: BluePolicy, *, tol: float = 1
     for a, k in _blocks(game):
         s0 = game.flat_index(a, k, 0)
         lo, hi = blue.ptr[s0], blue.ptr[s0 + P]
-        p_e = np.repeat(np.arange(P), np.diff(blue.ptr[s0:s0 + P + 1]))
-        mdp = _red_block(game, a, k, p_e, nxt_all[lo:hi], blue.prob[lo:hi], cost_all[lo:hi],
-                         J, gamma)
-        _, sure, trap = _avoid_sets(mdp.Tc, mdp.cptr, target)
+        mdp = _red_block(game, a, k, blue.ptr[s0:s0 + P + 1] - lo, nxt_all[lo:hi],
+                         blue.prob[lo:hi], cost_all[lo:hi], J, gamma)
+        _, sure, trap = _kernels().avoid_sets(mdp.indptr, mdp.indices, mdp.data, mdp.cptr,
+                                              target)
         moves = np.asarray(game.red_rows(k, a))
         where = np.full(K, -1)
         where[moves] = np.arange(moves.size)
@@ -809,19 +905,27 @@ def blue_best_response(game: JointStateGraph, red: RedPolicy, *, tol: float = 1e
     target = np.zeros(P, dtype=bool)
     target[game.terminal] = True
     num_iter, ok, res = 0, True, 0.0
+    free = ~target
+    kern = _kernels()
     for a, k in _blocks(game):
         x = red.prob[a, k]
-        mdp = _blue_block(game, x, a, k, J, gamma)
-        if start is None:
-            policy = sec[a, k].copy()
-        else:
-            policy = start[a, k].copy()
-            if gamma >= 1.0:
+        Jb = np.zeros(P)
+        policy = sec[a, k].copy() if start is None else start[a, k].copy()
+        status = 4
+        if start is None or gamma < 1.0:  # block and iteration in one compiled call
+            x = np.ascontiguousarray(x)
+            n, status, res_b = kern.blue_iteration(game.act_ptr, game.act_next, game.act_cost,
+                                                   x, J[a - 1] if a > 0 else J[0], k, gamma,
+                                                   a > 0, free, policy, Jb, tol, max_iter)
+            _raise_status(status)
+            ok_b, res_b = status == 0, float(res_b)
+        if status == 4:  # a proper start to be made first, or a foreign start choice
+            mdp = _blue_block(game, x, a, k, J, gamma)
+            if start is not None and gamma >= 1.0:
                 exits = target | (x[:, k] <= 1.0 - _EXIT_MIN)
                 policy = _proper_start(mdp, policy, sec[a, k], exits)
-        Jb = np.zeros(P)
-        n, ok_b, res_b = _policy_iteration(mdp, ~target, Jb, policy, gamma, False, tol,
-                                           max_iter)
+            n, ok_b, res_b = _policy_iteration(mdp, free, Jb, policy, gamma, False, tol,
+                                               max_iter)
         num_iter, ok, res = num_iter + n, ok and ok_b, max(res, res_b)
         J[a, k] = Jb
         choice[a, k] = policy
