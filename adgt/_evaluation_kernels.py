@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["blue_block", "improve", "system", "functional_solve", "functional_iteration",
-           "avoid_sets", "red_block", "blue_iteration", "canonical"]
+           "avoid_sets", "avoid_sets_rounds", "red_block", "blue_iteration", "canonical"]
 
 
 @njit(cache=True, nogil=True)
@@ -271,10 +271,125 @@ def avoid_sets(indptr, indices, data, cptr, target):  # pragma: no cover
     """The graph fixpoints of ``evaluation._avoid_sets`` on CSR arrays ``(indptr, indices,
     data)`` of shape (choices, states), every segment of ``cptr`` non-empty.
 
-    The products are summed row by row in entry order from 0.0, as scipy's CSR matrix-vector
-    product does, and compared as there (``<= 0``, ``> 0``), so the sets are those of the
-    numpy/scipy code also for data that is not a probability. Returns ``(never, sure, trap)``.
+    For finite non-negative data a product ``T @ v`` of a 0/1 vector is positive exactly when
+    the row has a positive entry in v's support, so the fixpoints are computed by work lists
+    (each entry looked at a bounded number of times instead of once per round): the greatest
+    one by removing the states whose choices all leave X (the unique greatest fixpoint,
+    whatever the order); the least one by rounds as the numpy code, a round's new states being
+    the predecessors of the last round's (``trap``: the first choice hitting the set of the
+    round before). Other data: :func:`avoid_sets_rounds`. Returns ``(never, sure, trap)``.
     """
+    n = target.size
+    nc = indptr.size - 1
+    for jj in range(indptr[0], indptr[nc]):
+        if not (data[jj] >= 0.0 and data[jj] < np.inf):
+            return avoid_sets_rounds(indptr, indices, data, cptr, target)
+    owner = np.empty(nc, dtype=np.int64)
+    for s in range(n):
+        for c in range(cptr[s], cptr[s + 1]):
+            owner[c] = s
+    # predecessors: the choices with a positive entry into each state (CSR by state)
+    pptr = np.zeros(n + 1, dtype=np.int64)
+    for c in range(nc):
+        for jj in range(indptr[c], indptr[c + 1]):
+            if data[jj] > 0.0:
+                pptr[indices[jj] + 1] += 1
+    for s in range(n):
+        pptr[s + 1] += pptr[s]
+    fill = pptr[:-1].copy()
+    pred = np.empty(pptr[n], dtype=np.int64)
+    for c in range(nc):
+        for jj in range(indptr[c], indptr[c + 1]):
+            if data[jj] > 0.0:
+                t = indices[jj]
+                pred[fill[t]] = c
+                fill[t] += 1
+    X = np.empty(n, dtype=np.bool_)
+    for s in range(n):
+        X[s] = not target[s]
+    out = np.zeros(nc, dtype=np.int64)  # positive entries leaving X
+    for c in range(nc):
+        for jj in range(indptr[c], indptr[c + 1]):
+            if data[jj] > 0.0 and not X[indices[jj]]:
+                out[c] += 1
+    ngood = np.zeros(n, dtype=np.int64)
+    for c in range(nc):
+        if out[c] == 0:
+            ngood[owner[c]] += 1
+    queue = np.empty(n, dtype=np.int64)
+    qn = 0
+    for s in range(n):
+        if X[s] and ngood[s] == 0:
+            X[s] = False
+            queue[qn] = s
+            qn += 1
+    qi = 0
+    while qi < qn:  # greatest fixpoint: remove the states whose every choice leaves X
+        t = queue[qi]
+        qi += 1
+        for e in range(pptr[t], pptr[t + 1]):
+            c = pred[e]
+            out[c] += 1
+            if out[c] == 1:
+                u = owner[c]
+                ngood[u] -= 1
+                if X[u] and ngood[u] == 0:
+                    X[u] = False
+                    queue[qn] = u
+                    qn += 1
+    trap = np.full(n, -1, dtype=np.int64)
+    for s in range(n):
+        if X[s]:
+            for c in range(cptr[s], cptr[s + 1]):
+                if out[c] == 0:
+                    trap[s] = c
+                    break
+    Y = X.copy()
+    front = np.empty(n, dtype=np.int64)  # the states added in the last round
+    nf = 0
+    for s in range(n):
+        if X[s]:
+            front[nf] = s
+            nf += 1
+    new = np.empty(n, dtype=np.int64)
+    mark = np.zeros(n, dtype=np.bool_)
+    while nf > 0:  # least fixpoint, by rounds: states with a choice entering Y
+        nn = 0
+        for i in range(nf):
+            t = front[i]
+            for e in range(pptr[t], pptr[t + 1]):
+                u = owner[pred[e]]
+                if not Y[u] and not target[u] and not mark[u]:
+                    mark[u] = True
+                    new[nn] = u
+                    nn += 1
+        for i in range(nn):
+            u = new[i]
+            for c in range(cptr[u], cptr[u + 1]):  # the first choice entering Y
+                hit = False
+                for jj in range(indptr[c], indptr[c + 1]):
+                    if data[jj] > 0.0 and Y[indices[jj]]:
+                        hit = True
+                        break
+                if hit:
+                    trap[u] = c
+                    break
+        for i in range(nn):
+            Y[new[i]] = True
+            front[i] = new[i]
+        nf = nn
+    sure = np.empty(n, dtype=np.bool_)
+    for s in range(n):
+        sure[s] = not Y[s]
+    return X, sure, trap
+
+
+@njit(cache=True, nogil=True)
+def avoid_sets_rounds(indptr, indices, data, cptr, target):  # pragma: no cover
+    """:func:`avoid_sets` round by round, as the numpy code: each round's products summed
+    row by row in entry order from 0.0 (scipy's CSR matrix-vector product) and compared as
+    there (``<= 0``, ``> 0``), so the sets are the same also for data that is not a
+    probability (negative, NaN, inf)."""
     n = target.size
     nc = indptr.size - 1
     X = np.empty(n, dtype=np.bool_)
@@ -547,12 +662,31 @@ def blue_iteration(act_ptr, act_next, act_cost, x, Jprev, k, gamma, below, free,
                     ks[nk] = kp
                     gw[nk] = gamma * w
                     nk += 1
-        for c in range(act_ptr[p], act_ptr[p + 1]):
-            j = act_next[c]
-            rc = act_cost[c, k]
-            for i in range(nk):
-                rc += gw[i] * Jprev[ks[i], j]
-            r[c] = rc
+        lo, hi = act_ptr[p], act_ptr[p + 1]
+        if nk == 0:
+            for c in range(lo, hi):
+                r[c] = act_cost[c, k]
+        elif nk == 1:  # (written out: the same sums, in the same order)
+            J0 = Jprev[ks[0]]
+            g0 = gw[0]
+            for c in range(lo, hi):
+                r[c] = act_cost[c, k] + g0 * J0[act_next[c]]
+        elif nk == 2:
+            J0 = Jprev[ks[0]]
+            J1 = Jprev[ks[1]]
+            g0 = gw[0]
+            g1 = gw[1]
+            for c in range(lo, hi):
+                j = act_next[c]
+                rc = act_cost[c, k] + g0 * J0[j]
+                r[c] = rc + g1 * J1[j]
+        else:
+            for c in range(lo, hi):
+                j = act_next[c]
+                rc = act_cost[c, k]
+                for i in range(nk):
+                    rc += gw[i] * Jprev[ks[i], j]
+                r[c] = rc
     it = 0
     res = 0.0
     while it < max_iter:

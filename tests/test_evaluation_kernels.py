@@ -1,0 +1,223 @@
+"""The compiled blocks of the best responses (adgt._evaluation_kernels) against the numpy and
+scipy code they replace (tests/legacy_best_response.py), bit for bit."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from legacy_best_response import blue_best_response as legacy_blue
+from legacy_best_response import red_best_response as legacy_red
+
+import adgt
+from adgt import _evaluation_kernels as kern
+from adgt.errors import ConvergenceWarning, SolverError
+from adgt.evaluation import (
+    _avoid_sets,
+    _avoid_sets_numpy,
+    _csr_solve,
+    _linear_solve,
+    _red_block,
+    _red_block_numpy,
+    blue_best_response,
+    red_best_response,
+)
+from adgt.policy import (
+    blue_from_robot_kernel,
+    equilibrium_policies,
+    naive_policy,
+    red_security_policy,
+    security_policy,
+    stay_policy,
+)
+from adgt.state_space import JointStateGraph
+
+
+def _bits(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def _random_choices(rng, trial):
+    n = int(rng.integers(1, 12))
+    m = rng.integers(1, 4, size=n)
+    nc = int(m.sum())
+    cptr = np.concatenate([[0], np.cumsum(m)]).astype(np.int64)
+    vals = [0.0, 0.3, 1.0, 1e-300, 5e-324]
+    M = (rng.random((nc, n)) < 0.5 * rng.random()) * rng.choice(vals, size=(nc, n))
+    if trial % 4 == 0:  # data that is not a probability: the round-by-round code
+        M[rng.random((nc, n)) < 0.1] = rng.choice([-1.0, np.nan, np.inf])
+    if trial % 3 == 0:  # explicit zeros
+        Tc = sp.csr_matrix((M.ravel(), (np.repeat(np.arange(nc), n), np.tile(np.arange(n), nc))),
+                           shape=(nc, n))
+    else:
+        Tc = sp.csr_matrix(M)
+    return Tc, cptr, rng.random(n) < 0.3
+
+
+def test_avoid_sets_kernels_match_the_sparse_products():
+    rng = np.random.default_rng(1)
+    kinds = set()
+    for trial in range(2000):
+        Tc, cptr, target = _random_choices(rng, trial)
+        ref = _avoid_sets_numpy(Tc, cptr, target)
+        kinds.add((bool(ref[0].any()), bool((~ref[1] & ~ref[0]).any())))
+        for f in (kern.avoid_sets, kern.avoid_sets_rounds):
+            out = f(Tc.indptr, Tc.indices, Tc.data, cptr, target)
+            assert all(_bits(x, y) for x, y in zip(out, ref, strict=True)), (f.__name__, trial)
+        assert all(_bits(x, y) for x, y in zip(_avoid_sets(Tc, cptr, target), ref, strict=True))
+    # an empty greatest fixpoint (then the least one is empty too), a non-empty one, and one
+    # that the least fixpoint grows
+    assert kinds == {(False, False), (True, False), (True, True)}
+
+
+def test_avoid_sets_with_an_empty_segment_keeps_reduceat_semantics():
+    Tc = sp.csr_matrix(np.array([[0.0, 1.0], [1.0, 0.0]]))
+    cptr = np.array([0, 0, 2])  # state 0 has no choice
+    target = np.array([False, True])
+    out = _avoid_sets(Tc, cptr, target)
+    assert all(_bits(x, y) for x, y in zip(out, _avoid_sets_numpy(Tc, cptr, target),
+                                           strict=True))
+
+
+def _games():
+    models = [adgt.load_model("models/two-branches.yaml"),
+              adgt.load_model("models/mixing-with-waiting.yaml"),
+              adgt.generators.grid_model(3, 3, seed=1, num_graphs=3, ammo=2, robots=2)]
+    return [JointStateGraph.from_model(adgt.Model.from_dict({**m.to_dict(), "discount": d}))
+            for m in models for d in (m.discount, 1.0, 0.9)]
+
+
+@pytest.fixture(scope="module")
+def games():
+    return _games()
+
+
+def _blues(game):
+    """Blue and red strategies to respond to: fixed ones, a trapping one (waits wherever it
+    can: improper at gamma = 1) and the equilibrium."""
+    model = game.model
+    N = model.num_nodes
+    stuck = np.zeros((N, N))
+    for i in range(N):
+        j = i if (i == model.goal or np.isfinite(model.W[0, i, i])) else int(
+            np.flatnonzero(np.isfinite(model.W[0, i]))[0])
+        stuck[i, j] = 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        blue_eq, red_eq = equilibrium_policies(adgt.solve(model, tol=1e-6, game=game))
+    blues = [security_policy(game), naive_policy(game, ties="uniform"),
+             blue_from_robot_kernel(game, stuck), blue_eq]
+    return blues, [stay_policy(game), red_security_policy(game), red_eq]
+
+
+def test_red_block_kernel_matches_numpy(games):
+    for game in games:
+        blues, _ = _blues(game)
+        P = game.num_positions
+        rng = np.random.default_rng(0)
+        J = rng.random((game.num_ammo, game.num_graphs, P)) * 10
+        J[rng.random(J.shape) < 0.1] = np.inf
+        for blue in blues:
+            nxt_all, cost_all = game.act_next[blue.act], blue.entry_cost
+            for a in range(game.num_ammo):
+                for k in range(game.num_graphs):
+                    s0 = game.flat_index(a, k, 0)
+                    lo, hi = blue.ptr[s0], blue.ptr[s0 + P]
+                    seg = blue.ptr[s0:s0 + P + 1] - lo
+                    p_e = np.repeat(np.arange(P), np.diff(seg))
+                    args = (nxt_all[lo:hi], blue.prob[lo:hi], cost_all[lo:hi], J,
+                            game.model.discount)
+                    new = _red_block(game, a, k, seg, *args)
+                    ref = _red_block_numpy(game, a, k, p_e, *args)
+                    for f in ("indptr", "indices", "data", "r", "cptr", "label"):
+                        assert _bits(getattr(new, f), getattr(ref, f)), f
+                    assert new.num_states == ref.num_states
+
+
+def test_red_block_with_repeated_next_positions_falls_back():
+    game = JointStateGraph.from_model(adgt.load_model("models/two-branches.yaml"))
+    P = game.num_positions
+    seg = np.concatenate([[0], np.cumsum(np.full(P, 3))])
+    nxt = np.tile(np.array([1, 1, 0]) % P, P)  # a duplicate next position at every position
+    y = np.tile([0.25, 0.5, 0.25], P)
+    c = np.tile([1.0, 2.0, 3.0], P)
+    J = np.ones((game.num_ammo, game.num_graphs, P))
+    for a in range(game.num_ammo):
+        for k in range(game.num_graphs):
+            new = _red_block(game, a, k, seg, nxt, y, c, J, 0.5)
+            ref = _red_block_numpy(game, a, k, np.repeat(np.arange(P), 3), nxt, y, c, J, 0.5)
+            for f in ("indptr", "indices", "data", "r", "cptr", "label"):
+                assert _bits(getattr(new, f), getattr(ref, f)), f
+
+
+def _same_response(x, y):
+    assert _bits(x.values, y.values)
+    assert (x.num_iter, x.converged) == (y.num_iter, y.converged)
+    assert _bits(np.float64(x.residual), np.float64(y.residual))
+    if x.player == "red":
+        assert _bits(x.policy.prob, y.policy.prob)
+    else:
+        assert _bits(x.policy.act, y.policy.act) and _bits(x.policy.ptr, y.policy.ptr)
+
+
+def test_best_responses_match_the_numpy_blocks_bit_for_bit(games):
+    for game in games:
+        blues, reds = _blues(game)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            for blue in blues:
+                for tol in (1e-12, 1e-15):
+                    new, ref = red_best_response(game, blue, tol=tol), legacy_red(game, blue,
+                                                                                  tol=tol)
+                    _same_response(new, ref)
+                    _same_response(red_best_response(game, blue, initial=new.policy),
+                                   legacy_red(game, blue, initial=new.policy))
+            for red in reds + [red_best_response(game, blues[0]).policy]:
+                for tol in (1e-12, 1e-15):
+                    _same_response(blue_best_response(game, red, tol=tol),
+                                   legacy_blue(game, red, tol=tol))
+                for warm in blues:  # improper warm starts included (gamma = 1)
+                    _same_response(blue_best_response(game, red, initial=warm),
+                                   legacy_blue(game, red, initial=warm))
+                _same_response(blue_best_response(game, red, max_iter=1),
+                               legacy_blue(game, red, max_iter=1))
+
+
+def test_blue_iteration_refuses_a_foreign_start():
+    game = JointStateGraph.from_model(adgt.load_model("models/two-branches.yaml"))
+    P = game.num_positions
+    x = stay_policy(game).prob[0, 0]
+    free = np.ones(P, dtype=bool)
+    free[game.terminal] = False
+    policy = np.full(P, game.act_ptr[-1] - 1)  # an action of the last position everywhere
+    policy[game.terminal] = game.act_ptr[game.terminal]
+    J = np.zeros(P)
+    keep = policy.copy()
+    out = kern.blue_iteration(game.act_ptr, game.act_next, game.act_cost, x,
+                              np.zeros((game.num_graphs, P)), 0, 0.5, False, free, policy, J,
+                              1e-12, 100)
+    if np.all((keep[free] >= game.act_ptr[:-1][free]) & (keep[free] < game.act_ptr[1:][free])):
+        pytest.skip("every position's last action is its own")
+    assert out[1] == 4 and _bits(policy, keep) and not J.any()
+
+
+def test_csr_solve_matches_spsolve():
+    rng = np.random.default_rng(3)
+    for n in (2, 5, 40):
+        for _ in range(20):
+            M = sp.random(n, n, density=0.2, random_state=rng, format="csr") + sp.identity(
+                n, format="csr") * 2.0
+            M.sum_duplicates()
+            b = rng.random(n)
+            free = rng.random(n) < 0.8
+            known = rng.random(n)
+            ref = np.where(free, spla.spsolve(M, b), known)
+            assert _bits(_csr_solve(M.data, M.indices, M.indptr, b, free, known), ref)
+            assert _bits(_linear_solve(M, b, free, known), ref)
+    A = sp.csr_matrix(np.array([[1.0, 1.0], [1.0, 1.0]]))
+    with pytest.raises(SolverError, match="singular"):
+        _csr_solve(A.data, A.indices, A.indptr, np.ones(2), np.ones(2, bool), np.zeros(2))
