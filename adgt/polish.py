@@ -55,14 +55,15 @@ def _stage_strategies(res: SolveResult, V: NDArray[np.float64]) -> dict:
 BEST_RESPONSE_TOL = 1e-15
 
 
-def _best_responses(res: SolveResult, strategies: dict, warm: tuple | None):
+def _best_responses(res: SolveResult, strategies: dict | None, warm: tuple | None):
     """``((J^min_x, J^max_y), (blue's, red's best-response policy))`` of the given strategies
-    (exact MDP solutions), or None. ``warm``: the previous round's best-response policies,
-    policy iteration's starting point (blue's is made proper per block where needed)."""
+    (exact MDP solutions), or None. ``strategies``: None for ``res``'s own (already checked
+    when ``res`` was built). ``warm``: the previous round's best-response policies, policy
+    iteration's starting point (blue's is made proper per block where needed)."""
     from .evaluation import blue_best_response, red_best_response  # evaluation -> policy
     from .policy import equilibrium_policies
 
-    blue, red = equilibrium_policies(replace(res, **strategies))
+    blue, red = equilibrium_policies(res if strategies is None else replace(res, **strategies))
     b0, r0 = warm if warm is not None else (None, None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -220,7 +221,7 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) 
         # round 0: the returned strategies; then both players' stage strategies at the
         # midpoint of the last best responses
         cand = cur if r == 0 else _stage_strategies(res, 0.5 * (mid_lo + mid_up))
-        out_br = _best_responses(res, cand, warm)
+        out_br = _best_responses(res, None if r == 0 else cand, warm)
         if out_br is None:
             break
         values, warm = out_br
