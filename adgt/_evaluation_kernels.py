@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["blue_block", "improve", "system", "functional_solve", "functional_iteration",
-           "avoid_sets", "avoid_sets_rounds", "red_block", "blue_iteration", "canonical"]
+           "avoid_sets", "avoid_sets_rounds", "red_block", "blue_iteration"]
 
 
 @njit(cache=True, nogil=True)
@@ -701,13 +701,3 @@ def blue_iteration(act_ptr, act_next, act_cost, x, Jprev, k, gamma, below, free,
             return it, 0, res
     return it, 1, res
 
-
-@njit(cache=True, nogil=True)
-def canonical(indptr, indices):  # pragma: no cover
-    """Whether every CSR row has strictly increasing column indices (scipy's canonical
-    format, also without duplicates)."""
-    for i in range(indptr.size - 1):
-        for jj in range(indptr[i] + 1, indptr[i + 1]):
-            if indices[jj] <= indices[jj - 1]:
-                return False
-    return True

@@ -326,7 +326,10 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
     if (Tc.format == "csr" and Tc.dtype == np.float64 and target.dtype == np.bool_
             and cptr.size == target.size + 1 and Tc.shape == (int(cptr[-1]), target.size)
             and np.all(np.diff(cptr) > 0)):  # (else the numpy code's reduceat semantics)
-        return _kernels().avoid_sets(Tc.indptr, Tc.indices, Tc.data, cptr, target)
+        # (int64 indices: the one compiled signature, loaded once from numba's cache)
+        return _kernels().avoid_sets(Tc.indptr.astype(np.int64, copy=False),
+                                     Tc.indices.astype(np.int64, copy=False), Tc.data,
+                                     cptr.astype(np.int64, copy=False), target)
     return _avoid_sets_numpy(Tc, cptr, target)
 
 
@@ -731,7 +734,7 @@ def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64]
         _raise_status(status)
         return it, status == 0, float(res)
     n = free.size
-    canonical = kern.canonical(ptr, ind)  # then so is every system (no sum of duplicates)
+    canonical = _is_canonical(ptr, ind)  # then so is every system (no sum of duplicates)
     it, ok, res = 0, False, 0.0
     while it < max_iter:
         it += 1
@@ -747,6 +750,15 @@ def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64]
             ok = True
             break
     return it, ok, float(res)
+
+
+def _is_canonical(indptr: NDArray, indices: NDArray) -> bool:
+    """Whether every CSR row has strictly increasing column indices (scipy's canonical
+    format: sorted, no duplicates)."""
+    up = np.diff(indices) > 0
+    ends = indptr[1:-1] - 1  # the steps from one row's last entry to the next row's first
+    up[ends[(ends >= 0) & (ends < up.size)]] = True
+    return bool(up.all())
 
 
 def _raise_status(status: int) -> None:

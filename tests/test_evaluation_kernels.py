@@ -221,3 +221,23 @@ def test_csr_solve_matches_spsolve():
     A = sp.csr_matrix(np.array([[1.0, 1.0], [1.0, 1.0]]))
     with pytest.raises(SolverError, match="singular"):
         _csr_solve(A.data, A.indices, A.indptr, np.ones(2), np.ones(2, bool), np.zeros(2))
+
+
+def test_is_canonical_is_scipys_canonical_format():
+    from adgt.evaluation import _is_canonical
+
+    rng = np.random.default_rng(5)
+    seen = set()
+    for _ in range(500):
+        rows = int(rng.integers(1, 6))
+        counts = rng.integers(0, 4, size=rows)
+        indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        indices = rng.integers(0, 5, size=int(indptr[-1])).astype(np.int64)
+        if rng.random() < 0.5:  # mostly sorted rows
+            for i in range(rows):
+                indices[indptr[i]:indptr[i + 1]].sort()
+        A = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(rows, 5))
+        want = bool(A.has_canonical_format)
+        seen.add(want)
+        assert _is_canonical(indptr, indices) == want
+    assert seen == {True, False}
