@@ -321,21 +321,9 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
     target surely; ``sure`` the states from which every strategy reaches it with
     probability 1; ``trap`` a choice per state of ``~sure`` realising a positive probability
     of missing the target (-1 elsewhere). A Markov chain is the case of one choice per state.
+    Sparse products and segment reductions (a compiled work-list version saved no measurable
+    time on the benchmarks and cost 7.5 s of cold compile, so it was not kept).
     """
-    cptr = np.asarray(cptr)
-    if (Tc.format == "csr" and Tc.dtype == np.float64 and target.dtype == np.bool_
-            and cptr.size == target.size + 1 and Tc.shape == (int(cptr[-1]), target.size)
-            and np.all(np.diff(cptr) > 0)):  # (else the numpy code's reduceat semantics)
-        # (int64 indices: the one compiled signature, loaded once from numba's cache)
-        return _kernels().avoid_sets(Tc.indptr.astype(np.int64, copy=False),
-                                     Tc.indices.astype(np.int64, copy=False), Tc.data,
-                                     cptr.astype(np.int64, copy=False), target)
-    return _avoid_sets_numpy(Tc, cptr, target)
-
-
-def _avoid_sets_numpy(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.bool_]):
-    """:func:`_avoid_sets` with sparse products and segment reductions (the reference of its
-    compiled loops, and the path for empty segments)."""
     X = ~target
     while True:  # greatest fixpoint: keep states with a choice that stays in X
         good = np.asarray(Tc @ (~X).astype(np.float64)) <= 0
@@ -845,8 +833,7 @@ def red_best_response(game: JointStateGraph, blue: BluePolicy, *, tol: float = 1
         lo, hi = blue.ptr[s0], blue.ptr[s0 + P]
         mdp = _red_block(game, a, k, blue.ptr[s0:s0 + P + 1] - lo, nxt_all[lo:hi],
                          blue.prob[lo:hi], cost_all[lo:hi], J, gamma)
-        _, sure, trap = _kernels().avoid_sets(mdp.indptr, mdp.indices, mdp.data, mdp.cptr,
-                                              target)
+        _, sure, trap = _avoid_sets(mdp.Tc, mdp.cptr, target)
         moves = np.asarray(game.red_rows(k, a))
         where = np.full(K, -1)
         where[moves] = np.arange(moves.size)

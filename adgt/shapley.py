@@ -264,8 +264,10 @@ def _self_loop_step(bs: BlockSolver, V: NDArray[np.float64], nxt, cost, gamma: f
     Game g's self entry is red's stay row ``rs`` against blue's wait column (the one whose
     next position is g's own, ``p0 + g``): :math:`\gamma v + c` with ``v = cand`` instead of
     ``V[rs, p0 + g]``. Each such entry gets a column of its own in a copy of ``V``, so every
-    other entry, also those naming another selected position, keeps its bits. Returns the
-    solution, the sub-block's CSR pointer and its columns in the chunk.
+    other entry, also those naming another selected position, keeps its bits. Games whose
+    certificate does not close are not repaired (``repair=False``): the step is optional, and
+    their loose certificate then simply fails to prove the prediction. Returns the solution,
+    the sub-block's CSR pointer and its columns in the chunk.
     """
     sizes = qptr[sel + 1] - qptr[sel]
     sub_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
@@ -284,7 +286,7 @@ def _self_loop_step(bs: BlockSolver, V: NDArray[np.float64], nxt, cost, gamma: f
     else:
         start = WarmStart(supports=[warm.supports[g] for g in sel.tolist()])
     sol = bs.solve_factored(Vx, sub_nxt, cost[cols], gamma, sub_ptr, start,
-                            lambda t: where(int(sel[t])))
+                            lambda t: where(int(sel[t])), repair=False)
     return sol, sub_ptr, cols
 
 

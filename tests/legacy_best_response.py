@@ -16,7 +16,7 @@ from adgt.errors import SolverError
 from adgt.evaluation import (
     _EXIT_MIN,
     _MDP,
-    _avoid_sets_numpy,
+    _avoid_sets,
     _best_response,
     _blocks,
     _blue_block,
@@ -71,7 +71,7 @@ def policy_iteration(mdp: _MDP, free, J, policy, gamma, maximise, tol, max_iter)
 def proper_start(mdp, policy, fallback, exits):
     cptr = np.arange(policy.size + 1)
     for _ in range(2):
-        _, sure, _ = _avoid_sets_numpy(mdp.Tc[policy], cptr, exits)
+        _, sure, _ = _avoid_sets(mdp.Tc[policy], cptr, exits)
         if sure.all():
             return policy
         policy = np.where(sure, policy, fallback)
@@ -97,7 +97,7 @@ def red_best_response(game, blue, *, tol=1e-12, max_iter=1000, initial=None):
         p_e = np.repeat(np.arange(P), np.diff(blue.ptr[s0:s0 + P + 1]))
         mdp = _red_block_numpy(game, a, k, p_e, nxt_all[lo:hi], blue.prob[lo:hi],
                                cost_all[lo:hi], J, gamma)
-        _, sure, trap = _avoid_sets_numpy(mdp.Tc, mdp.cptr, target)
+        _, sure, trap = _avoid_sets(mdp.Tc, mdp.cptr, target)
         moves = np.asarray(game.red_rows(k, a))
         where = np.full(K, -1)
         where[moves] = np.arange(moves.size)

@@ -16,8 +16,6 @@ import adgt
 from adgt import _evaluation_kernels as kern
 from adgt.errors import ConvergenceWarning, SolverError
 from adgt.evaluation import (
-    _avoid_sets,
-    _avoid_sets_numpy,
     _csr_solve,
     _linear_solve,
     _red_block,
@@ -39,48 +37,6 @@ from adgt.state_space import JointStateGraph
 def _bits(a, b) -> bool:
     a, b = np.asarray(a), np.asarray(b)
     return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
-
-
-def _random_choices(rng, trial):
-    n = int(rng.integers(1, 12))
-    m = rng.integers(1, 4, size=n)
-    nc = int(m.sum())
-    cptr = np.concatenate([[0], np.cumsum(m)]).astype(np.int64)
-    vals = [0.0, 0.3, 1.0, 1e-300, 5e-324]
-    M = (rng.random((nc, n)) < 0.5 * rng.random()) * rng.choice(vals, size=(nc, n))
-    if trial % 4 == 0:  # data that is not a probability: the round-by-round code
-        M[rng.random((nc, n)) < 0.1] = rng.choice([-1.0, np.nan, np.inf])
-    if trial % 3 == 0:  # explicit zeros
-        Tc = sp.csr_matrix((M.ravel(), (np.repeat(np.arange(nc), n), np.tile(np.arange(n), nc))),
-                           shape=(nc, n))
-    else:
-        Tc = sp.csr_matrix(M)
-    return Tc, cptr, rng.random(n) < 0.3
-
-
-def test_avoid_sets_kernels_match_the_sparse_products():
-    rng = np.random.default_rng(1)
-    kinds = set()
-    for trial in range(2000):
-        Tc, cptr, target = _random_choices(rng, trial)
-        ref = _avoid_sets_numpy(Tc, cptr, target)
-        kinds.add((bool(ref[0].any()), bool((~ref[1] & ~ref[0]).any())))
-        for f in (kern.avoid_sets, kern.avoid_sets_rounds):
-            out = f(Tc.indptr, Tc.indices, Tc.data, cptr, target)
-            assert all(_bits(x, y) for x, y in zip(out, ref, strict=True)), (f.__name__, trial)
-        assert all(_bits(x, y) for x, y in zip(_avoid_sets(Tc, cptr, target), ref, strict=True))
-    # an empty greatest fixpoint (then the least one is empty too), a non-empty one, and one
-    # that the least fixpoint grows
-    assert kinds == {(False, False), (True, False), (True, True)}
-
-
-def test_avoid_sets_with_an_empty_segment_keeps_reduceat_semantics():
-    Tc = sp.csr_matrix(np.array([[0.0, 1.0], [1.0, 0.0]]))
-    cptr = np.array([0, 0, 2])  # state 0 has no choice
-    target = np.array([False, True])
-    out = _avoid_sets(Tc, cptr, target)
-    assert all(_bits(x, y) for x, y in zip(out, _avoid_sets_numpy(Tc, cptr, target),
-                                           strict=True))
 
 
 def _games():

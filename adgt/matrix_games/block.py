@@ -190,8 +190,8 @@ class BlockSolver:
                        cost: NDArray[np.float64], gamma: float, ptr: NDArray[np.int64],
                        warm: WarmStart | None = None, where: Callable[[int], str] | None = None,
                        extra_supports: list[Support] | None = None,
-                       gauss_seidel: tuple[int, int, bool, int] | None = None
-                       ) -> BlockSolution:
+                       gauss_seidel: tuple[int, int, bool, int] | None = None,
+                       repair: bool = True) -> BlockSolution:
         r""":meth:`solve` of the payoffs :math:`Q_{ij} = \gamma V_{i, n_j} + c_j`.
 
         ``V`` (m, P) value rows, ``nxt`` (A,) their columns per blue action, ``cost`` (A,)
@@ -204,6 +204,11 @@ class BlockSolver:
         (:meth:`~adgt.matrix_games.exact.ExactBlockSolver.solve_factored`; V is modified);
         the result's ``bound`` has the bounds written. The cvxpy backends solve the block
         Jacobi-style (``bound`` all NaN).
+
+        ``repair=False`` (exact backend): games whose certificate does not close keep the
+        simplex's strategies (probability vectors, their certificates loose but valid) instead
+        of going to the refinement and the LPs; for optional solves such as value
+        iteration's self-loop steps, which keep a result only where its certificate proves it.
         """
         if self._exact is None:
             Q = gamma * np.take(V, nxt, axis=1)
@@ -213,7 +218,7 @@ class BlockSolver:
                 sol = replace(sol, bound=np.full(ptr.size - 1, np.nan))
             return sol
         self.stats.games += ptr.size - 1
-        return self._solve_exact((V, nxt, cost, gamma), ptr, warm, where, gauss_seidel)
+        return self._solve_exact((V, nxt, cost, gamma), ptr, warm, where, gauss_seidel, repair)
 
     def _lp_solve(self, Qg: NDArray[np.float64], g: int,
                   where: Callable[[int], str] | None) -> MatrixGameSolution:
@@ -228,7 +233,8 @@ class BlockSolver:
         return sol
 
     def _solve_exact(self, fac: tuple, ptr, warm: WarmStart | None, where,
-                     gauss_seidel: tuple[int, int, bool, int] | None = None) -> BlockSolution:
+                     gauss_seidel: tuple[int, int, bool, int] | None = None,
+                     repair: bool = True) -> BlockSolution:
         r"""The exact backend, with an LP for every game whose certificate does not close.
 
         ``fac = (V, nxt, cost, gamma)``: the payoffs :math:`\gamma V_{:, n_j} + c_j`, which
@@ -248,6 +254,9 @@ class BlockSolver:
         colscale = np.maximum(1.0, res.scale)
         rel = (upper - lower) / colscale
         bad = np.flatnonzero(~res.ok | (rel > 1e-10))
+        if not repair:
+            rel[bad] = 0.0  # left as they are: not part of the stage-gap statistic
+            bad = bad[:0]
         if bad.size:
             sizes = ptr[bad + 1] - ptr[bad]
             sub_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
