@@ -153,16 +153,16 @@ def system(indptr, indices, data, policy, free, gamma):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
-def functional_solve(indptr, indices, data, r, policy, free, J, gamma):  # pragma: no cover
-    """Solve ``J = r_pi + gamma T_pi J`` on ``free`` (J holds the others), in place, when each
-    choice has at most one successor in the block: the policy's graph is functional.
+def _functional_walk(succ, prob, rew, free, J, gamma):  # pragma: no cover
+    """Solve ``J(s) = rew[s] + gamma prob[s] J(succ[s])`` on ``free`` (J holds the others), in
+    place; ``succ[s] < 0``: no successor, ``J(s) = rew[s]``. The graph is functional.
 
     Each path of the graph is followed to a state already solved (or off ``free``, or without
     a successor) and solved back from there; a cycle ``c_0 -> ... -> c_{L-1} -> c_0`` gives
     ``J(c_0) = sum_i (prod_{j<i} gamma T_j) r_i / (1 - prod_j gamma T_j)``. Returns False when
     some ``1 - prod`` is not positive (a singular system).
     """
-    n = policy.size
+    n = succ.size
     state = np.zeros(n, dtype=np.int8)  # 0 new, 1 on the current path, 2 solved
     path = np.empty(n, dtype=np.int64)
     for s in range(n):
@@ -178,10 +178,9 @@ def functional_solve(indptr, indices, data, r, policy, free, J, gamma):  # pragm
             state[s] = 1
             path[L] = s
             L += 1
-            c = policy[s]
-            if indptr[c + 1] == indptr[c]:
+            t = succ[s]
+            if t < 0:
                 break
-            t = indices[indptr[c]]
             if state[t] == 2:
                 break
             if state[t] == 1:
@@ -197,9 +196,8 @@ def functional_solve(indptr, indices, data, r, policy, free, J, gamma):  # pragm
             prod = 1.0
             for i in range(i0, L):
                 u = path[i]
-                c = policy[u]
-                num += prod * r[c]
-                prod *= gamma * data[indptr[c]]
+                num += prod * rew[u]
+                prod *= gamma * prob[u]
             den = 1.0 - prod
             if not den > 0.0:
                 return False
@@ -207,19 +205,38 @@ def functional_solve(indptr, indices, data, r, policy, free, J, gamma):  # pragm
             state[cyc] = 2
             for i in range(L - 1, i0, -1):  # back along the cycle: successors solved
                 u = path[i]
-                c = policy[u]
-                J[u] = r[c] + (gamma * data[indptr[c]]) * J[indices[indptr[c]]]
+                J[u] = rew[u] + (gamma * prob[u]) * J[succ[u]]
                 state[u] = 2
             end = i0
         for i in range(end - 1, -1, -1):
             u = path[i]
-            c = policy[u]
-            if indptr[c + 1] == indptr[c]:
-                J[u] = r[c]
+            if succ[u] < 0:
+                J[u] = rew[u]
             else:
-                J[u] = r[c] + (gamma * data[indptr[c]]) * J[indices[indptr[c]]]
+                J[u] = rew[u] + (gamma * prob[u]) * J[succ[u]]
             state[u] = 2
     return True
+
+
+@njit(cache=True, nogil=True)
+def functional_solve(indptr, indices, data, r, policy, free, J, gamma):  # pragma: no cover
+    """Solve ``J = r_pi + gamma T_pi J`` on ``free`` (J holds the others), in place, when each
+    choice has at most one successor in the block: the policy's graph is functional
+    (:func:`_functional_walk`). Returns False for a singular system."""
+    n = policy.size
+    succ = np.empty(n, dtype=np.int64)
+    prob = np.empty(n)
+    rew = np.empty(n)
+    for s in range(n):
+        c = policy[s]
+        rew[s] = r[c]
+        if indptr[c + 1] == indptr[c]:
+            succ[s] = -1
+            prob[s] = 0.0
+        else:
+            succ[s] = indices[indptr[c]]
+            prob[s] = data[indptr[c]]
+    return _functional_walk(succ, prob, rew, free, J, gamma)
 
 
 @njit(cache=True, nogil=True)
@@ -325,62 +342,13 @@ def _blue_solve(act_next, r, stay, policy, free, J, gamma):  # pragma: no cover
     ``policy[s]`` of state s has the one successor ``act_next[policy[s]]`` with probability
     ``stay[s]`` when ``stay[s] > 0`` (red stays), none otherwise (the same operations)."""
     n = policy.size
-    state = np.zeros(n, dtype=np.int8)  # 0 new, 1 on the current path, 2 solved
-    path = np.empty(n, dtype=np.int64)
+    succ = np.empty(n, dtype=np.int64)
+    rew = np.empty(n)
     for s in range(n):
-        if not free[s]:
-            state[s] = 2
-    for s0 in range(n):
-        if state[s0] == 2:
-            continue
-        L = 0
-        s = s0
-        cyc = -1
-        while True:  # walk until a solved state, the end of the path, or a cycle
-            state[s] = 1
-            path[L] = s
-            L += 1
-            if not stay[s] > 0:
-                break
-            t = act_next[policy[s]]
-            if state[t] == 2:
-                break
-            if state[t] == 1:
-                cyc = t
-                break
-            s = t
-        end = L
-        if cyc >= 0:
-            i0 = 0
-            while path[i0] != cyc:
-                i0 += 1
-            num = 0.0
-            prod = 1.0
-            for i in range(i0, L):
-                u = path[i]
-                c = policy[u]
-                num += prod * r[c]
-                prod *= gamma * stay[u]
-            den = 1.0 - prod
-            if not den > 0.0:
-                return False
-            J[cyc] = num / den
-            state[cyc] = 2
-            for i in range(L - 1, i0, -1):  # back along the cycle: successors solved
-                u = path[i]
-                c = policy[u]
-                J[u] = r[c] + (gamma * stay[u]) * J[act_next[c]]
-                state[u] = 2
-            end = i0
-        for i in range(end - 1, -1, -1):
-            u = path[i]
-            c = policy[u]
-            if not stay[u] > 0:
-                J[u] = r[c]
-            else:
-                J[u] = r[c] + (gamma * stay[u]) * J[act_next[c]]
-            state[u] = 2
-    return True
+        c = policy[s]
+        rew[s] = r[c]
+        succ[s] = act_next[c] if stay[s] > 0 else -1
+    return _functional_walk(succ, stay, rew, free, J, gamma)
 
 
 @njit(cache=True, nogil=True)
