@@ -188,6 +188,17 @@ class _Block:
                 new[lost] = -np.arange(1, m + 1)
                 sups[c] = WarmStart(bases=new)
 
+    def wait_columns(self, c: int, nxt: NDArray[np.int64], qptr: NDArray[np.int64], p0: int
+                     ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The columns of chunk c (first position ``p0``) that lead back to their own position,
+        blue's wait, and the game of each; cached with the kept columns while the sub-game
+        iterates (they change only when the kept set does)."""
+        key = ("wait", c)
+        if key not in self._kept:
+            own = np.flatnonzero(nxt == p0 + np.repeat(np.arange(qptr.size - 1), np.diff(qptr)))
+            self._kept[key] = own, np.searchsorted(qptr, own, side="right") - 1
+        return self._kept[key]
+
     def kept_columns(self, c: int, c0: int, c1: int, cptr: NDArray[np.int64],
                      game: JointStateGraph):
         """Global indices of the kept columns of chunk c, their CSR pointer, and their next
@@ -370,9 +381,8 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
                 bound[written] = sol.bound[written]
         oldL, oldU = L[a, k, p0:p1], U[a, k, p0:p1]
         if self_loops:
-            own = nxt == p0 + np.repeat(np.arange(p1 - p0), np.diff(qptr))
-            if own.any():
-                owner = np.searchsorted(qptr, np.flatnonzero(own), side="right") - 1
+            own, owner = block.wait_columns(c, nxt, qptr, p0)
+            if own.size:
                 for side in ("lower", "upper"):
                     sol, x_red = (solL, xL) if side == "lower" else (solU, solU.x)
                     wait = np.zeros(p1 - p0)
