@@ -311,7 +311,8 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
     bounds of the games before it (``gauss_seidel`` of
     :meth:`~adgt.matrix_games.BlockSolver.solve_factored`, which computes them with the
     rounding below, bit for bit). That keeps the bracket valid because each update is a
-    certified bound of a monotone operator, and cuts the sweeps by a third on road grids.
+    certified bound of a monotone operator; with the self-loop steps below it took the
+    sweeps of a 10 x 10 road grid from 240 to 77 and of the paper-size game from 201 to 80.
 
     Self loops. Where red stays and blue waits with probability :math:`\rho`, the plain
     update closes the state's own error only by the factor :math:`\rho` per sweep (red making
