@@ -152,7 +152,7 @@ def system(indptr, indices, data, policy, free, gamma):  # pragma: no cover
     return Aptr, Aind[:t], Adat[:t]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _functional_walk(succ, prob, rew, free, J, gamma):  # pragma: no cover
     """Solve ``J(s) = rew[s] + gamma prob[s] J(succ[s])`` on ``free`` (J holds the others), in
     place; ``succ[s] < 0``: no successor, ``J(s) = rew[s]``. The graph is functional.
