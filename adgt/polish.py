@@ -25,27 +25,64 @@ from numpy.typing import NDArray
 from .certify import Verification, inflate_lower, inflate_upper, verify_bracket
 from .errors import ConvergenceWarning, SolverError
 from .matrix_games import BlockSolver
+from .matrix_games.exact import undominated_factored
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
-from .stage_games import value_rows
+from .stage_games import undominated_columns, value_rows
 from .state_space import JointStateGraph
 
-__all__ = ["polish_bracket", "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
+__all__ = ["polish_bracket", "POLISH_ROUNDS", "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
+
+#: Rounds of :func:`polish_bracket` after value iteration closed (round 0 skipped: four pairs
+#: of best responses, as many as three rounds from round 0 took before, and 3-30x narrower
+#: brackets; see docs/performance.md).
+POLISH_ROUNDS = 4
 
 #: Strategy-iteration rounds of :func:`polish_bracket` when value iteration did not close.
 STRATEGY_ITERATION_ROUNDS = 30
 
 
-def _stage_strategies(res: SolveResult, V: NDArray[np.float64]) -> dict:
-    """Both players' stage-game strategies at the values V, over all columns (exact backend)."""
+def _stage_strategies(res: SolveResult, V: NDArray[np.float64], L: NDArray[np.float64],
+                      U: NDArray[np.float64], warm: dict) -> dict:
+    """Both players' stage-game strategies at the values V (exact backend), each stage game
+    restricted to the columns that the certified bracket ``L <= V* <= U`` does not prove
+    strictly dominated (:func:`~adgt.stage_games.undominated_columns`).
+
+    The strategies are candidates (the polish proves whatever it keeps), so the restriction
+    needs no proof; it is the stage game at V whenever V lies in the bracket (a dropped
+    column is then worse for blue than the reference column in every row), and it makes the
+    games smaller. ``warm`` maps each block ``(alpha, k)`` to its columns, CSR pointer and
+    final bases of the previous call (updated in place): the next round starts from them.
+    """
     game = res.game
     bs = BlockSolver("exact")
+    gamma = game.model.discount
 
     def blocks():
         for a in range(game.num_ammo):
             for k in range(game.num_graphs):
-                sol = bs.solve_factored(value_rows(game, V, k, a), game.act_next,
-                                        game.act_cost[:, k], game.model.discount, game.act_ptr)
-                yield game.red_rows(k, a), sol.x, sol.y
+                last = warm.get((a, k))
+                if last is None:
+                    keep = undominated_columns(game, L, U, k, a)  # >= 1 column per game
+                    idx = np.flatnonzero(keep)
+                    ptr = np.zeros(game.num_positions + 1, dtype=np.int64)
+                    np.cumsum(np.add.reduceat(keep.view(np.uint8), game.act_ptr[:-1],
+                                              dtype=np.int64), out=ptr[1:])
+                    start = None
+                else:  # the bracket only narrowed: re-prune the kept columns (as
+                    # shapley._prune_kept, the same mask)
+                    old, optr, owarm = last
+                    sub = undominated_factored(optr, game.act_next[old], game.act_cost[old, k],
+                                               value_rows(game, L, k, a),
+                                               value_rows(game, U, k, a), gamma)
+                    idx = old[sub]
+                    ptr = np.zeros(optr.size, dtype=np.int64)
+                    np.cumsum(np.add.reduceat(sub.view(np.uint8), optr[:-1], dtype=np.int64),
+                              out=ptr[1:])
+                    start = owarm.moved(old, optr, idx, ptr)
+                sol = bs.solve_factored(value_rows(game, V, k, a), game.act_next[idx],
+                                        game.act_cost[idx, k], gamma, ptr, start)
+                warm[(a, k)] = idx, ptr, sol.warm
+                yield game.red_rows(k, a), sol.x, (idx, sol.y)
 
     return strategy_arrays(game, blocks())
 
@@ -191,7 +228,8 @@ def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tup
     return newL, newU, strat, whole, ver
 
 
-def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) -> SolveResult:
+def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
+                   from_strategies: bool = True) -> SolveResult:
     """Tighten a certified bracket with exact best responses and strategy iteration.
 
     For *any* stationary blue strategy y, red's best-response value :math:`J^{max}_y` bounds
@@ -206,21 +244,30 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5) 
     enters the bracket only after :mod:`adgt.certify` has proved it (lowered/raised by the
     round-off it needs); a candidate that cannot be proved is rejected and the previous
     bracket kept. The rounds stop when one does not shrink the relative bracket widths, summed
-    over the states, by ``progress``.
+    over the states, by ``progress``, or after round ``rounds``.
+
+    ``from_strategies=False`` skips round 0 and starts at the stage strategies of the
+    bracket's midpoint. That is the right start when value iteration has converged: its L
+    and U are then fixed points of the Bellman operators of its own last strategies up to
+    the tolerance, i.e. already about their best-response values, so round 0 would cost a
+    pair of best responses and a check and move nothing (paper-size game: the summed widths
+    6.22e-5 before and after it).
     """
     floor = value_floor(res.model)
     L, U = res.v_lower, res.v_upper
     mid_lo, mid_up = L, U
     cur = _current(res)
     polished, raw, warm, proof = False, None, None, None
-    for r in range(rounds + 1):
+    stage_warm: dict = {}  # the stage games' bases, round to round
+    for r in range(0 if from_strategies else 1, rounds + 1):
         gaps = relative_gap(L, U, floor)
         gap, total = float(gaps.max()), float(gaps.sum())
         if r > 0 and gap <= 1e-15:
             break
         # round 0: the returned strategies; then both players' stage strategies at the
         # midpoint of the last best responses
-        cand = cur if r == 0 else _stage_strategies(res, 0.5 * (mid_lo + mid_up))
+        cand = (cur if r == 0 else
+                _stage_strategies(res, 0.5 * (mid_lo + mid_up), L, U, stage_warm))
         out_br = _best_responses(res, None if r == 0 else cand, warm)
         if out_br is None:
             break

@@ -58,10 +58,10 @@ from .errors import ConvergenceWarning, OptionError, SolverError
 from .matrix_games import SOLVERS, BlockSolution, BlockSolver, WarmStart
 from .matrix_games.exact import segment_argmin_factored, undominated_factored
 from .model import Model
-from .polish import STRATEGY_ITERATION_ROUNDS, _current, polish_bracket, take_proof
+from .polish import POLISH_ROUNDS, STRATEGY_ITERATION_ROUNDS, _current, polish_bracket, take_proof
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
 from .result import SolveResult, block_strategy_arrays, relative_gap, value_floor
-from .stage_games import value_rows
+from .stage_games import undominated_columns, value_rows
 from .state_space import JointStateGraph
 
 __all__ = ["solve", "METHODS", "bellman_operator", "undominated_columns", "POLISH_MAX_CHOICES"]
@@ -176,17 +176,7 @@ class _Block:
                 cptr = ptr[p0:p1 + 1] - c0
                 idx_old, qptr_old, _ = old[c]
                 idx_new, qptr_new, _ = self.kept_columns(c, c0, c1, cptr, game)
-                basis = sups[c].bases
-                blue = basis >= 0
-                glob = idx_old[np.where(blue, qptr_old[:-1, None] + basis, 0)]
-                at = np.minimum(np.searchsorted(idx_new, glob), idx_new.size - 1)
-                found = idx_new[at] == glob
-                local = at - qptr_new[:-1, None]
-                lost = np.any(blue & ~found, axis=1)
-                new = np.where(blue, local, basis)
-                m = basis.shape[1]
-                new[lost] = -np.arange(1, m + 1)
-                sups[c] = WarmStart(bases=new)
+                sups[c] = sups[c].moved(idx_old, qptr_old, idx_new, qptr_new)
 
     def wait_columns(self, c: int, nxt: NDArray[np.int64], qptr: NDArray[np.int64], p0: int
                      ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -211,29 +201,6 @@ class _Block:
             self._kept[c] = (idx, np.concatenate([[0], np.cumsum(counts)]),
                              (game.act_next[idx], game.act_cost[idx, self.k]))
         return self._kept[c]
-
-
-def undominated_columns(game: JointStateGraph, L: NDArray[np.float64], U: NDArray[np.float64],
-                        k: int, alpha: int) -> NDArray[np.bool_]:
-    r"""Blue actions of block (k, alpha) that the value bracket cannot prove strictly dominated.
-
-    With :math:`L \le V^* \le U`, column j of a position's stage game is dropped when
-    :math:`\mathcal Q(L)_{rj} > \mathcal Q(U)_{rb}` in every row r, for the column b that
-    minimises :math:`\max_r \mathcal Q(U)_{rb}` (paper, eq. conservativeDominationCondition,
-    with the current bracket in place of the security bounds). Then j is strictly dominated
-    by b in :math:`\mathcal Q(V^*)`, so the restricted operator has the same fixed point,
-    maps lower bounds to lower bounds and upper to upper, and red's guarantee against the
-    kept columns extends to the dropped ones (each is worse for blue than b in every row).
-    The reference column b is always kept, and the comparison has a margin of
-    :math:`10^{-9}\max(1, |\mathcal Q(U)_{rb}|)` (the round-off of the bounds themselves).
-    Returns a boolean mask over all actions; the rule runs compiled, with the payoffs
-    computed on the fly (:func:`~adgt.matrix_games.exact.undominated_factored`: the same bits
-    as :func:`~adgt.stage_games.stage_payoffs`, and no arithmetic beyond the margin, so it is
-    bit-identical to the numpy formula it replaced).
-    """
-    return undominated_factored(game.act_ptr, game.act_next, game.act_cost[:, k],
-                                value_rows(game, L, k, alpha), value_rows(game, U, k, alpha),
-                                game.model.discount)
 
 
 def _prune_kept(game: JointStateGraph, blk: _Block, L: NDArray[np.float64],
@@ -587,7 +554,8 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     if polish:
         # closed: tighten with a few rounds while they halve the bracket; stalled: strategy
         # iteration for as long as it makes progress
-        res = (polish_bracket(res, rounds=3) if run.converged else
+        res = (polish_bracket(res, rounds=POLISH_ROUNDS, from_strategies=False)
+               if run.converged else
                polish_bracket(res, rounds=STRATEGY_ITERATION_ROUNDS, progress=1 - 1e-3))
     t1 = time.perf_counter()
     res = _final_verification(res, start.L0, start.U0, start.strategies)

@@ -15,9 +15,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from .matrix_games.exact import undominated_factored
 from .state_space import JointStateGraph
 
-__all__ = ["stage_payoffs", "value_rows"]
+__all__ = ["stage_payoffs", "value_rows", "undominated_columns"]
 
 
 def value_rows(game: JointStateGraph, V: NDArray[np.float64], k: int, alpha: int
@@ -46,3 +47,26 @@ def stage_payoffs(game: JointStateGraph, V: NDArray[np.float64], k: int,
     Q = gamma * np.take(value_rows(game, V, k, alpha), game.act_next[cols], axis=1)
     Q += game.act_cost[cols, k]  # in place keeps Q C-ordered (row reductions stay fast)
     return Q
+
+
+def undominated_columns(game: JointStateGraph, L: NDArray[np.float64], U: NDArray[np.float64],
+                        k: int, alpha: int) -> NDArray[np.bool_]:
+    r"""Blue actions of block (k, alpha) that the value bracket cannot prove strictly dominated.
+
+    With :math:`L \le V^* \le U`, column j of a position's stage game is dropped when
+    :math:`\mathcal Q(L)_{rj} > \mathcal Q(U)_{rb}` in every row r, for the column b that
+    minimises :math:`\max_r \mathcal Q(U)_{rb}` (paper, eq. conservativeDominationCondition,
+    with the current bracket in place of the security bounds). Then j is strictly dominated
+    by b in :math:`\mathcal Q(V^*)`, so the restricted operator has the same fixed point,
+    maps lower bounds to lower bounds and upper to upper, and red's guarantee against the
+    kept columns extends to the dropped ones (each is worse for blue than b in every row).
+    The reference column b is always kept, and the comparison has a margin of
+    :math:`10^{-9}\max(1, |\mathcal Q(U)_{rb}|)` (the round-off of the bounds themselves).
+    Returns a boolean mask over all actions; the rule runs compiled, with the payoffs
+    computed on the fly (:func:`~adgt.matrix_games.exact.undominated_factored`: the same bits
+    as :func:`~adgt.stage_games.stage_payoffs`, and no arithmetic beyond the margin, so it is
+    bit-identical to the numpy formula it replaced).
+    """
+    return undominated_factored(game.act_ptr, game.act_next, game.act_cost[:, k],
+                                value_rows(game, L, k, alpha), value_rows(game, U, k, alpha),
+                                game.model.discount)

@@ -36,9 +36,9 @@ LAYERS: list[list[str]] = [
      "matrix_games.solution"],
     ["model"],                                            # the validated scenario
     ["scenario", "convert", "generators", "state_space"],  # models in and out; the joint graph
-    ["bounds", "resources", "certify", "stage_games",     # bounds, sizes, certificates, Q
+    ["bounds", "resources", "certify",                   # bounds, sizes, certificates
      "matrix_games.exact", "matrix_games.lp", "matrix_games.support"],  # stage-game backends
-    ["matrix_games.block", "policy"],                     # the block driver; strategies
+    ["matrix_games.block", "policy", "stage_games"],      # block driver; strategies; Q
     ["matrix_games", "result"],                           # the backends' API; the result
     ["evaluation", "simulate"],                           # strategies evaluated and played
     ["polish"],                                           # best responses, strategy iteration

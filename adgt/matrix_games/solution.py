@@ -71,6 +71,28 @@ class WarmStart:
     bases: NDArray[np.int64] | None = None
     supports: list[Support] | None = None
 
+    def moved(self, old_cols: NDArray[np.int64], old_ptr: NDArray[np.int64],
+              new_cols: NDArray[np.int64], new_ptr: NDArray[np.int64]) -> WarmStart | None:
+        """The bases carried over to another column subset of the same games.
+
+        The games' columns were the sorted indices ``old_cols`` (game g owning
+        ``old_ptr[g]:old_ptr[g + 1]``) and are now ``new_cols`` (``new_ptr``), both numbered
+        alike (e.g. global actions). Each basic blue
+        column is re-indexed; a game with a basic column that is no longer there restarts
+        from the slack basis. None when there are no bases (square supports are dropped).
+        """
+        if self.bases is None:
+            return None
+        basis = self.bases
+        blue = basis >= 0
+        glob = old_cols[np.where(blue, old_ptr[:-1, None] + basis, 0)]
+        at = np.minimum(np.searchsorted(new_cols, glob), new_cols.size - 1)
+        found = new_cols[at] == glob
+        lost = np.any(blue & ~found, axis=1)
+        new = np.where(blue, at - new_ptr[:-1, None], basis)
+        new[lost] = -np.arange(1, basis.shape[1] + 1)
+        return WarmStart(bases=new)
+
 
 @dataclass(frozen=True)
 class BlockSolution:
