@@ -5,7 +5,9 @@ form (``indptr``, ``indices``, ``data``: the transition probabilities of choice 
 block's states), the choices of state s are ``cptr[s]:cptr[s + 1]``. The floating-point
 operations and their order are those of the numpy/scipy expressions they replace
 (``r + gamma * (Tc @ J)``, the segment reductions, the COO assembly of ``I - gamma T``), so
-the values are the same to the bit.
+the values are the same to the bit. :func:`scc_solve` (the linear solves of policy iteration,
+by strongly connected components) replaced SuperLU: a backward-stable direct solve that rounds
+differently.
 """
 
 from __future__ import annotations
@@ -13,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["blue_block", "improve", "system", "functional_solve", "functional_iteration",
-           "red_block", "blue_iteration"]
+__all__ = ["blue_block", "improve", "system", "scc_solve", "functional_solve",
+           "functional_iteration", "red_block", "blue_iteration"]
 
 
 @njit(cache=True, nogil=True)
@@ -150,6 +152,129 @@ def system(indptr, indices, data, policy, free, gamma):  # pragma: no cover
             t += 1
         Aptr[s + 1] = t
     return Aptr, Aind[:t], Adat[:t]
+
+
+@njit(cache=True, nogil=True)
+def scc_solve(indptr, indices, data, b, limit):  # pragma: no cover
+    """Solve the square CSR system ``A x = b`` by its strongly connected components.
+
+    The graph has an edge s -> j for every nonzero ``A[s, j]``, j != s (explicit zeros, such
+    as the ``-0.0`` of :func:`system`'s identity rows, are skipped: the same system).
+    Iterative Tarjan (no recursion: numba's disk cache does not support it) gives the
+    components with every component after those it depends on; each is then solved given
+    the values already known: one state by a division, m <= ``limit`` states by dense
+    Gaussian elimination with partial pivoting of its m x m block (backward stable, as the
+    sparse LU it replaces). Returns ``(x, status)``: 0 solved; 1 a component has more than
+    ``limit`` states (nothing solved: the caller falls back to a sparse LU of the whole
+    system); 2 an exactly zero pivot (singular). Non-finite values are left to the caller.
+    """
+    n = indptr.size - 1
+    x = np.zeros(n)
+    index = np.empty(n, dtype=np.int64)  # Tarjan's numbering, -1: not visited
+    low = np.empty(n, dtype=np.int64)  # (after the search: a state's place in its component)
+    comp = np.empty(n, dtype=np.int64)  # -1 while visited and on Tarjan's stack
+    for i in range(n):
+        index[i] = -1
+        comp[i] = -1
+    stack = np.empty(n, dtype=np.int64)  # Tarjan's stack
+    path = np.empty(n, dtype=np.int64)  # the depth-first path
+    edge = np.empty(n, dtype=np.int64)  # a visited state's next entry to look at
+    order = np.empty(n, dtype=np.int64)  # the states, component after component
+    cstart = np.empty(n + 1, dtype=np.int64)
+    counter = 0
+    top = 0
+    nout = 0
+    ncomp = 0
+    big = 1
+    for root in range(n):
+        if index[root] >= 0:
+            continue
+        depth = 0
+        path[0] = root
+        while depth >= 0:
+            v = path[depth]
+            if index[v] < 0:  # first visit
+                index[v] = counter
+                low[v] = counter
+                counter += 1
+                edge[v] = indptr[v]
+                stack[top] = v
+                top += 1
+            e = edge[v]
+            if e < indptr[v + 1]:  # one entry of row v
+                edge[v] = e + 1
+                w = indices[e]
+                if w != v and data[e] != 0.0:
+                    if index[w] < 0:
+                        depth += 1
+                        path[depth] = w
+                    elif comp[w] < 0 and index[w] < low[v]:  # (on the stack)
+                        low[v] = index[w]
+                continue
+            depth -= 1  # v done
+            if low[v] == index[v]:  # v roots a component: pop it
+                cstart[ncomp] = nout
+                while True:
+                    top -= 1
+                    w = stack[top]
+                    comp[w] = ncomp
+                    low[w] = nout - cstart[ncomp]  # (now: the place in the component)
+                    order[nout] = w
+                    nout += 1
+                    if w == v:
+                        break
+                if nout - cstart[ncomp] > limit:
+                    return x, 1
+                big = max(big, nout - cstart[ncomp])
+                ncomp += 1
+            elif low[v] < low[path[depth]]:  # (a root has low == index: depth >= 0 here)
+                low[path[depth]] = low[v]
+    cstart[ncomp] = n
+    D = np.empty(big * big)  # a component's block, row-major
+    y = np.empty(big)
+    for c in range(ncomp):  # in the order Tarjan closed them: dependencies first
+        lo = cstart[c]
+        m = cstart[c + 1] - lo
+        for k in range(m * m):
+            D[k] = 0.0
+        for k in range(m):
+            i = order[lo + k]
+            acc = b[i]
+            for e in range(indptr[i], indptr[i + 1]):
+                j = indices[e]
+                if comp[j] == c:
+                    D[k * m + low[j]] += data[e]
+                elif data[e] != 0.0:
+                    acc -= data[e] * x[j]
+            y[k] = acc
+        for p in range(m):  # Gaussian elimination with partial pivoting
+            piv = p
+            for r in range(p + 1, m):
+                if abs(D[r * m + p]) > abs(D[piv * m + p]):
+                    piv = r
+            if D[piv * m + p] == 0.0:
+                return x, 2
+            if piv != p:
+                for q in range(p, m):
+                    t = D[p * m + q]
+                    D[p * m + q] = D[piv * m + q]
+                    D[piv * m + q] = t
+                t = y[p]
+                y[p] = y[piv]
+                y[piv] = t
+            for r in range(p + 1, m):
+                f = D[r * m + p] / D[p * m + p]
+                if f != 0.0:
+                    for q in range(p + 1, m):
+                        D[r * m + q] -= f * D[p * m + q]
+                    y[r] -= f * y[p]
+        for p in range(m - 1, -1, -1):
+            acc = y[p]
+            for q in range(p + 1, m):
+                acc -= D[p * m + q] * y[q]
+            y[p] = acc / D[p * m + p]
+            x[order[lo + p]] = y[p]
+    return x, 0
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -24,9 +24,11 @@ enters layer :math:`\alpha - 1` (red switches), so the MDP is solved as
 :math:`(\alpha_{max} + 1) K` independent P-state MDPs from ammo 0 up, each seeing the values of
 the layer below as known rewards (the decomposition of the solver). Each block is solved by
 Howard's policy iteration (compiled loops, :mod:`adgt._evaluation_kernels`) with exact
-evaluations: sparse LU for red; for blue, whose actions have one successor in the block at
-most (red stays or not), by solving along the policy's functional graph (each path back from
-its end or its cycle). A finite algorithm whose final values are those of the returned
+evaluations: a direct solve for red (by strongly connected components: the systems are
+triangular up to components of one or two states; sparse LU where one is large); for blue,
+whose actions have one successor in the block at most (red stays or not), by solving along
+the policy's functional graph (each path back from its end or its cycle). A finite algorithm
+whose final values are those of the returned
 deterministic strategy, exact up to the linear solves. An action
 replaces the current one only if it improves its Q value by more than ``tol * max(1, |Q|)``;
 the reported ``residual`` is the sup norm of :math:`T^* J - J`, the Bellman optimality
@@ -364,8 +366,9 @@ def _solve_on(T: sp.csr_matrix, c: NDArray[np.float64], free: NDArray[np.bool_],
 
 def _linear_solve(A: sp.csr_matrix, b: NDArray[np.float64], free: NDArray[np.bool_],
                   known: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``A^{-1} b`` by sparse LU on ``free``, ``known`` elsewhere (A's rows there: identity);
-    SolverError when A is singular or the solution is not finite."""
+    """``A^{-1} b`` on ``free``, ``known`` elsewhere (A's rows there: identity), by
+    :func:`_csr_solve` (components, or sparse LU); SolverError when A is singular or the
+    solution is not finite."""
     n = free.size
     if n > 1 and A.format == "csr" and A.dtype == np.float64 and b.dtype == np.float64:
         A.sum_duplicates()  # (as spsolve does)
@@ -401,13 +404,39 @@ def _superlu_gssv():
 _GSSV: list = []  # [gssv or None], looked up on first use
 
 
+_SCC_LIMIT = 64  # the largest strongly connected component solved densely (m^2 memory, m^3/3)
+
+
 def _csr_solve(data: NDArray[np.float64], indices: NDArray, indptr: NDArray,
                b: NDArray[np.float64], free: NDArray[np.bool_],
                known: NDArray[np.float64]) -> NDArray[np.float64]:
-    """:func:`_linear_solve` of the canonical CSR matrix ``(data, indices, indptr)`` (n > 1):
-    the SuperLU call of ``scipy.sparse.linalg.spsolve`` with its arguments, without building
-    the sparse matrix object (the same bits); ``spsolve`` itself where that call is not
-    available."""
+    """:func:`_linear_solve` of the canonical CSR matrix ``(data, indices, indptr)`` (n > 1).
+
+    By strongly connected components (compiled, :func:`adgt._evaluation_kernels.scc_solve`):
+    a substitution in dependency order, dense partial-pivoting LU of the components of 2 to
+    ``_SCC_LIMIT`` states (the systems of the best responses are triangular up to components
+    of one or two states). Where a component is larger, the whole system goes to SuperLU as
+    ``scipy.sparse.linalg.spsolve`` calls it (``spsolve`` itself where that call is not
+    available). Both are backward-stable direct solves; they round differently (not the same
+    bits). An exactly zero pivot or a non-finite value on ``free``: SolverError.
+    """
+    ind32 = indices.astype(np.intc, copy=False)
+    ptr32 = indptr.astype(np.intc, copy=False)
+    x, status = _kernels().scc_solve(ptr32, ind32, np.ascontiguousarray(data, dtype=np.float64),
+                                     np.ascontiguousarray(b, dtype=np.float64), _SCC_LIMIT)
+    if status == 0:
+        return _checked(x, free, known)
+    if status == 2:
+        raise SolverError("evaluation: singular linear system (Matrix is exactly singular)")
+    return _superlu_solve(data, ind32, ptr32, b, free, known)
+
+
+def _superlu_solve(data: NDArray[np.float64], indices: NDArray, indptr: NDArray,
+                   b: NDArray[np.float64], free: NDArray[np.bool_],
+                   known: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`_csr_solve` by SuperLU: the call of ``scipy.sparse.linalg.spsolve`` with its
+    arguments, without building the sparse matrix object (the same bits); ``spsolve``
+    itself where that call is not available."""
     n = free.size
     if not _GSSV:
         _GSSV.append(_superlu_gssv())
@@ -704,7 +733,7 @@ def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64]
 
     ``policy`` holds a choice for every state of the block (the others' rows of the
     evaluation are identity rows, so it may be anything there). Each step evaluates the
-    policy (sparse LU; for an MDP whose choices have one successor at most, ``mdp.single``,
+    policy (:func:`_csr_solve`; for an MDP whose choices have one successor at most, ``mdp.single``,
     by solving along the policy's functional graph), then, state by state, takes the first
     choice of best Q value if it improves on the current one by more than
     ``tol * max(|Q|, 1e-300)`` (compiled: :mod:`adgt._evaluation_kernels`). Returns the
@@ -728,7 +757,7 @@ def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64]
         it += 1
         Aptr, Aind, Adat = kern.system(ptr, ind, dat, policy, free, gamma)
         b = np.where(free, mdp.r[policy], J)
-        if n > 1 and canonical:  # (what spsolve would do with the csr_matrix of these arrays)
+        if n > 1 and canonical:  # (what _linear_solve would do with the csr_matrix of these)
             J[:] = _csr_solve(Adat, Aind, Aptr, b, free, J)
         else:
             J[:] = _linear_solve(sp.csr_matrix((Adat, Aind, Aptr), shape=(n, n)), b, free, J)

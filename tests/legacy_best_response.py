@@ -1,10 +1,15 @@
 """The block best responses of :mod:`adgt.evaluation` as they were before their compiled
 blocks (numpy/scipy block MDPs, graph fixpoints by sparse products, ``spsolve``): the
 reference that tests/test_evaluation_kernels.py compares the compiled code with, bit for bit.
+
+The linear solves of policy iteration are ``spsolve`` (SuperLU), as they were; adgt now
+solves these systems by strongly connected components, which rounds differently.
+:func:`solved_by` swaps the solve, so that the rest can still be compared bit for bit.
 """
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import numpy as np
@@ -42,6 +47,20 @@ def linear_solve(A, b, free, known):
     return np.where(free, x, known)
 
 
+_SOLVE = [linear_solve]
+
+
+@contextlib.contextmanager
+def solved_by(solve):
+    """Within the block, the linear solves of policy iteration are ``solve(A, b, free,
+    known)`` (e.g. :func:`adgt.evaluation._linear_solve`) instead of :func:`linear_solve`."""
+    _SOLVE.append(solve)
+    try:
+        yield
+    finally:
+        _SOLVE.pop()
+
+
 def policy_iteration(mdp: _MDP, free, J, policy, gamma, maximise, tol, max_iter):
     if not free.any():
         return 0, True, 0.0
@@ -59,7 +78,7 @@ def policy_iteration(mdp: _MDP, free, J, policy, gamma, maximise, tol, max_iter)
         it += 1
         Aptr, Aind, Adat = kern.system(ptr, ind, dat, policy, free, gamma)
         A = sp.csr_matrix((Adat, Aind, Aptr), shape=(n, n))
-        J[:] = linear_solve(A, np.where(free, mdp.r[policy], J), free, J)
+        J[:] = _SOLVE[-1](A, np.where(free, mdp.r[policy], J), free, J)
         changed, res = kern.improve(ptr, ind, dat, mdp.r, cptr, J, gamma, free, policy,
                                     maximise, tol)
         if changed == 0:

@@ -1,5 +1,7 @@
 """The compiled blocks of the best responses (adgt._evaluation_kernels) against the numpy and
-scipy code they replace (tests/legacy_best_response.py), bit for bit."""
+scipy code they replace (tests/legacy_best_response.py), bit for bit; the linear solves (by
+strongly connected components, no longer SuperLU's bits) against scipy to a tight
+tolerance."""
 
 from __future__ import annotations
 
@@ -11,11 +13,13 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from legacy_best_response import blue_best_response as legacy_blue
 from legacy_best_response import red_best_response as legacy_red
+from legacy_best_response import solved_by
 
 import adgt
 from adgt import _evaluation_kernels as kern
 from adgt.errors import ConvergenceWarning, SolverError
 from adgt.evaluation import (
+    _SCC_LIMIT,
     _csr_solve,
     _linear_solve,
     _red_block,
@@ -120,7 +124,7 @@ def _same_response(x, y):
         assert _bits(x.policy.act, y.policy.act) and _bits(x.policy.ptr, y.policy.ptr)
 
 
-def test_best_responses_match_the_numpy_blocks_bit_for_bit(games):
+def _compare_best_responses(games, same):
     for game in games:
         blues, reds = _blues(game)
         with warnings.catch_warnings():
@@ -129,18 +133,43 @@ def test_best_responses_match_the_numpy_blocks_bit_for_bit(games):
                 for tol in (1e-12, 1e-15):
                     new, ref = red_best_response(game, blue, tol=tol), legacy_red(game, blue,
                                                                                   tol=tol)
-                    _same_response(new, ref)
-                    _same_response(red_best_response(game, blue, initial=new.policy),
-                                   legacy_red(game, blue, initial=new.policy))
+                    same(new, ref)
+                    same(red_best_response(game, blue, initial=new.policy),
+                         legacy_red(game, blue, initial=new.policy))
             for red in reds + [red_best_response(game, blues[0]).policy]:
                 for tol in (1e-12, 1e-15):
-                    _same_response(blue_best_response(game, red, tol=tol),
-                                   legacy_blue(game, red, tol=tol))
+                    same(blue_best_response(game, red, tol=tol),
+                         legacy_blue(game, red, tol=tol))
                 for warm in blues:  # improper warm starts included (gamma = 1)
-                    _same_response(blue_best_response(game, red, initial=warm),
-                                   legacy_blue(game, red, initial=warm))
-                _same_response(blue_best_response(game, red, max_iter=1),
-                               legacy_blue(game, red, max_iter=1))
+                    same(blue_best_response(game, red, initial=warm),
+                         legacy_blue(game, red, initial=warm))
+                same(blue_best_response(game, red, max_iter=1),
+                     legacy_blue(game, red, max_iter=1))
+
+
+def test_best_responses_match_the_numpy_blocks_bit_for_bit(games):
+    # the legacy copy with adgt's linear solve: everything else to the bit
+    with solved_by(_linear_solve):
+        _compare_best_responses(games, _same_response)
+
+
+def _close_response(x, y):
+    """The legacy copy as it was (SuperLU): the solve by components rounds differently, so
+    the values agree to a few ulps, not to the bit (no near-ties on these games: the same
+    steps and choices)."""
+    assert np.array_equal(np.isinf(x.values), np.isinf(y.values))
+    np.testing.assert_allclose(x.values, y.values, rtol=1e-13, atol=0)
+    assert (x.num_iter, x.converged) == (y.num_iter, y.converged)
+    assert x.residual <= y.residual + 1e-13 * max(1.0, np.abs(y.values[np.isfinite(
+        y.values)]).max(initial=0.0))
+    if x.player == "red":
+        assert _bits(x.policy.prob, y.policy.prob)
+    else:
+        assert _bits(x.policy.act, y.policy.act) and _bits(x.policy.ptr, y.policy.ptr)
+
+
+def test_best_responses_match_the_superlu_legacy_to_a_few_ulps(games):
+    _compare_best_responses(games, _close_response)
 
 
 def test_blue_iteration_refuses_a_foreign_start():
@@ -161,9 +190,81 @@ def test_blue_iteration_refuses_a_foreign_start():
     assert out[1] == 4 and _bits(policy, keep) and not J.any()
 
 
+def _block_triangular(rng, sizes, density=0.5):
+    """A random system whose strongly connected components have the given sizes (each a
+    dense-ish irreducible block: a cycle through it plus random entries), every component
+    depending on random earlier ones, rows and columns then permuted at random."""
+    n = int(sum(sizes))
+    M = np.zeros((n, n))
+    start = 0
+    for m in sizes:
+        blk = slice(start, start + m)
+        B = rng.uniform(-1, 1, (m, m)) * (rng.random((m, m)) < density)
+        if m > 1:
+            B[np.arange(m), np.roll(np.arange(m), -1)] = rng.uniform(0.1, 1, m)
+        B[np.arange(m), np.arange(m)] = rng.uniform(1, 3, m) * rng.choice([-1, 1], m)
+        M[blk, blk] = B
+        if start:
+            M[blk, :start] = rng.uniform(-1, 1, (m, start)) * (rng.random((m, start)) < 0.1)
+        start += m
+    perm = rng.permutation(n)
+    M = M[perm][:, perm]
+    A = sp.csr_matrix(M)
+    A.sum_duplicates()
+    return A
+
+
+def _solve(A, b):
+    return kern.scc_solve(A.indptr.astype(np.intc), A.indices.astype(np.intc), A.data, b,
+                          _SCC_LIMIT)
+
+
+def test_csr_solve_by_components_matches_spsolve():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        sizes = rng.choice([1, 2, 3, 4, 5], size=int(rng.integers(1, 40)),
+                           p=[0.5, 0.2, 0.1, 0.1, 0.1])
+        A = _block_triangular(rng, sizes)
+        n = A.shape[0]
+        b = rng.uniform(-1, 1, n)
+        x, status = _solve(A, b)
+        assert status == 0
+        ref = spla.spsolve(A.tocsc(), b)
+        scale = np.abs(ref).max() + np.abs(b).max()
+        assert np.abs(x - ref).max() <= 1e-13 * scale
+        free = rng.random(n) < 0.8
+        known = rng.random(n)
+        if n > 1:
+            assert _bits(_csr_solve(A.data, A.indices, A.indptr, b, free, known),
+                         np.where(free, x, known))
+            assert _bits(_linear_solve(A.copy(), b, free, known), np.where(free, x, known))
+    # the systems of policy iteration: explicit zeros (identity rows off ``free``)
+    A = sp.csr_matrix((np.array([1.0, -0.0, -0.5, 1.0]), np.array([0, 1, 0, 1]),
+                       np.array([0, 2, 4])), shape=(2, 2))
+    x, status = _solve(A, np.array([2.0, 1.0]))
+    assert status == 0 and _bits(x, np.array([2.0, 2.0]))
+
+
+def test_csr_solve_falls_back_to_superlu_on_a_large_component():
+    rng = np.random.default_rng(4)
+    for extra in ([], [1, 2, 3]):
+        A = _block_triangular(rng, [_SCC_LIMIT + 1, *extra], density=0.1)
+        n = A.shape[0]
+        b = rng.uniform(-1, 1, n)
+        assert _solve(A, b)[1] == 1
+        free = np.ones(n, dtype=bool)
+        ref = spla.spsolve(A, b)  # SuperLU on the whole system: its bits
+        assert _bits(_csr_solve(A.data, A.indices, A.indptr, b, free, np.zeros(n)), ref)
+    A = _block_triangular(rng, [_SCC_LIMIT] + [2] * 5, density=0.1)  # the largest dense one
+    b = rng.uniform(-1, 1, A.shape[0])
+    x, status = _solve(A, b)
+    ref = spla.spsolve(A.tocsc(), b)
+    assert status == 0 and np.abs(x - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
 def test_csr_solve_matches_spsolve():
     rng = np.random.default_rng(3)
-    for n in (2, 5, 40):
+    for n in (2, 5, 40, 200):
         for _ in range(20):
             M = sp.random(n, n, density=0.2, random_state=rng, format="csr") + sp.identity(
                 n, format="csr") * 2.0
@@ -172,11 +273,29 @@ def test_csr_solve_matches_spsolve():
             free = rng.random(n) < 0.8
             known = rng.random(n)
             ref = np.where(free, spla.spsolve(M, b), known)
-            assert _bits(_csr_solve(M.data, M.indices, M.indptr, b, free, known), ref)
-            assert _bits(_linear_solve(M, b, free, known), ref)
-    A = sp.csr_matrix(np.array([[1.0, 1.0], [1.0, 1.0]]))
-    with pytest.raises(SolverError, match="singular"):
-        _csr_solve(A.data, A.indices, A.indptr, np.ones(2), np.ones(2, bool), np.zeros(2))
+            got = _csr_solve(M.data, M.indices, M.indptr, b, free, known)
+            assert np.abs(got - ref).max() <= 1e-13 * np.abs(ref).max()
+            assert _bits(_linear_solve(M, b, free, known), got)
+
+
+def test_csr_solve_singular_systems_raise():
+    cases = [np.array([[1.0, 1.0], [1.0, 1.0]]),  # one component, singular
+             np.array([[1.0, 0.0], [0.5, 0.0]]),  # a zero diagonal, triangular
+             np.array([[2.0, 0.0, 0.0], [1.0, 1.0, 2.0], [1.0, 0.5, 1.0]])]  # after one solved
+    big = _block_triangular(np.random.default_rng(5), [_SCC_LIMIT + 3], density=0.1).toarray()
+    big[1] = 2.0 * big[0]  # singular, through SuperLU
+    cases.append(big)
+    for M in cases:
+        A = sp.csr_matrix(M)
+        n = A.shape[0]
+        with pytest.raises(SolverError, match="singular"):
+            _csr_solve(A.data, A.indices, A.indptr, np.ones(n), np.ones(n, bool), np.zeros(n))
+        with pytest.raises(SolverError, match="singular"):
+            _linear_solve(A, np.ones(n), np.ones(n, bool), np.zeros(n))
+    A = sp.csr_matrix(np.array([[1e-300, 0.0], [0.0, 1.0]]))
+    with pytest.raises(SolverError, match="non-finite"):
+        _csr_solve(A.data, A.indices, A.indptr, np.array([1e300, 1.0]), np.ones(2, bool),
+                   np.zeros(2))
 
 
 def test_is_canonical_is_scipys_canonical_format():
