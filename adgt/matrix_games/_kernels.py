@@ -249,128 +249,127 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
             warm_hits += 1
             lower[g] = Q[0, jb]  # what _game_bounds gives for x = 1, y = e_jb (exact)
             upper[g] = Q[0, jb]
-            if gs_row >= 0:
-                _gs_write(V, gs_row, gs_pos + g, gs_upper, gs_n, g, x, y, a, n, lower,
-                          upper, bound)
-            continue
-        inv_span = 1.0 / (hi - lo) if hi > lo else 1.0
-        for i in range(m):
-            for j in range(n):
-                S[i, j] = (Q[i, j] - lo) * inv_span + 1.0
+            closes = True
+        else:
+            inv_span = 1.0 / (hi - lo) if hi > lo else 1.0
+            for i in range(m):
+                for j in range(n):
+                    S[i, j] = (Q[i, j] - lo) * inv_span + 1.0
 
-        # ---- initial basis: the warm one where it is regular and primal feasible
-        warm = False
-        if has_basis:
-            valid = True
-            for r in range(m):
-                b = basis[g, r]
-                if b >= n or b < -m:
-                    valid = False
-                bv[r] = b if b >= 0 else n - b - 1
-                for s in range(r):
-                    if bv[s] == bv[r]:
-                        valid = False
-            if valid and _factor(S, n, bv, m, M, Binv, xB):
-                warm = True
+            # ---- initial basis: the warm one where it is regular and primal feasible
+            warm = False
+            if has_basis:
+                valid = True
                 for r in range(m):
-                    if xB[r] < -1e-12:
-                        warm = False
-        if not warm:
+                    b = basis[g, r]
+                    if b >= n or b < -m:
+                        valid = False
+                    bv[r] = b if b >= 0 else n - b - 1
+                    for s in range(r):
+                        if bv[s] == bv[r]:
+                            valid = False
+                if valid and _factor(S, n, bv, m, M, Binv, xB):
+                    warm = True
+                    for r in range(m):
+                        if xB[r] < -1e-12:
+                            warm = False
+            if not warm:
+                for r in range(m):
+                    bv[r] = n + r
+                    for s in range(m):
+                        Binv[r, s] = 0.0
+                    Binv[r, r] = 1.0
+                    xB[r] = 1.0
             for r in range(m):
-                bv[r] = n + r
-                for s in range(m):
-                    Binv[r, s] = 0.0
-                Binv[r, r] = 1.0
-                xB[r] = 1.0
-        for r in range(m):
-            inb[bv[r]] = True
+                inb[bv[r]] = True
 
-        # ---- simplex
-        done = False
-        fresh = True  # Binv, xB belong to the current basis
-        bland = max_pivots < 0  # False, typed as a run-time bool: _price compiles once
-        count = 0
-        while True:
-            if not fresh and not _factor(S, n, bv, m, M, Binv, xB):
-                break  # numerically singular after a pivot: give up on this game
-            fresh = False
-            for r in range(m):
-                xB[r] = max(xB[r], 0.0)
-            _multipliers(Binv, bv, n, m, u)
-            q = _price(S, n, m, u, inb, bland, d)
-            if q < 0:
-                done = True
-                break
-            if count >= max_pivots:
-                break
-            if q < n:
-                for i in range(m):
-                    col[i] = S[i, q]
-            else:
-                for i in range(m):
-                    col[i] = 0.0
-                col[q - n] = 1.0
-            rmin = np.inf
-            for i in range(m):
-                s = 0.0
-                for k in range(m):
-                    s += Binv[i, k] * col[k]
-                dirn[i] = s
-                if s > EPS_PIV:
-                    rmin = min(rmin, xB[i] / s)
-            if not rmin < np.inf:  # unbounded: impossible for S > 0 except by round-off
-                break
-            lim = rmin * (1.0 + EPS_TIE) + 1e-15
-            r = -1
-            for i in range(m):
-                if dirn[i] > EPS_PIV and xB[i] / dirn[i] <= lim:
-                    if r < 0:
-                        r = i
-                    elif bland:
-                        if bv[i] < bv[r]:
-                            r = i
-                    elif dirn[i] > dirn[r]:
-                        r = i
-            theta = xB[r] / dirn[r]
-            inb[bv[r]] = False
-            bv[r] = q
-            inb[q] = True
-            bland = theta <= 1e-14
-            count += 1
-        total += count
-
-        # ---- strategies from the final basis
-        good = True
-        if not done:
-            good = _factor(S, n, bv, m, M, Binv, xB)
-            if good:
+            # ---- simplex
+            done = False
+            fresh = True  # Binv, xB belong to the current basis
+            bland = max_pivots < 0  # False, typed as a run-time bool: _price compiles once
+            count = 0
+            while True:
+                if not fresh and not _factor(S, n, bv, m, M, Binv, xB):
+                    break  # numerically singular after a pivot: give up on this game
+                fresh = False
+                for r in range(m):
+                    xB[r] = max(xB[r], 0.0)
                 _multipliers(Binv, bv, n, m, u)
-        sx = 0.0
-        sy = 0.0
-        for i in range(m):
-            sx += max(u[i], 0.0)
-            if bv[i] < n:
-                sy += max(xB[i], 0.0)
-        if good and sx > 0.0 and sy > 0.0 and sx < np.inf and sy < np.inf:
-            ok[g] = done
+                q = _price(S, n, m, u, inb, bland, d)
+                if q < 0:
+                    done = True
+                    break
+                if count >= max_pivots:
+                    break
+                if q < n:
+                    for i in range(m):
+                        col[i] = S[i, q]
+                else:
+                    for i in range(m):
+                        col[i] = 0.0
+                    col[q - n] = 1.0
+                rmin = np.inf
+                for i in range(m):
+                    s = 0.0
+                    for k in range(m):
+                        s += Binv[i, k] * col[k]
+                    dirn[i] = s
+                    if s > EPS_PIV:
+                        rmin = min(rmin, xB[i] / s)
+                if not rmin < np.inf:  # unbounded: impossible for S > 0 except by round-off
+                    break
+                lim = rmin * (1.0 + EPS_TIE) + 1e-15
+                r = -1
+                for i in range(m):
+                    if dirn[i] > EPS_PIV and xB[i] / dirn[i] <= lim:
+                        if r < 0:
+                            r = i
+                        elif bland:
+                            if bv[i] < bv[r]:
+                                r = i
+                        elif dirn[i] > dirn[r]:
+                            r = i
+                theta = xB[r] / dirn[r]
+                inb[bv[r]] = False
+                bv[r] = q
+                inb[q] = True
+                bland = theta <= 1e-14
+                count += 1
+            total += count
+
+            # ---- strategies from the final basis
+            good = True
+            if not done:
+                good = _factor(S, n, bv, m, M, Binv, xB)
+                if good:
+                    _multipliers(Binv, bv, n, m, u)
+            sx = 0.0
+            sy = 0.0
             for i in range(m):
-                x[g, i] = max(u[i], 0.0) / sx
+                sx += max(u[i], 0.0)
+                if bv[i] < n:
+                    sy += max(xB[i], 0.0)
+            if good and sx > 0.0 and sy > 0.0 and sx < np.inf and sy < np.inf:
+                ok[g] = done
+                for i in range(m):
+                    x[g, i] = max(u[i], 0.0) / sx
+                for r in range(m):
+                    if bv[r] < n:
+                        y[a + bv[r]] = max(xB[r], 0.0) / sy
+            else:  # still probability vectors, flagged for the caller's fallback
+                ok[g] = False
+                for i in range(m):
+                    x[g, i] = 1.0 / m
+                y[a] = 1.0
             for r in range(m):
-                if bv[r] < n:
-                    y[a + bv[r]] = max(xB[r], 0.0) / sy
-        else:  # still probability vectors, flagged for the caller's fallback
-            ok[g] = False
-            for i in range(m):
-                x[g, i] = 1.0 / m
-            y[a] = 1.0
-        for r in range(m):
-            out_basis[g, r] = bv[r] if bv[r] < n else n - bv[r] - 1
-            inb[bv[r]] = False
-        if warm and count == 0 and ok[g]:
-            warm_hits += 1
-        lower[g], upper[g] = _game_bounds(Q, 0, n, x, g, y, a, vals, offs, rows, lane, stk,
-                                          acc)
-        if gs_row >= 0 and ok[g] and (upper[g] - lower[g]) / max(1.0, scale[g]) <= 1e-10:
+                out_basis[g, r] = bv[r] if bv[r] < n else n - bv[r] - 1
+                inb[bv[r]] = False
+            if warm and count == 0 and ok[g]:
+                warm_hits += 1
+            lower[g], upper[g] = _game_bounds(Q, 0, n, x, g, y, a, vals, offs, rows, lane, stk,
+                                              acc)
+            closes = ok[g] and (upper[g] - lower[g]) / max(1.0, scale[g]) <= 1e-10
+        if gs_row >= 0 and closes:  # one call site of each inlined helper (compile time)
             _gs_write(V, gs_row, gs_pos + g, gs_upper, gs_n, g, x, y, a, n, lower, upper,
                       bound)
     return total, warm_hits
@@ -396,26 +395,23 @@ def _gs_write(V, row, p, up, nq, g, x, y, a, n, lower, upper, bound
     """The certified bound of game g (``adgt.shapley._step``'s rounding: the certificate sum
     over the strategy's total, with 4 (nq + 2 s + 6) roundings for s red rows, resp. blue's
     support) into ``bound[g]``, and into ``V[row, p]`` where it improves on it."""
+    t = 0.0
     if up:
-        t = 0.0
         s = 0
         for j in range(n):
             t += y[a + j]
             if y[a + j] > 0.0:
                 s += 1
-        b = gs_bound(upper[g] / t, 4 * (nq + 2 * s + 6), True)
-        bound[g] = b
-        if b <= V[row, p]:
-            V[row, p] = b
+        v = upper[g]
     else:
-        m = x.shape[1]
-        t = 0.0
-        for i in range(m):
+        s = x.shape[1]
+        for i in range(s):
             t += x[g, i]
-        b = gs_bound(lower[g] / t, 4 * (nq + 2 * m + 6), False)
-        bound[g] = b
-        if b >= V[row, p]:
-            V[row, p] = b
+        v = lower[g]
+    b = gs_bound(v / t, 4 * (nq + 2 * s + 6), up)  # one call site: one inlined copy
+    bound[g] = b
+    if b <= V[row, p] if up else b >= V[row, p]:
+        V[row, p] = b
 
 
 @njit(cache=True, nogil=True)
@@ -914,9 +910,7 @@ def _pairwise_sparse(vals, offs, t0, t1, lo, n, lane, stk, acc):  # pragma: no c
     above 128 entries runs on an explicit stack (numba's cache mishandles recursion):
     ``lane`` is a work array of 8 doubles, ``stk`` int64 (64, 5), ``acc`` float64 (64,).
     """
-    if n <= 128:
-        return _pairwise_leaf(vals, offs, t0, t1, lo, n, lane)
-    sp = 1
+    sp = 1  # n <= 128: the loop's first pass is the leaf (one inlined copy of it)
     stk[0, 0], stk[0, 1], stk[0, 2], stk[0, 3], stk[0, 4] = lo, n, t0, t1, 0
     rp = 0
     while sp > 0:
