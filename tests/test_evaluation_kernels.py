@@ -25,6 +25,7 @@ from adgt.evaluation import (
     _red_block,
     _red_block_numpy,
     blue_best_response,
+    evaluate,
     red_best_response,
 )
 from adgt.policy import (
@@ -114,7 +115,7 @@ def test_red_block_with_repeated_next_positions_falls_back():
                 assert _bits(getattr(new, f), getattr(ref, f)), f
 
 
-def _same_response(x, y):
+def _same_response(x, y, game=None, opponent=None):
     assert _bits(x.values, y.values)
     assert (x.num_iter, x.converged) == (y.num_iter, y.converged)
     assert _bits(np.float64(x.residual), np.float64(y.residual))
@@ -133,16 +134,16 @@ def _compare_best_responses(games, same):
                 for tol in (1e-12, 1e-15):
                     new, ref = red_best_response(game, blue, tol=tol), legacy_red(game, blue,
                                                                                   tol=tol)
-                    same(new, ref)
+                    same(new, ref, game, blue)
                     same(red_best_response(game, blue, initial=new.policy),
-                         legacy_red(game, blue, initial=new.policy))
+                         legacy_red(game, blue, initial=new.policy), game, blue)
             for red in reds + [red_best_response(game, blues[0]).policy]:
                 for tol in (1e-12, 1e-15):
                     same(blue_best_response(game, red, tol=tol),
-                         legacy_blue(game, red, tol=tol))
+                         legacy_blue(game, red, tol=tol), game, red)
                 for warm in blues:  # improper warm starts included (gamma = 1)
                     same(blue_best_response(game, red, initial=warm),
-                         legacy_blue(game, red, initial=warm))
+                         legacy_blue(game, red, initial=warm), game, red)
                 same(blue_best_response(game, red, max_iter=1),
                      legacy_blue(game, red, max_iter=1))
 
@@ -153,19 +154,31 @@ def test_best_responses_match_the_numpy_blocks_bit_for_bit(games):
         _compare_best_responses(games, _same_response)
 
 
-def _close_response(x, y):
+def _close_response(x, y, game=None, opponent=None):
     """The legacy copy as it was (SuperLU): the solve by components rounds differently, so
-    the values agree to a few ulps, not to the bit (no near-ties on these games: the same
-    steps and choices)."""
+    the values agree to a few ulps, not to the bit. The choices agree too, except at exact
+    ties: against an equilibrium strategy the best responder is indifferent between several
+    moves in theory, and which one policy iteration keeps may follow the last ulp of the
+    values. Where the policies differ, both must then be best responses: their exact
+    evaluations against the same opponent agree with each other and with the values."""
     assert np.array_equal(np.isinf(x.values), np.isinf(y.values))
     np.testing.assert_allclose(x.values, y.values, rtol=1e-13, atol=0)
-    assert (x.num_iter, x.converged) == (y.num_iter, y.converged)
+    assert x.converged == y.converged
     assert x.residual <= y.residual + 1e-13 * max(1.0, np.abs(y.values[np.isfinite(
         y.values)]).max(initial=0.0))
     if x.player == "red":
-        assert _bits(x.policy.prob, y.policy.prob)
+        same = _bits(x.policy.prob, y.policy.prob)
     else:
-        assert _bits(x.policy.act, y.policy.act) and _bits(x.policy.ptr, y.policy.ptr)
+        same = _bits(x.policy.act, y.policy.act) and _bits(x.policy.ptr, y.policy.ptr)
+    if same:
+        assert x.num_iter == y.num_iter
+        return
+    assert opponent is not None, "the policies differ where no tie is possible"
+    pair = ((opponent, x.policy), (opponent, y.policy)) if x.player == "red" else \
+        ((x.policy, opponent), (y.policy, opponent))
+    ex, ey = (evaluate(game, b, r).values for b, r in pair)
+    for e in (ex, ey):
+        np.testing.assert_allclose(e, y.values, rtol=1e-10, atol=0)
 
 
 def test_best_responses_match_the_superlu_legacy_to_a_few_ulps(games):
