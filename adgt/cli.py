@@ -84,7 +84,9 @@ def _add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--distinguishable", action="store_true",
                    help="do not merge states that differ only by a permutation of robots")
     p.add_argument("--workers", type=_nonneg_int, default=1,
-                   help="processes for the K sub-games of each ammo layer (default 1: serial)")
+                   help="parallel workers for the K sub-games of each ammo layer: threads "
+                        "with the exact backend, processes with the cvxpy ones (default 1: "
+                        "serial; same result)")
     p.add_argument("--no-polish", action="store_true",
                    help="skip the best-response polish and strategy iteration (value "
                         "iteration only)")
@@ -110,9 +112,12 @@ def solve_from_args(args: argparse.Namespace):
         warnings.simplefilter("ignore", ConvergenceWarning)
         executor = None
         if workers > 1:
-            from concurrent.futures import ProcessPoolExecutor
+            # the exact backend's kernels release the GIL, and threads share the game's
+            # arrays; the cvxpy backends hold the GIL, so they get processes
+            from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
-            executor = stack.enter_context(ProcessPoolExecutor(workers))
+            pool = ThreadPoolExecutor if args.solver == "exact" else ProcessPoolExecutor
+            executor = stack.enter_context(pool(workers))
         return solve(model, method=args.method, solver=args.solver, tol=args.tol,
                      max_iter=args.max_iter, reduce=not args.distinguishable, executor=executor,
                      polish=False if getattr(args, "no_polish", False) else None)

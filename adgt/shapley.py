@@ -460,7 +460,7 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
 
 def _subgame_task(game: JointStateGraph, blk: _Block, L, U, target: float, max_iter: int,
                   prune: bool, solver: str, floor: float, stall_exit: bool = False):
-    """One sub-game in a worker process (picklable arguments and results)."""
+    """One sub-game on a worker: a process (picklable arguments and results) or a thread."""
     bs = BlockSolver(solver)
     out = _iterate_subgame(game, blk, bs, L, U, target, max_iter, prune, solver, floor,
                            stall_exit)
@@ -507,8 +507,11 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         ``stage_stats["kept_columns"]`` sums the kept columns over all pruning passes.
     executor : concurrent.futures.Executor, optional
         Layered method: solve the K independent sub-games of each ammo layer on this executor
-        (e.g. a ``ProcessPoolExecutor`` or ``dask.distributed.Client.get_executor()``). The
-        result is identical to the serial one. Default: serial.
+        (e.g. a ``ThreadPoolExecutor``, a ``ProcessPoolExecutor`` or
+        ``dask.distributed.Client.get_executor()``). The result is identical to the serial
+        one. Threads suit the exact backend (its kernels release the GIL and the sub-games
+        share the game's arrays: 1.3-1.5x on 2 cores, ``docs/performance.md``); the cvxpy
+        backends hold the GIL and need processes. Default: serial.
     polish : bool, optional
         Tighten the bracket with exact best responses and strategy iteration
         (:func:`polish_bracket`); every candidate enters only through the rigorous check.

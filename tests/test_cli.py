@@ -149,3 +149,29 @@ def test_solve_json_keys_are_to_dict(capsys):
     assert set(data) == set(want) | {"exploitability", "goal_probability"}
     assert main(["solve", TWO, "--json", "--no-check"]) == 0
     assert set(json.loads(capsys.readouterr().out)) == set(want)
+
+
+@pytest.mark.parametrize(("solver", "pool"), [("exact", "ThreadPoolExecutor"),
+                                              ("highs", "ProcessPoolExecutor")])
+def test_workers_use_threads_for_the_exact_backend_and_processes_for_cvxpy(
+        solver, pool, capsys, monkeypatch):
+    import concurrent.futures as cf
+
+    used = []
+    for name in ("ThreadPoolExecutor", "ProcessPoolExecutor"):
+        real = getattr(cf, name)
+
+        def make(*args, _real=real, _name=name, **kw):
+            used.append(_name)
+            return _real(*args, **kw)
+
+        monkeypatch.setattr(cf, name, make)
+    args = ["solve", TWO, "--json", "--robots", "2", "--ammo", "2", "--solver", solver]
+    assert main(args) == 0
+    serial = json.loads(capsys.readouterr().out)
+    assert main(args + ["--workers", "2"]) == 0
+    par = json.loads(capsys.readouterr().out)
+    assert used == [pool]
+    assert par["value_interval"] == serial["value_interval"]  # the same doubles
+    assert par["policy"] == serial["policy"]
+

@@ -196,6 +196,21 @@ def test_parallel_subgames_match_serial_bit_for_bit():
     assert counts(serial.stage_stats) == counts(par.stage_stats)
 
 
+@pytest.mark.parametrize("polish", [False, True])
+def test_thread_parallel_subgames_match_serial_bit_for_bit(polish):
+    # threads share L, U and the game: each sub-game writes only its own (alpha, k) rows
+    from concurrent.futures import ThreadPoolExecutor
+
+    model = tiny_random_model(6, 9, K=3, ammo=2, robots=2)
+    serial = adgt.solve(model, polish=polish)
+    with ThreadPoolExecutor(3) as pool:
+        par = adgt.solve(model, polish=polish, executor=pool)
+    for name in ("v_lower", "v_upper", "red_prob", "blue_ptr", "blue_act", "blue_prob"):
+        a, b = getattr(serial, name), getattr(par, name)
+        assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+    assert serial.num_iter == par.num_iter and serial.history == par.history
+
+
 def test_many_indistinguishable_robots_use_count_keys():
     # 3**40 joint positions do not fit an int64 key; the 861 multisets do (counts in base 41)
     spec = {"name": "many", "goal": 3, "graphs": ["a", "b"], "wait_cost": 1,
