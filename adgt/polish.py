@@ -27,7 +27,7 @@ from .errors import ConvergenceWarning, SolverError
 from .matrix_games import BlockSolver
 from .matrix_games.exact import undominated_factored
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
-from .stage_games import undominated_columns, value_rows
+from .stage_games import kept_csr, value_rows
 from .state_space import JointStateGraph
 
 __all__ = ["polish_bracket", "POLISH_ROUNDS", "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
@@ -45,7 +45,7 @@ def _stage_strategies(res: SolveResult, V: NDArray[np.float64], L: NDArray[np.fl
                       U: NDArray[np.float64], warm: dict) -> dict:
     """Both players' stage-game strategies at the values V (exact backend), each stage game
     restricted to the columns that the certified bracket ``L <= V* <= U`` does not prove
-    strictly dominated (:func:`~adgt.stage_games.undominated_columns`).
+    strictly dominated (the rule of :func:`~adgt.stage_games.undominated_columns`).
 
     The strategies are candidates (the polish proves whatever it keeps), so the restriction
     needs no proof; it is the stage game at V whenever V lies in the bracket (a dropped
@@ -61,24 +61,16 @@ def _stage_strategies(res: SolveResult, V: NDArray[np.float64], L: NDArray[np.fl
         for a in range(game.num_ammo):
             for k in range(game.num_graphs):
                 last = warm.get((a, k))
-                if last is None:
-                    keep = undominated_columns(game, L, U, k, a)  # >= 1 column per game
-                    idx = np.flatnonzero(keep)
-                    ptr = np.zeros(game.num_positions + 1, dtype=np.int64)
-                    np.cumsum(np.add.reduceat(keep.view(np.uint8), game.act_ptr[:-1],
-                                              dtype=np.int64), out=ptr[1:])
-                    start = None
-                else:  # the bracket only narrowed: re-prune the kept columns (as
-                    # shapley._prune_kept, the same mask)
-                    old, optr, owarm = last
-                    sub = undominated_factored(optr, game.act_next[old], game.act_cost[old, k],
-                                               value_rows(game, L, k, a),
-                                               value_rows(game, U, k, a), gamma)
-                    idx = old[sub]
-                    ptr = np.zeros(optr.size, dtype=np.int64)
-                    np.cumsum(np.add.reduceat(sub.view(np.uint8), optr[:-1], dtype=np.int64),
-                              out=ptr[1:])
-                    start = owarm.moved(old, optr, idx, ptr)
+                if last is None:  # every column, no basis yet
+                    cols, cptr, basis = np.arange(game.num_actions), game.act_ptr, None
+                else:  # the bracket only narrowed: re-pruning the kept columns gives the
+                    cols, cptr, basis = last  # same mask (as shapley._prune_kept)
+                keep = undominated_factored(cptr, game.act_next[cols], game.act_cost[cols, k],
+                                            value_rows(game, L, k, a),
+                                            value_rows(game, U, k, a), gamma)
+                pos, ptr = kept_csr(keep, cptr)
+                idx = cols[pos]
+                start = None if basis is None else basis.moved(cols, cptr, idx, ptr)
                 sol = bs.solve_factored(value_rows(game, V, k, a), game.act_next[idx],
                                         game.act_cost[idx, k], gamma, ptr, start)
                 warm[(a, k)] = idx, ptr, sol.warm

@@ -61,7 +61,7 @@ from .model import Model
 from .polish import POLISH_ROUNDS, STRATEGY_ITERATION_ROUNDS, _current, polish_bracket, take_proof
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
 from .result import SolveResult, block_strategy_arrays, relative_gap, value_floor
-from .stage_games import undominated_columns, value_rows
+from .stage_games import kept_csr, undominated_columns, value_rows
 from .state_space import JointStateGraph
 
 __all__ = ["solve", "METHODS", "bellman_operator", "undominated_columns", "POLISH_MAX_CHOICES"]
@@ -195,11 +195,9 @@ class _Block:
         positions and stage costs (the factored payoffs of ``solve_factored``); cached while the
         sub-game iterates (16 bytes per kept column besides the indices)."""
         if c not in self._kept:
-            keep = self.keep[c0:c1]
-            idx = c0 + np.flatnonzero(keep)
-            counts = np.add.reduceat(keep.astype(np.int64), cptr[:-1])
-            self._kept[c] = (idx, np.concatenate([[0], np.cumsum(counts)]),
-                             (game.act_next[idx], game.act_cost[idx, self.k]))
+            pos, qptr = kept_csr(self.keep[c0:c1], cptr)
+            idx = c0 + pos
+            self._kept[c] = (idx, qptr, (game.act_next[idx], game.act_cost[idx, self.k]))
         return self._kept[c]
 
 

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from .matrix_games.exact import undominated_factored
 from .state_space import JointStateGraph
 
-__all__ = ["stage_payoffs", "value_rows", "undominated_columns"]
+__all__ = ["stage_payoffs", "value_rows", "undominated_columns", "kept_csr"]
 
 
 def value_rows(game: JointStateGraph, V: NDArray[np.float64], k: int, alpha: int
@@ -70,3 +70,14 @@ def undominated_columns(game: JointStateGraph, L: NDArray[np.float64], U: NDArra
     return undominated_factored(game.act_ptr, game.act_next, game.act_cost[:, k],
                                 value_rows(game, L, k, alpha), value_rows(game, U, k, alpha),
                                 game.model.discount)
+
+
+def kept_csr(keep: NDArray[np.bool_], ptr: NDArray[np.int64]
+             ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The kept columns of a CSR block and their CSR pointer: ``(np.flatnonzero(keep),
+    new_ptr)``, where game g keeps the columns ``new_ptr[g]:new_ptr[g + 1]`` of the first
+    array (``ptr``: the block's pointer; every game non-empty, as the pruning keeps one)."""
+    counts = np.add.reduceat(keep, ptr[:-1], dtype=np.int64)
+    out = np.zeros(ptr.size, dtype=np.int64)
+    np.cumsum(counts, out=out[1:])
+    return np.flatnonzero(keep), out
