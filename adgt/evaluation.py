@@ -323,9 +323,57 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
     target surely; ``sure`` the states from which every strategy reaches it with
     probability 1; ``trap`` a choice per state of ``~sure`` realising a positive probability
     of missing the target (-1 elsewhere). A Markov chain is the case of one choice per state.
+    ``Tc``: the choices' transition matrix, or its CSR arrays ``(indptr, indices, data)``.
     Sparse products and segment reductions (a compiled work-list version saved no measurable
     time on the benchmarks and cost 7.5 s of cold compile, so it was not kept).
     """
+    if isinstance(Tc, tuple):
+        indptr, indices, data = Tc
+    else:
+        indptr, indices, data = Tc.indptr, Tc.indices, Tc.data
+    if not np.all((data >= 0) & (data < np.inf)):  # pragma: no cover - not a probability
+        if isinstance(Tc, tuple):
+            Tc = sp.csr_matrix((data, indices, indptr), shape=(indptr.size - 1, target.size))
+        return _avoid_sets_matvec(Tc, cptr, target)
+    # finite non-negative entries: a row's product with a 0/1 vector is > 0 exactly when one
+    # of its positive entries meets a 1 (a sum of non-negative terms, no cancellation), so
+    # the signs of the products are counts of such entries (the same sets, without the
+    # floating-point products)
+    pos = data > 0
+    col = indices[pos]
+    seen = np.zeros(pos.size + 1, dtype=np.int64)
+    np.cumsum(pos, out=seen[1:])
+    lo, hi = seen[indptr[:-1]], seen[indptr[1:]]  # each row's positive entries: col[lo:hi]
+    run = np.zeros(col.size + 1, dtype=np.int64)
+
+    def meets(v: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        np.cumsum(v[col], out=run[1:])
+        return run[hi] > run[lo]
+
+    X = ~target
+    n_x = np.count_nonzero(X)
+    while True:  # greatest fixpoint: keep states with a choice that stays in X
+        good = ~meets(~X)
+        keep = X & _segment_any(good, cptr)
+        n_keep = np.count_nonzero(keep)
+        if n_keep == n_x:  # keep is a subset of X
+            break
+        X, n_x = keep, n_keep
+    trap = np.full(X.size, -1, dtype=np.int64)
+    trap[X] = _first_in_segment(good, cptr)[X]
+    Y = X.copy()
+    while True:  # least fixpoint: states with a choice entering Y with positive probability
+        hit = meets(Y)
+        new = ~Y & ~target & _segment_any(hit, cptr)
+        if not new.any():
+            break
+        trap[new] = _first_in_segment(hit, cptr)[new]
+        Y |= new
+    return X, ~Y, trap
+
+
+def _avoid_sets_matvec(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.bool_]):
+    """:func:`_avoid_sets` by sparse products (any entries)."""
     X = ~target
     while True:  # greatest fixpoint: keep states with a choice that stays in X
         good = np.asarray(Tc @ (~X).astype(np.float64)) <= 0
@@ -862,7 +910,7 @@ def red_best_response(game: JointStateGraph, blue: BluePolicy, *, tol: float = 1
         lo, hi = blue.ptr[s0], blue.ptr[s0 + P]
         mdp = _red_block(game, a, k, blue.ptr[s0:s0 + P + 1] - lo, nxt_all[lo:hi],
                          blue.prob[lo:hi], cost_all[lo:hi], J, gamma)
-        _, sure, trap = _avoid_sets(mdp.Tc, mdp.cptr, target)
+        _, sure, trap = _avoid_sets((mdp.indptr, mdp.indices, mdp.data), mdp.cptr, target)
         moves = np.asarray(game.red_rows(k, a))
         where = np.full(K, -1)
         where[moves] = np.arange(moves.size)
