@@ -253,6 +253,11 @@ class BlockSolver:
         self.stats.support_hits += res.warm_hits
         colscale = np.maximum(1.0, res.scale)
         rel = (upper - lower) / colscale
+        worst = float(rel.max(initial=0.0))
+        if worst <= 1e-10 and res.ok.all():  # every certificate closes (no NaN either)
+            self.stats.pivots += res.pivots
+            self.stats.max_gap = max(self.stats.max_gap, worst)
+            return BlockSolution(lower, upper, x, y, WarmStart(bases=res.basis), res.bound)
         bad = np.flatnonzero(~res.ok | (rel > 1e-10))
         if not repair:
             rel[bad] = 0.0  # left as they are: not part of the stage-gap statistic

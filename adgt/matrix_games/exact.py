@@ -504,7 +504,7 @@ def _check_csr(ptr: NDArray[np.int64], A: int) -> None:
     """The compiled kernels index without bounds checks: ptr must be a CSR pointer over A
     columns with no empty game."""
     if ptr.ndim != 1 or ptr.size < 1 or ptr[0] != 0 or ptr[-1] != A \
-            or (ptr.size > 1 and np.diff(ptr).min() < 1):
+            or (ptr[1:] <= ptr[:-1]).any():  # (no difference to overflow)
         raise ValueError(f"ptr: not a CSR pointer over {A} columns with non-empty games")
 
 
