@@ -523,13 +523,22 @@ def blue_from_table(game: JointStateGraph, table: Mapping, *,
 
 # ---------------------------------------------------------------------- red
 def _red_allowed(game: JointStateGraph) -> NDArray[np.bool_]:
-    """``allowed[a, k, k2]``: whether k2 is a move of red in graph k with ammo a."""
-    A1, K = game.num_ammo, game.num_graphs
-    allowed = np.zeros((A1, K, K), dtype=bool)
-    for a in range(A1):
-        for k in range(K):
-            allowed[a, k, list(game.red_rows(k, a))] = True
+    """``allowed[a, k, k2]``: whether k2 is a move of red in graph k with ammo a (read-only;
+    computed once per game: every red policy is validated against it)."""
+    allowed = _RED_ALLOWED.get(game)
+    if allowed is None:
+        A1, K = game.num_ammo, game.num_graphs
+        allowed = np.zeros((A1, K, K), dtype=bool)
+        for a in range(A1):
+            for k in range(K):
+                allowed[a, k, list(game.red_rows(k, a))] = True
+        allowed.flags.writeable = False
+        _RED_ALLOWED[game] = allowed
     return allowed
+
+
+#: :func:`_red_allowed` per game (the game is frozen; entries go with it).
+_RED_ALLOWED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 @dataclass(frozen=True, eq=False)

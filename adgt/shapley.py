@@ -246,7 +246,8 @@ def _self_loop_step(bs: BlockSolver, V: NDArray[np.float64], nxt, cost, gamma: f
     the sub-block's CSR pointer and its columns in the chunk.
     """
     sizes = qptr[sel + 1] - qptr[sel]
-    sub_ptr = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    sub_ptr = np.zeros(sel.size + 1, dtype=np.int64)
+    np.cumsum(sizes, out=sub_ptr[1:])
     cols = np.repeat(qptr[sel] - sub_ptr[:-1], sizes) + np.arange(int(sub_ptr[-1]))
     sub_nxt = nxt[cols]
     gid = np.repeat(np.arange(sel.size), sizes)
@@ -427,7 +428,8 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
         kept += int(blk.keep.sum())
         pruned_at = float(np.max(U[a, k] - L[a, k]))
     while True:
-        g = float(relative_gap(L[a, k], U[a, k], floor).max())
+        # (after a sweep: the gap it appended, of the same L and U)
+        g = history[-1] if history else float(relative_gap(L[a, k], U[a, k], floor).max())
         if g <= target:
             break
         width = float(np.max(U[a, k] - L[a, k]))
