@@ -7,6 +7,8 @@ position (the cheapest cost per graph kept) and numbers the new positions. Costs
 group after group in the order of the NumPy construction it replaced, so every stage cost is
 the same to the bit. One function of plain loops, no allocations or slice assignments, the
 output and scratch arrays passed in: numba's compile time grows quickly with all of these.
+:func:`number` is the dense numbering of :func:`expand` on its own, for the threaded build
+(positions expanded in parallel without a table, then numbered in order).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["expand"]
+__all__ = ["expand", "number"]
 
 
 @njit(cache=True, nogil=True)
@@ -146,3 +148,24 @@ def expand(rows, start, size, count, tgt, cost, reduce, positional, base, with_c
             at += 1
         counts[i] = at - first
     return at, nfresh
+
+
+@njit(cache=True, nogil=True)
+def number(keys, rows, table, num_pos, nfresh, fresh):  # pragma: no cover
+    """Number the next positions ``keys`` (rows ``rows``) of moves found by :func:`expand`
+    without a table, as :func:`expand` numbers them with the dense ``table``: in place (each
+    key replaced by its position's index), the new ones numbered from ``num_pos + nfresh``
+    in order of first appearance, entered in ``table`` and their rows written to ``fresh``
+    from row ``nfresh``. Returns the new ``nfresh``."""
+    M = rows.shape[1]
+    for a in range(keys.size):
+        key = keys[a]
+        e = np.int64(table[key])
+        if e < 0:
+            e = num_pos + nfresh
+            table[key] = e
+            for h in range(M):
+                fresh[nfresh, h] = rows[a, h]
+            nfresh += 1
+        keys[a] = e
+    return nfresh

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -67,7 +68,8 @@ def _multichoose(d: int, c: int) -> NDArray[np.int64]:
 
 
 def count_joint_game(model: Model, *, reduce: bool = True,
-                     stop: Callable[[int, int], bool] | None = None) -> tuple[int, int]:
+                     stop: Callable[[int, int], bool] | None = None,
+                     workers: int = 1) -> tuple[int, int]:
     """Exact numbers of joint positions P and joint actions A, without building the game.
 
     The same breadth-first search as :meth:`JointStateGraph.from_model`, keeping only the
@@ -76,9 +78,11 @@ def count_joint_game(model: Model, *, reduce: bool = True,
     built game. ``stop(P, A)``, called with the positions found and the actions counted so
     far (lower bounds of the final counts) after each batch, ends the search early when it
     returns true, with those partial counts: the memory guard's way of refusing a game
-    without counting all of it.
+    without counting all of it. ``workers`` threads expand each batch, as in
+    :meth:`JointStateGraph.from_model` (the same counts, the same calls of ``stop``).
     """
-    return JointStateGraph._explore(model, reduce, keep_actions=False, stop=stop)
+    return JointStateGraph._explore(model, reduce, keep_actions=False, stop=stop,
+                                    workers=workers)
 
 
 def count_joint_positions(num_nodes: int, robots: int, reduce: bool = True) -> int:
@@ -234,7 +238,8 @@ BATCH_CANDIDATES = 1 << 18
 
 def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: bool,
                  with_cost: bool, budget: int, table: NDArray[np.int32] | None, num_pos: int,
-                 work: dict) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                 work: dict, pool: ThreadPoolExecutor | None = None, workers: int = 1
+                 ) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
                             NDArray[np.float64] | None, NDArray[np.int64]]:
     """Blue's moves from the first b of ``rows`` (b >= 1, at most ``budget`` candidates).
 
@@ -249,6 +254,10 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     compiled (:func:`adgt._state_space_kernels.expand`); here the tables of every group of
     ``rows`` are built first. ``work`` keeps the kernel's output and scratch arrays from one
     batch to the next (grown when a batch needs more).
+
+    With a ``pool`` of ``workers`` threads a batch of at least :data:`THREAD_MIN_CANDIDATES`
+    candidates is expanded by :func:`_threaded_moves` instead: the same batch, the same
+    arrays to the bit.
     """
     from . import _state_space_kernels  # numba: imported (the kernel loaded) on the first build
 
@@ -271,12 +280,17 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     per_row = sizes.prod(axis=1)
     total = np.cumsum(per_row)
     b = max(1, int(np.searchsorted(total, budget, side="right")))
+    starts = np.maximum(off[count[:b], rows[:b]], 0)
+    if pool is not None and b > 1 and int(total[b - 1]) >= THREAD_MIN_CANDIDATES:
+        return _threaded_moves(pool, workers, rows[:b], starts, sizes[:b], count[:b], tgt, cost,
+                               reduce, base, with_cost, table, num_pos, work, total[:b],
+                               per_row[:b])
     w = _workspace(work, int(total[b - 1]), max(int(per_row[:b].max()), M), M,
                    cost.shape[1], table is not None, with_cost)
     out, nxt, acost, fresh = w[:4]
     counts = np.empty(b, dtype=np.int64)
     A, nf = _state_space_kernels.expand(
-        rows[:b], np.maximum(off[count[:b], rows[:b]], 0), sizes[:b], count[:b], tgt, cost,
+        rows[:b], starts, sizes[:b], count[:b], tgt, cost,
         reduce, base.positional, base.base, with_cost,
         _NO_TABLE if table is None else table, num_pos, counts, *w)
     return (b, counts, out[:A].copy(), nxt[:A].copy(),
@@ -284,6 +298,88 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
 
 
 _NO_TABLE = np.empty(0, dtype=np.int32)
+
+#: Fewest candidate moves of a batch that the threaded build splits among its threads.
+THREAD_MIN_CANDIDATES = 1 << 13
+
+
+def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int64],
+                    starts: NDArray[np.int64], sizes: NDArray[np.int64],
+                    count: NDArray[np.int64], tgt: NDArray[np.int64], cost: NDArray[np.float64],
+                    reduce: bool, base: _Keyer, with_cost: bool,
+                    table: NDArray[np.int32] | None, num_pos: int, work: dict,
+                    total: NDArray[np.int64], per_row: NDArray[np.int64]
+                    ) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                               NDArray[np.float64] | None, NDArray[np.int64]]:
+    """:func:`_batch_moves` of the b positions ``rows`` with ``workers`` threads.
+
+    The positions are cut into at most ``workers`` runs of about equal numbers of candidates
+    (``total`` is their running sum), each expanded by :func:`adgt._state_space_kernels.expand`
+    in a thread of ``pool`` (the kernel releases the GIL) without a table, into the thread's
+    own workspace: each position's moves do not depend on the others'. The moves are then
+    numbered run after run in this thread (:func:`adgt._state_space_kernels.number`, or the
+    caller's dictionary without a dense ``table``) while the threads copy their runs' costs
+    out: the order of first appearance of the serial loop, so the same arrays to the bit.
+    Memory: each thread's workspace holds its run's candidates, the batch's in all, plus
+    this thread's ``fresh`` rows (as the serial dense loop).
+    """
+    from . import _state_space_kernels
+
+    b, M = rows.shape
+    K = cost.shape[1]
+    dense = table is not None
+    cuts = np.searchsorted(total, total[-1] * np.arange(1, workers) / workers, side="right")
+    bounds = sorted({0, b, *(c for c in cuts.tolist() if 0 < c < b)})
+    runs = list(zip(bounds[:-1], bounds[1:], strict=True))
+    spaces = work.setdefault("threads", [])
+    while len(spaces) < len(runs):
+        spaces.append({})
+    counts = np.empty(b, dtype=np.int64)
+
+    def expand(t: int) -> int:
+        lo, hi = runs[t]
+        cand = int(total[hi - 1] - (total[lo - 1] if lo else 0))
+        w = _workspace(spaces[t], cand, max(int(per_row[lo:hi].max()), M), M, K, False,
+                       with_cost)
+        A, _ = _state_space_kernels.expand(
+            rows[lo:hi], starts[lo:hi], sizes[lo:hi], count[lo:hi], tgt, cost, reduce,
+            base.positional, base.base, with_cost, _NO_TABLE, num_pos, counts[lo:hi], *w)
+        return A
+
+    sizes_a = [f.result() for f in [pool.submit(expand, t) for t in range(len(runs))]]
+    at = np.concatenate([[0], np.cumsum(sizes_a)]).tolist()
+    A = at[-1]
+    out = np.empty(A, dtype=np.int64)
+    nxt = np.empty((0 if dense else A, M), dtype=np.int64)
+    acost = np.empty((K, A)) if with_cost else None
+
+    def copy(t: int) -> None:
+        w, lo, hi = spaces[t]["arrays"], at[t], at[t + 1]
+        if with_cost:
+            acost[:, lo:hi] = w[2][:, :hi - lo]
+        if not dense:
+            out[lo:hi] = w[0][:hi - lo]
+            nxt[lo:hi] = w[1][:hi - lo]
+
+    copies = [pool.submit(copy, t) for t in range(len(runs))]
+    nf = 0
+    if dense:
+        main = work.setdefault("main", {})
+        if main.get("fresh", np.empty((0, M))).shape[0] < A:
+            main["fresh"] = np.empty((max(A, 2 * main.get("fresh", np.empty(0)).shape[0]), M),
+                                     dtype=np.int64)
+        fresh = main["fresh"]
+        for t in range(len(runs)):
+            w = spaces[t]["arrays"]
+            keys = w[0][:at[t + 1] - at[t]]
+            nf = _state_space_kernels.number(keys, w[1], table, num_pos, nf, fresh)
+            out[at[t]:at[t + 1]] = keys
+        fresh_rows = fresh[:nf].copy()
+    else:
+        fresh_rows = np.empty((0, M), dtype=np.int64)
+    for f in copies:
+        f.result()
+    return b, counts, out, nxt, acost, fresh_rows
 
 
 def _workspace(work: dict, moves: int, one: int, M: int, K: int, dense: bool,
@@ -307,14 +403,26 @@ def _workspace(work: dict, moves: int, one: int, M: int, K: int, dense: bool,
     return work["arrays"]
 
 
-def _columns(chunks: list[NDArray[np.float64]], K: int) -> NDArray[np.float64]:
+def _columns(chunks: list[NDArray[np.float64]], K: int,
+             pool: ThreadPoolExecutor | None = None, workers: int = 1) -> NDArray[np.float64]:
     """The (A, K) stage costs of the batches' (K, A_b) costs, column-major: each graph's
-    column filled by contiguous copies."""
+    column filled by contiguous copies (with a ``pool``, ``workers`` threads copying runs of
+    chunks: NumPy's copies release the GIL)."""
     out = np.empty((sum(c.shape[1] for c in chunks), K), order="F")
-    at = 0
-    for c in chunks:
-        out[at:at + c.shape[1]] = c.T
-        at += c.shape[1]
+    at = np.concatenate([[0], np.cumsum([c.shape[1] for c in chunks], dtype=np.int64)])
+
+    def fill(lo: int, hi: int) -> None:
+        for i in range(lo, hi):
+            out[at[i]:at[i + 1]] = chunks[i].T
+
+    if pool is None:
+        fill(0, len(chunks))
+    else:
+        cuts = np.searchsorted(at[1:], at[-1] * np.arange(1, workers) / workers, side="right")
+        bounds = sorted({0, len(chunks), *cuts.tolist()})
+        for f in [pool.submit(fill, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:],
+                                                               strict=True)]:
+            f.result()
     return out
 
 
@@ -354,7 +462,8 @@ class JointStateGraph:
     _index: dict = field(repr=False, default_factory=dict)
 
     @classmethod
-    def from_model(cls, model: Model, *, reduce: bool = True) -> JointStateGraph:
+    def from_model(cls, model: Model, *, reduce: bool = True,
+                   workers: int = 1) -> JointStateGraph:
         """Build the joint state graph reachable from the model's start positions.
 
         Notes
@@ -369,12 +478,16 @@ class JointStateGraph:
         through a dense lookup table, in the same loop, when :math:`N^M \\le 2^{25}`, a
         dictionary (one look-up per distinct key of a batch) above that. The dense weights
         ``model.W`` are never built: costs are gathered from ``model.weights``.
+
+        With ``workers`` > 1 the positions of a batch are expanded by that many threads
+        (:func:`_threaded_moves`: the kernel releases the GIL) and numbered in order in this
+        one: every array is bit for bit that of ``workers=1``, which runs no thread.
         """
-        return cls._explore(model, reduce, keep_actions=True)
+        return cls._explore(model, reduce, keep_actions=True, workers=workers)
 
     @classmethod
     def _explore(cls, model: Model, reduce: bool, keep_actions: bool,
-                 stop: Callable[[int, int], bool] | None = None):
+                 stop: Callable[[int, int], bool] | None = None, workers: int = 1):
         """The breadth-first search of :meth:`from_model`; without ``keep_actions`` it only
         counts, returning ``(P, A)`` and keeping no action arrays (stopping once the count
         ``stop`` says so, see :func:`count_joint_game`).
@@ -382,8 +495,22 @@ class JointStateGraph:
         Positions are expanded in batches (:func:`_batch_moves`, at most
         :data:`BATCH_CANDIDATES` candidate moves each) in queue order, and the new positions
         of a batch numbered in the order they first appear in it: the same numbering as
-        expanding one position at a time.
+        expanding one position at a time. ``workers`` > 1: a pool of that many threads
+        expands each batch (:func:`_threaded_moves`) and copies the costs out.
         """
+        if isinstance(workers, bool) or not isinstance(workers, int | np.integer) \
+                or workers < 1:
+            raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
+        if workers == 1:
+            return cls._search(model, reduce, keep_actions, stop, None, 1)
+        with ThreadPoolExecutor(int(workers), thread_name_prefix="adgt-build") as pool:
+            return cls._search(model, reduce, keep_actions, stop, pool, int(workers))
+
+    @classmethod
+    def _search(cls, model: Model, reduce: bool, keep_actions: bool,
+                stop: Callable[[int, int], bool] | None, pool: ThreadPoolExecutor | None,
+                workers: int):
+        """The body of :meth:`_explore`, with its thread pool (None: serial)."""
         n, M = model.num_nodes, model.robots
         base = _Keyer(n, M, reduce)
         moves = _Moves(model)
@@ -409,7 +536,8 @@ class JointStateGraph:
         while q < num_pos:
             rows = buf[q:min(num_pos, q + window)]
             b, cnt, idx, nxt, cost, fresh_rows = _batch_moves(
-                rows, moves, base, reduce, keep_actions, budget, table, num_pos, work)
+                rows, moves, base, reduce, keep_actions, budget, table, num_pos, work, pool,
+                workers)
             window = min(1 << 14, max(64, 2 * b))
             if table is None:
                 keys = idx
@@ -452,7 +580,7 @@ class JointStateGraph:
             positions=pos,
             act_ptr=np.concatenate([[0], np.cumsum(counts_all)]).astype(np.int64),
             act_next=np.concatenate(nexts),
-            act_cost=_columns(costs, model.num_graphs),
+            act_cost=_columns(costs, model.num_graphs, pool, workers),
             terminal=-1,
             start=0,
             _index=lookup,
