@@ -79,7 +79,8 @@ def count_joint_game(model: Model, *, reduce: bool = True,
     far (lower bounds of the final counts) after each batch, ends the search early when it
     returns true, with those partial counts: the memory guard's way of refusing a game
     without counting all of it. ``workers`` threads expand each batch, as in
-    :meth:`JointStateGraph.from_model` (the same counts, the same calls of ``stop``).
+    :meth:`JointStateGraph.from_model`: the same counts; ``stop`` is called after fewer
+    batches (``workers`` times larger), so a stopped count's partial numbers may differ.
     """
     return JointStateGraph._explore(model, reduce, keep_actions=False, stop=stop,
                                     workers=workers)
@@ -232,7 +233,8 @@ class _GroupTable:
 
 #: Largest key range :math:`N^M` looked up through a dense table (int32, 128 MiB at most).
 DENSE_TABLE_MAX = 1 << 25
-#: Candidate moves enumerated per batch of joint positions (bounds the batch's memory).
+#: Candidate moves enumerated per batch of joint positions (bounds the batch's memory); with
+#: ``workers`` threads a batch has ``workers`` times as many, about this many per thread.
 BATCH_CANDIDATES = 1 << 18
 
 
@@ -496,7 +498,11 @@ class JointStateGraph:
         :data:`BATCH_CANDIDATES` candidate moves each) in queue order, and the new positions
         of a batch numbered in the order they first appear in it: the same numbering as
         expanding one position at a time. ``workers`` > 1: a pool of that many threads
-        expands each batch (:func:`_threaded_moves`) and copies the costs out.
+        expands each batch (:func:`_threaded_moves`) and copies the costs out; a batch then
+        has up to ``workers`` times :data:`BATCH_CANDIDATES` candidates (about one serial
+        batch per thread: a game of few positions with many moves each, one or two per serial
+        batch, still gives every thread work), so ``stop`` is called after fewer, larger
+        batches, with other partial counts (lower bounds all the same).
         """
         if isinstance(workers, bool) or not isinstance(workers, int | np.integer) \
                 or workers < 1:
@@ -519,6 +525,7 @@ class JointStateGraph:
         index: dict[int, int] = {}
         work: dict = {}
         budget = BATCH_CANDIDATES if base.positional else max(1, BATCH_CANDIDATES // (M * n))
+        budget *= workers  # threaded: a batch's candidates for each thread
 
         start_pos = np.array(sorted(model.start_positions) if reduce else model.start_positions,
                              dtype=np.int64)

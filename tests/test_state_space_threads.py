@@ -113,22 +113,28 @@ def test_threads_at_the_default_threshold():
     _assert_identical(paper_model(10, 4, 5), True, workers=(2,))
 
 
-def test_count_calls_stop_with_the_serial_partial_counts(threaded, monkeypatch):
+def test_count_stops_as_the_serial_count(threaded, monkeypatch):
+    """Threaded batches are ``workers`` times larger, so ``stop`` sees other partial counts;
+    a monotone ``stop`` still refuses exactly the games the serial count refuses, with lower
+    bounds of the full counts, and lets the others through with the exact counts."""
     monkeypatch.setattr(state_space, "BATCH_CANDIDATES", 200)
     model = grid_model(6, 6, robots=2, ammo=2, seed=0)
-    for limit in (300, 5000, 10 ** 9):
-        seen: dict[int, list] = {}
-        got = {}
+    full = count_joint_game(model)
+    for limit in (300, 5000, full[1] - 1, full[1], 10 ** 9):
         for w in (1, 2, 3):
-            calls = seen[w] = []
+            calls = []
 
             def stop(p, a, calls=calls, limit=limit):
                 calls.append((p, a))
                 return a > limit
 
-            got[w] = count_joint_game(model, stop=stop, workers=w)
-        assert got[1] == got[2] == got[3]
-        assert seen[1] == seen[2] == seen[3] and seen[1]
+            got = count_joint_game(model, stop=stop, workers=w)
+            assert calls and calls[-1] == got
+            if limit < full[1]:
+                assert got[1] > limit and got[0] <= full[0] and got[1] <= full[1]
+            else:
+                assert got == full and not any(a > limit for _, a in calls)
+            assert calls == sorted(calls)  # lower bounds, growing
 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2", None])
