@@ -13,6 +13,10 @@ Run from the repository root (``PYTHONPATH`` picks the code measured)::
 
     python benchmarks/bench_build.py                         # N ~ 200, 1000, 2000, 5000; M = 1, 2
     python benchmarks/bench_build.py --grids 14x14 32x32 --robots 1 --timeout 300
+    python benchmarks/bench_build.py --grids 32x32 --robots 2 --workers 2  # threaded build
+
+``--workers N`` builds and counts with N threads (``workers=N`` of
+``JointStateGraph.from_model`` and ``count_joint_game``); compare wall and CPU seconds.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run_one(rows: int, cols: int, robots: int, ammo: int) -> None:
+def run_one(rows: int, cols: int, robots: int, ammo: int, workers: int = 1) -> None:
     """Time every phase on one grid in this process, one JSON line per phase."""
     import networkx as nx
     import numpy as np
@@ -69,8 +73,9 @@ def run_one(rows: int, cols: int, robots: int, ammo: int) -> None:
         n = rows * cols
         phase("random_spec", lambda: generators.random_spec(n, seed=0,
                                                             edge_probability=min(1, 6 / n)))
-    game = state["game"] = phase("build", lambda: JointStateGraph.from_model(model))
-    phase("count", lambda: count_joint_game(model))
+    game = state["game"] = phase("build", lambda: JointStateGraph.from_model(
+        model, workers=workers))
+    phase("count", lambda: count_joint_game(model, workers=workers))
     phase("upper", lambda: bounds.upper_bound(game))
     phase("lower", lambda: bounds.lower_bound(game))
     phase("ammo0", lambda: bounds.ammo_zero_values(game))
@@ -87,12 +92,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robots", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--ammo", type=int, default=3)
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per (grid, M)")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="threads of the build and the count (default 1: serial)")
     ap.add_argument("--one", nargs=3, type=int, metavar=("ROWS", "COLS", "M"))
     ap.add_argument("--max-positions", type=float, default=3e6,
                     help="skip an (N, M) pair with more joint positions than this")
     args = ap.parse_args(argv)
     if args.one:
-        run_one(*args.one, args.ammo)
+        run_one(*args.one, args.ammo, args.workers)
         return 0
     from math import comb
 
@@ -104,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
                                   "status": "skipped (too many positions)"}), flush=True)
                 continue
             cmd = [sys.executable, __file__, "--one", str(rows), str(cols), str(m),
-                   "--ammo", str(args.ammo)]
+                   "--ammo", str(args.ammo), "--workers", str(args.workers)]
             try:
                 out = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout,
                                      env=os.environ)
