@@ -84,9 +84,9 @@ def _add_solver_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--distinguishable", action="store_true",
                    help="do not merge states that differ only by a permutation of robots")
     p.add_argument("--workers", type=_nonneg_int, default=1,
-                   help="parallel workers for the K sub-games of each ammo layer: threads "
-                        "with the exact backend, processes with the cvxpy ones (default 1: "
-                        "serial; same result)")
+                   help="parallel workers: threads build the joint state graph, and the K "
+                        "sub-games of each ammo layer run on threads with the exact backend, "
+                        "on processes with the cvxpy ones (default 1: serial; same result)")
     p.add_argument("--no-polish", action="store_true",
                    help="skip the best-response polish and strategy iteration (value "
                         "iteration only)")
@@ -111,15 +111,15 @@ def solve_from_args(args: argparse.Namespace):
     with warnings.catch_warnings(), contextlib.ExitStack() as stack:
         warnings.simplefilter("ignore", ConvergenceWarning)
         executor = None
-        if workers > 1:
-            # the exact backend's kernels release the GIL, and threads share the game's
-            # arrays; the cvxpy backends hold the GIL, so they get processes
-            from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+        if workers > 1 and args.solver != "exact":
+            # the exact backend's kernels release the GIL and its sub-games run on solve's
+            # own threads (workers=); the cvxpy backends hold the GIL, so they get processes
+            from concurrent.futures import ProcessPoolExecutor
 
-            pool = ThreadPoolExecutor if args.solver == "exact" else ProcessPoolExecutor
-            executor = stack.enter_context(pool(workers))
+            executor = stack.enter_context(ProcessPoolExecutor(workers))
         return solve(model, method=args.method, solver=args.solver, tol=args.tol,
                      max_iter=args.max_iter, reduce=not args.distinguishable, executor=executor,
+                     workers=workers,
                      polish=False if getattr(args, "no_polish", False) else None)
 
 

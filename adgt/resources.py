@@ -620,7 +620,7 @@ def memory_budget(size: str | int | None) -> Iterator[None]:
 
 
 def check_resources(model: Model, *, reduce: bool = True, game=None,
-                    budget: int | str | None = None) -> GameSize:
+                    budget: int | str | None = None, workers: int = 1) -> GameSize:
     """Refuse a game whose estimated memory exceeds the budget, before building it.
 
     Parameters
@@ -632,6 +632,9 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
         An already built game: its exact counts are used.
     budget : int or str, optional
         Overrides :func:`get_memory_budget` for this call.
+    workers : int
+        Threads of the exact count where one is needed (:func:`count_joint_game`: the same
+        counts; a refused game's message may quote other partial counts).
 
     Returns
     -------
@@ -660,7 +663,7 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
                 return _size(model, P, A, reachable=size.reachable_nodes, reduced=reduce,
                              exact=True).memory_bytes > limit
 
-            P, A = count_joint_game(model, reduce=reduce, stop=over)
+            P, A = count_joint_game(model, reduce=reduce, stop=over, workers=workers)
             if not over(P, A):
                 size = _size(model, P, A, reachable=size.reachable_nodes, reduced=reduce,
                              exact=True)

@@ -36,10 +36,11 @@ S. D. Patek and D. P. Bertsekas, "Stochastic shortest path games", SIAM J. Contr
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 import warnings
-from concurrent.futures import Executor
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -470,7 +471,8 @@ def _subgame_task(game: JointStateGraph, blk: _Block, L, U, target: float, max_i
 def solve(model: Model, *, method: str = "layered", solver: str = "exact",
           tol: float = 1e-7, max_iter: int = 10_000, reduce: bool = True,
           game: JointStateGraph | None = None, prune: bool = True,
-          polish: bool | None = None, executor: Executor | None = None) -> SolveResult:
+          polish: bool | None = None, executor: Executor | None = None,
+          workers: int = 1) -> SolveResult:
     """Solve the game: certified value bracket and equilibrium strategies at every state.
 
     Over 80 lines only through this docstring, which documents every option; the body is a
@@ -511,7 +513,12 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         ``dask.distributed.Client.get_executor()``). The result is identical to the serial
         one. Threads suit the exact backend (its kernels release the GIL and the sub-games
         share the game's arrays: 1.3-1.5x on 2 cores, ``docs/performance.md``); the cvxpy
-        backends hold the GIL and need processes. Default: serial.
+        backends hold the GIL and need processes. Default: serial (or ``workers`` threads).
+    workers : int
+        Threads of this process. The memory guard's exact count and the joint state graph
+        are built by that many threads (:meth:`JointStateGraph.from_model`), and with the
+        exact backend and no ``executor`` the K sub-games of each layer run on a pool of that
+        many threads. The result is that of ``workers=1`` (serial) bit for bit. Default 1.
     polish : bool, optional
         Tighten the bracket with exact best responses and strategy iteration
         (:func:`polish_bracket`); every candidate enters only through the rigorous check.
@@ -533,12 +540,13 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     SolverError
         When a stage game cannot be solved, or the bounds cross (a defect, never clamped).
     """
-    _check_options(method, solver, tol, max_iter)
-    check_resources(model, reduce=reduce, game=game)  # refuse before building (issue 7)
+    _check_options(method, solver, tol, max_iter, workers)
+    # refuse before building (issue 7)
+    check_resources(model, reduce=reduce, game=game, workers=workers)
     model.check_discount()
     t0 = time.perf_counter()
     if game is None:
-        game = JointStateGraph.from_model(model, reduce=reduce)
+        game = JointStateGraph.from_model(model, reduce=reduce, workers=workers)
     t_build = time.perf_counter() - t0
     start = _start(game, method, solver)
     if polish is None:
@@ -548,7 +556,11 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         warnings.warn(skip, UserWarning, stacklevel=2)
         polish = False
     if method == "layered":
-        run = _layered(game, start, tol, max_iter, prune, solver, polish, executor)
+        with contextlib.ExitStack() as stack:
+            if executor is None and workers > 1 and solver == "exact":
+                executor = stack.enter_context(
+                    ThreadPoolExecutor(workers, thread_name_prefix="adgt-subgames"))
+            run = _layered(game, start, tol, max_iter, prune, solver, polish, executor)
     else:
         run = _full(game, start, tol, max_iter, polish)
     res = _assemble(game, start, run, method, solver, tol, max_iter, t_build)
@@ -574,8 +586,10 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     return res
 
 
-def _check_options(method: str, solver: str, tol: float, max_iter: int) -> None:
-    """Raise OptionError for an unknown method or solver, or a bad tolerance or limit."""
+def _check_options(method: str, solver: str, tol: float, max_iter: int,
+                   workers: int = 1) -> None:
+    """Raise OptionError for an unknown method or solver, or a bad tolerance, limit or
+    thread count."""
     if method not in METHODS:
         raise OptionError(f"method: unknown method {method!r}; choose one of {', '.join(METHODS)}")
     if solver not in SOLVERS:
@@ -584,6 +598,8 @@ def _check_options(method: str, solver: str, tol: float, max_iter: int) -> None:
         raise OptionError(f"tol: must be a number in (0, 1), got {tol!r}")
     if not (isinstance(max_iter, int) and max_iter >= 1):
         raise OptionError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise OptionError(f"workers: must be an integer >= 1, got {workers!r}")
 
 
 @dataclass

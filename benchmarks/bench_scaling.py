@@ -44,10 +44,11 @@ LARGE = [(10, 10, 2, 3), (14, 14, 2, 3), (32, 32, 1, 3)]
 
 
 def run_one(n_max: int | str, robots: int, ammo: int, seed: int, tol: float,
-            solver: str) -> dict:
+            solver: str, workers: int = 1) -> dict:
     """Build and solve one instance in this process; returns the measurements.
 
-    ``n_max`` is the paper generator's N_max, or ``"ROWSxCOLS"`` for a road grid.
+    ``n_max`` is the paper generator's N_max, or ``"ROWSxCOLS"`` for a road grid;
+    ``workers``: threads for the build and the sub-games (``adgt.solve(workers=...)``).
     """
     t_model = time.perf_counter()
     if isinstance(n_max, str):
@@ -58,19 +59,20 @@ def run_one(n_max: int | str, robots: int, ammo: int, seed: int, tol: float,
     t0 = time.perf_counter()
     t_model = t0 - t_model
     c0 = time.process_time()
-    game = JointStateGraph.from_model(model)
+    game = JointStateGraph.from_model(model, workers=workers)
     t_build = time.perf_counter() - t0
     c_build = time.process_time() - c0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sol = adgt.solve(model, tol=tol, solver=solver, game=game)
+        sol = adgt.solve(model, tol=tol, solver=solver, game=game, workers=workers)
     t_total = time.perf_counter() - t0
     c_total = time.process_time() - c0
     lo, up = sol.interval()
     sizes = game.act_ptr[1:] - game.act_ptr[:-1]
     return {
         "n_max": n_max, "robots": robots, "ammo": ammo, "seed": seed, "solver": solver,
-        "nodes": model.num_nodes, "positions": game.num_positions, "states": game.num_states,
+        "workers": workers, "nodes": model.num_nodes, "positions": game.num_positions,
+        "states": game.num_states,
         "joint_actions": game.num_actions, "max_actions": int(sizes.max()),
         "sweeps": sol.num_iter, "model_s": t_model, "build_s": t_build, "total_s": t_total,
         "solve_s": t_total - t_build, "build_cpu_s": c_build, "solve_cpu_s": c_total - c_build,
@@ -80,12 +82,12 @@ def run_one(n_max: int | str, robots: int, ammo: int, seed: int, tol: float,
     }
 
 
-def run_subprocess(n_max, robots, ammo, seed, tol, solver, timeout) -> dict:
+def run_subprocess(n_max, robots, ammo, seed, tol, solver, timeout, workers=1) -> dict:
     """Run :func:`run_one` in a fresh interpreter (own peak memory), with a time limit."""
     where = (["--grid", *n_max.split("x"), str(robots), str(ammo)] if isinstance(n_max, str)
              else ["--one", str(n_max), str(robots), str(ammo)])
     cmd = [sys.executable, __file__, *where, "--seed", str(seed), "--tol", str(tol),
-           "--solver", solver]
+           "--solver", solver, "--workers", str(workers)]
     base = {"n_max": n_max, "robots": robots, "ammo": ammo, "seed": seed, "solver": solver}
     try:
         out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
@@ -131,16 +133,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--tol", type=float, default=1e-6)
     ap.add_argument("--solver", default="exact")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="threads for the build and the sub-games (adgt.solve(workers=N))")
     ap.add_argument("--timeout", type=float, default=600.0, help="seconds per instance")
     ap.add_argument("--extra", action="store_true", help="add (20, 4, 6) and (10, 6, 5)")
     ap.add_argument("--json", help="write all rows to this file")
     args = ap.parse_args(argv)
     if args.one:
-        print(json.dumps(run_one(*args.one, args.seed, args.tol, args.solver)))
+        print(json.dumps(run_one(*args.one, args.seed, args.tol, args.solver, args.workers)))
         return 0
     if args.grid:
         r, c, m, a = args.grid
-        print(json.dumps(run_one(f"{r}x{c}", m, a, args.seed, args.tol, args.solver)))
+        print(json.dumps(run_one(f"{r}x{c}", m, a, args.seed, args.tol, args.solver,
+                                 args.workers)))
         return 0
     grid = [(n, m, args.ammo) for m in args.robots for n in args.n_max]
     if args.large:
@@ -151,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{platform.python_version()}; tol {args.tol}, solver {args.solver}", flush=True)
     rows = []
     for n, m, a in grid:
-        r = run_subprocess(n, m, a, args.seed, args.tol, args.solver, args.timeout)
+        r = run_subprocess(n, m, a, args.seed, args.tol, args.solver, args.timeout,
+                           args.workers)
         rows.append(r)
         print(json.dumps(r), flush=True)
     print(table(rows))

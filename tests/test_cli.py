@@ -151,27 +151,32 @@ def test_solve_json_keys_are_to_dict(capsys):
     assert set(json.loads(capsys.readouterr().out)) == set(want)
 
 
-@pytest.mark.parametrize(("solver", "pool"), [("exact", "ThreadPoolExecutor"),
+@pytest.mark.parametrize(("solver", "pool"), [("exact", None),
                                               ("highs", "ProcessPoolExecutor")])
 def test_workers_use_threads_for_the_exact_backend_and_processes_for_cvxpy(
         solver, pool, capsys, monkeypatch):
-    import concurrent.futures as cf
+    # exact: solve's own threads (workers=N, no executor); cvxpy: a process pool for the
+    # sub-games (they hold the GIL) and threads for the build
+    import functools
 
-    used = []
-    for name in ("ThreadPoolExecutor", "ProcessPoolExecutor"):
-        real = getattr(cf, name)
+    import adgt.shapley as shapley_mod
 
-        def make(*args, _real=real, _name=name, **kw):
-            used.append(_name)
-            return _real(*args, **kw)
+    calls = []
+    real = shapley_mod.solve
 
-        monkeypatch.setattr(cf, name, make)
+    @functools.wraps(real)  # (the CLI reads the library's defaults from the signature)
+    def spy(*args, **kw):
+        calls.append((type(kw.get("executor")).__name__ if kw.get("executor") else None,
+                      kw.get("workers")))
+        return real(*args, **kw)
+
+    monkeypatch.setattr(shapley_mod, "solve", spy)
     args = ["solve", TWO, "--json", "--robots", "2", "--ammo", "2", "--solver", solver]
     assert main(args) == 0
     serial = json.loads(capsys.readouterr().out)
     assert main(args + ["--workers", "2"]) == 0
     par = json.loads(capsys.readouterr().out)
-    assert used == [pool]
+    assert calls == [(None, 1), (pool, 2)]
     assert par["value_interval"] == serial["value_interval"]  # the same doubles
     assert par["policy"] == serial["policy"]
 

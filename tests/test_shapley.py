@@ -211,6 +211,42 @@ def test_thread_parallel_subgames_match_serial_bit_for_bit(polish):
     assert serial.num_iter == par.num_iter and serial.history == par.history
 
 
+@pytest.mark.parametrize("polish", [False, True])
+def test_workers_threads_match_serial_bit_for_bit(polish, monkeypatch):
+    # solve(workers=N): the count, the build and the sub-games on threads; the serial bits
+    import adgt.shapley as shapley_mod
+    import adgt.state_space as state_space_mod
+
+    model = tiny_random_model(6, 9, K=3, ammo=2, robots=2)
+    serial = adgt.solve(model, polish=polish)
+    pools = []
+    real = shapley_mod.ThreadPoolExecutor
+
+    def spy(n, **kw):
+        pools.append(n)
+        return real(n, **kw)
+
+    monkeypatch.setattr(shapley_mod, "ThreadPoolExecutor", spy)
+    monkeypatch.setattr(state_space_mod, "THREAD_MIN_CANDIDATES", 0)  # threads for any batch
+    par = adgt.solve(model, polish=polish, workers=3)
+    assert pools == [3]  # the sub-games' pool
+    for name in ("v_lower", "v_upper", "red_prob", "blue_ptr", "blue_act", "blue_prob"):
+        a, b = getattr(serial, name), getattr(par, name)
+        assert a.dtype == b.dtype and np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+    assert serial.num_iter == par.num_iter and serial.history == par.history
+    for name in ("act_ptr", "act_next", "act_cost", "positions"):
+        a, b = getattr(serial.game, name), getattr(par.game, name)
+        assert a.flags.f_contiguous == b.flags.f_contiguous, name
+        assert np.array_equal(np.ascontiguousarray(a).view(np.uint8),
+                              np.ascontiguousarray(b).view(np.uint8)), name
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2", None])
+def test_workers_must_be_a_positive_integer(bad):
+    with pytest.raises(adgt.OptionError, match=r"^workers: must be an integer >= 1, got "):
+        adgt.solve(tiny_random_model(4, 5, K=2, ammo=1, robots=1), workers=bad)
+
+
 def test_many_indistinguishable_robots_use_count_keys():
     # 3**40 joint positions do not fit an int64 key; the 861 multisets do (counts in base 41)
     spec = {"name": "many", "goal": 3, "graphs": ["a", "b"], "wait_cost": 1,
