@@ -152,7 +152,7 @@ def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArra
             m = len(rows)
             n = cost_roundings(game) + r_omg + 4 + m
             X = np.ascontiguousarray(red_prob[a, k][:, list(rows)])  # (P, m)
-            Vrows = np.stack([L[a if r == k else a - 1, r] for r in rows])
+            Vrows = L[game.red_row_index(k, a)]
             _kernels().lower(ptr, nxt, cost[k], L[a, k], Vrows, X, omg, n, UNIT_ROUNDOFF, _TINY,
                              miss, per)
             ok[a, k] = miss <= 0
@@ -188,7 +188,7 @@ def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArra
             seg = np.ascontiguousarray(blue_ptr[s0:s0 + P + 1])
             miss = np.zeros(P)
             per = np.zeros(P)
-            Vrows = np.stack([U[a if r == k else a - 1, r] for r in game.red_rows(k, a)])
+            Vrows = U[game.red_row_index(k, a)]
             _kernels().upper(seg, blue_act, blue_prob, pos_of, game.act_next, cost_all[k],
                              U[a, k], Vrows, omg,
                              cost_roundings(game) + r_omg + 4, UNIT_ROUNDOFF, _TINY, miss, per)

@@ -12,8 +12,6 @@ stage games form one CSR block (columns grouped per position by ``game.act_ptr``
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 from numpy.typing import NDArray
 
@@ -27,19 +25,8 @@ def value_rows(game: JointStateGraph, V: NDArray[np.float64], k: int, alpha: int
                ) -> NDArray[np.float64]:
     """The continuation values of block (k, alpha), shape (m, P): row i is
     :math:`V(\\cdot, k^+_i, \\alpha - [k^+_i \\ne k])` for red's i-th move
-    ``game.red_rows(k, alpha)[i]``."""
-    layer, graph = _row_index(tuple(game.red_rows(k, alpha)), int(k), int(alpha))
-    return V[layer, graph]  # (the same copy as np.stack of the rows, in one gather)
-
-
-@functools.lru_cache(maxsize=4096)
-def _row_index(rows: tuple[int, ...], k: int, alpha: int
-               ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """The (ammo, graph) indices of :func:`value_rows`' rows (read-only, cached)."""
-    layer = np.array([alpha if r == k else alpha - 1 for r in rows], dtype=np.int64)
-    graph = np.array(rows, dtype=np.int64)
-    layer.flags.writeable = graph.flags.writeable = False
-    return layer, graph
+    ``game.red_rows(k, alpha)[i]`` (one gather, :meth:`JointStateGraph.red_row_index`)."""
+    return V[game.red_row_index(k, alpha)]
 
 
 def stage_payoffs(game: JointStateGraph, V: NDArray[np.float64], k: int,

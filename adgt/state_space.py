@@ -428,6 +428,16 @@ def _columns(chunks: list[NDArray[np.float64]], K: int,
     return out
 
 
+@lru_cache(maxsize=4096)
+def _red_row_index(rows: tuple[int, ...], k: int, alpha: int
+                   ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """:meth:`JointStateGraph.red_row_index` of red's moves ``rows`` (read-only, cached)."""
+    layer = np.array([alpha if r == k else alpha - 1 for r in rows], dtype=np.int64)
+    graph = np.array(rows, dtype=np.int64)
+    layer.flags.writeable = graph.flags.writeable = False
+    return layer, graph
+
+
 @dataclass(frozen=True, eq=False)
 class JointStateGraph:
     """Joint positions, blue's joint actions and red's moves of a model.
@@ -787,6 +797,14 @@ class JointStateGraph:
     def red_rows(self, k: int, alpha: int) -> tuple[int, ...]:
         """Red's actions (next graphs) in graph ``k`` with ammo ``alpha``."""
         return self.model.red_moves[k] if alpha > 0 else (k,)
+
+    def red_row_index(self, k: int, alpha: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The (ammo, graph) indices of the continuation values of block (k, alpha): for a
+        value array V of shape (ammo + 1, K, P), ``V[game.red_row_index(k, alpha)]`` is the
+        (m, P) array whose row i is :math:`V(\\cdot, k^+_i, \\alpha - [k^+_i \\ne k])` for
+        red's i-th move ``red_rows(k, alpha)[i]`` (a fresh copy; the indices are cached and
+        read-only)."""
+        return _red_row_index(tuple(self.red_rows(k, alpha)), int(k), int(alpha))
 
     def moves(self, p: int, action: int, k: int) -> list[tuple[int, int]]:
         """Per-robot moves ``(from, to)`` (node indices) realising joint action ``action``.
