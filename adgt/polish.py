@@ -32,10 +32,11 @@ from .state_space import JointStateGraph
 
 __all__ = ["polish_bracket", "POLISH_ROUNDS", "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
 
-#: Rounds of :func:`polish_bracket` after value iteration closed (round 0 skipped: four pairs
-#: of best responses, as many as three rounds from round 0 took before, and 3-30x narrower
-#: brackets; see docs/performance.md).
-POLISH_ROUNDS = 4
+#: Rounds of :func:`polish_bracket` after value iteration closed (round 0 skipped). Five, not
+#: four: the fifth makes every start-state and largest bracket width of the benchmark games
+#: narrower than before issue 11 (paper game 4.5e-11 -> 2.6e-12 at the start state) for one
+#: more pair of best responses; see docs/performance.md.
+POLISH_ROUNDS = 5
 
 #: Strategy-iteration rounds of :func:`polish_bracket` when value iteration did not close.
 STRATEGY_ITERATION_ROUNDS = 30

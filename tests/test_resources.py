@@ -235,8 +235,8 @@ def test_refusal_counts_exactly_and_stops_once_nothing_fits(monkeypatch):
         (exact.num_positions, exact.num_actions)
     # refused on the partial counts, which already do not fit
     monkeypatch.setattr(resources, "count_joint_game",
-                        lambda m, reduce, stop: seen.append("counted")
-                        or count_joint_game(m, reduce=reduce, stop=stop))
+                        lambda m, reduce, stop, workers=1: seen.append("counted")
+                        or count_joint_game(m, reduce=reduce, stop=stop, workers=workers))
     with pytest.raises(adgt.ResourceError, match="counting stopped at .* already too many"):
         resources.check_resources(model, budget=exact.memory_bytes - 1)
     assert seen[-1] == "counted"
