@@ -13,6 +13,7 @@ Run from the repository root::
     python benchmarks/bench_scaling.py --large               # road grids: 10x10 and 14x14 with
                                                              # M = 2, 32x32 with M = 1, ammo 3
     python benchmarks/bench_scaling.py --grid 14 14 2 3      # one road grid (ROWS COLS M ALPHA)
+    python benchmarks/bench_scaling.py --one 20 4 6 --workers 2   # 2 threads: build, sub-games
 
 Road grids are ``adgt.generators.grid_model`` (K = 3 weight classes, seed ``--seed``): large
 graphs with few robots, where the joint state space stays small but N is large.
