@@ -68,6 +68,7 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -350,10 +351,23 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
         np.cumsum(v[col], out=run[1:])
         return run[hi] > run[lo]
 
+    return _fixpoints(lambda X: ~meets(~X), meets, cptr, target)
+
+
+def _avoid_sets_matvec(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.bool_]):
+    """:func:`_avoid_sets` by sparse products (any entries)."""
+    return _fixpoints(lambda X: np.asarray(Tc @ (~X).astype(np.float64)) <= 0,
+                      lambda Y: np.asarray(Tc @ Y.astype(np.float64)) > 0, cptr, target)
+
+
+def _fixpoints(stays: Callable, enters: Callable, cptr: NDArray[np.int64],
+               target: NDArray[np.bool_]):
+    """The two fixpoints of :func:`_avoid_sets`, given per choice whether it surely stays in a
+    set (``stays(X)``) and whether it enters one with positive probability (``enters(Y)``)."""
     X = ~target
     n_x = np.count_nonzero(X)
     while True:  # greatest fixpoint: keep states with a choice that stays in X
-        good = ~meets(~X)
+        good = stays(X)
         keep = X & _segment_any(good, cptr)
         n_keep = np.count_nonzero(keep)
         if n_keep == n_x:  # keep is a subset of X
@@ -363,29 +377,7 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
     trap[X] = _first_in_segment(good, cptr)[X]
     Y = X.copy()
     while True:  # least fixpoint: states with a choice entering Y with positive probability
-        hit = meets(Y)
-        new = ~Y & ~target & _segment_any(hit, cptr)
-        if not new.any():
-            break
-        trap[new] = _first_in_segment(hit, cptr)[new]
-        Y |= new
-    return X, ~Y, trap
-
-
-def _avoid_sets_matvec(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.bool_]):
-    """:func:`_avoid_sets` by sparse products (any entries)."""
-    X = ~target
-    while True:  # greatest fixpoint: keep states with a choice that stays in X
-        good = np.asarray(Tc @ (~X).astype(np.float64)) <= 0
-        keep = X & _segment_any(good, cptr)
-        if np.array_equal(keep, X):
-            break
-        X = keep
-    trap = np.full(X.size, -1, dtype=np.int64)
-    trap[X] = _first_in_segment(good, cptr)[X]
-    Y = X.copy()
-    while True:  # least fixpoint: states with a choice entering Y with positive probability
-        hit = np.asarray(Tc @ Y.astype(np.float64)) > 0
+        hit = enters(Y)
         new = ~Y & ~target & _segment_any(hit, cptr)
         if not new.any():
             break

@@ -63,7 +63,7 @@ from .polish import POLISH_ROUNDS, STRATEGY_ITERATION_ROUNDS, _current, polish_b
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
 from .result import SolveResult, block_strategy_arrays, relative_gap, value_floor
 from .stage_games import kept_csr, undominated_columns, value_rows
-from .state_space import JointStateGraph
+from .state_space import JointStateGraph, check_workers
 
 __all__ = ["solve", "METHODS", "bellman_operator", "undominated_columns", "POLISH_MAX_CHOICES"]
 
@@ -598,8 +598,7 @@ def _check_options(method: str, solver: str, tol: float, max_iter: int,
         raise OptionError(f"tol: must be a number in (0, 1), got {tol!r}")
     if not (isinstance(max_iter, int) and max_iter >= 1):
         raise OptionError(f"max_iter: must be an integer >= 1, got {max_iter!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
-        raise OptionError(f"workers: must be an integer >= 1, got {workers!r}")
+    check_workers(workers)
 
 
 @dataclass

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import ModelError, StateError
+from .errors import ModelError, OptionError, StateError
 from .model import Model
 
 __all__ = ["STRATEGY_CUTOFF", "JointStateGraph", "State", "count_joint_game",
@@ -84,6 +84,13 @@ def count_joint_game(model: Model, *, reduce: bool = True,
     """
     return JointStateGraph._explore(model, reduce, keep_actions=False, stop=stop,
                                     workers=workers)
+
+
+def check_workers(workers: object) -> None:
+    """Raise :class:`~adgt.errors.OptionError` (a ValueError) unless ``workers`` is an integer
+    >= 1 (not a bool): the thread count of the build, the count and :func:`adgt.solve`."""
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+        raise OptionError(f"workers: must be an integer >= 1, got {workers!r}")
 
 
 def count_joint_positions(num_nodes: int, robots: int, reduce: bool = True) -> int:
@@ -366,11 +373,10 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
     copies = [pool.submit(copy, t) for t in range(len(runs))]
     nf = 0
     if dense:
-        main = work.setdefault("main", {})
-        if main.get("fresh", np.empty((0, M))).shape[0] < A:
-            main["fresh"] = np.empty((max(A, 2 * main.get("fresh", np.empty(0)).shape[0]), M),
-                                     dtype=np.int64)
-        fresh = main["fresh"]
+        fresh = work.get("fresh")  # the calling thread's new rows, grown (doubled) as needed
+        if fresh is None or fresh.shape[0] < A:
+            fresh = work["fresh"] = np.empty(
+                (max(A, 0 if fresh is None else 2 * fresh.shape[0]), M), dtype=np.int64)
         for t in range(len(runs)):
             w = spaces[t]["arrays"]
             keys = w[0][:at[t + 1] - at[t]]
@@ -514,9 +520,7 @@ class JointStateGraph:
         batch, still gives every thread work), so ``stop`` is called after fewer, larger
         batches, with other partial counts (lower bounds all the same).
         """
-        if isinstance(workers, bool) or not isinstance(workers, int | np.integer) \
-                or workers < 1:
-            raise ValueError(f"workers: must be an integer >= 1, got {workers!r}")
+        check_workers(workers)
         if workers == 1:
             return cls._search(model, reduce, keep_actions, stop, None, 1)
         with ThreadPoolExecutor(int(workers), thread_name_prefix="adgt-build") as pool:
