@@ -30,13 +30,19 @@ from .result import SolveResult, relative_gap, strategy_arrays, value_floor
 from .stage_games import kept_csr, value_rows
 from .state_space import JointStateGraph
 
-__all__ = ["polish_bracket", "POLISH_ROUNDS", "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
+__all__ = ["polish_bracket", "POLISH_ROUNDS", "POLISH_PROGRESS", "POLISH_TARGET",
+           "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
 
-#: Rounds of :func:`polish_bracket` after value iteration closed (round 0 skipped). Five, not
-#: four: the fifth makes every start-state and largest bracket width of the benchmark games
-#: narrower than before issue 11 (paper game 4.5e-11 -> 2.6e-12 at the start state) for one
-#: more pair of best responses; see docs/performance.md.
-POLISH_ROUNDS = 5
+#: The rounds of :func:`polish_bracket` after value iteration closed (round 0 skipped): at
+#: most ``POLISH_ROUNDS``; the next runs only while the last shrank the summed relative widths
+#: to at most ``POLISH_PROGRESS`` of what they were (by a tenth) and some state's relative
+#: width is still above ``POLISH_TARGET``. A halving rule stopped too early where a slow round
+#: comes before fast ones (the 14x14 grid's first: 0.81, then 0.43 and 0.33); with these
+#: values every start-state, largest and mean bracket width of the eight benchmark games is
+#: narrower than before issue 11; see docs/performance.md.
+POLISH_ROUNDS = 10
+POLISH_PROGRESS = 0.9
+POLISH_TARGET = 1e-11
 
 #: Strategy-iteration rounds of :func:`polish_bracket` when value iteration did not close.
 STRATEGY_ITERATION_ROUNDS = 30
@@ -222,7 +228,7 @@ def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tup
 
 
 def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
-                   from_strategies: bool = True) -> SolveResult:
+                   target: float = 1e-15, from_strategies: bool = True) -> SolveResult:
     """Tighten a certified bracket with exact best responses and strategy iteration.
 
     For *any* stationary blue strategy y, red's best-response value :math:`J^{max}_y` bounds
@@ -236,8 +242,10 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
     midpoint converges in a few rounds there.) Every candidate is floating point, so it
     enters the bracket only after :mod:`adgt.certify` has proved it (lowered/raised by the
     round-off it needs); a candidate that cannot be proved is rejected and the previous
-    bracket kept. The rounds stop when one does not shrink the relative bracket widths, summed
-    over the states, by ``progress``, or after round ``rounds``.
+    bracket kept. The rounds stop after the first one that does not shrink the relative
+    bracket widths, summed over the states, to at most ``progress`` times what they were,
+    once every state's relative width is at most ``target``, or after round ``rounds``;
+    ``stage_stats["polish_rounds"]`` counts the rounds whose candidate was accepted.
 
     ``from_strategies=False`` skips round 0 and starts at the stage strategies of the
     bracket's midpoint. That is the right start when value iteration has converged: its L
@@ -251,11 +259,12 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
     mid_lo, mid_up = L, U
     cur = _current(res)
     polished, raw, warm, proof = False, None, None, None
+    accepted = 0  # rounds whose candidate entered the bracket
     stage_warm: dict = {}  # the stage games' bases, round to round
     for r in range(0 if from_strategies else 1, rounds + 1):
         gaps = relative_gap(L, U, floor)
         gap, total = float(gaps.max()), float(gaps.sum())
-        if r > 0 and gap <= 1e-15:
+        if r > 0 and gap <= target:
             break
         # round 0: the returned strategies; then both players' stage strategies at the
         # midpoint of the last best responses
@@ -276,7 +285,7 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
         # copies of what was just checked (before anything else runs; one record at a time)
         proof = None
         proof = _Proof.of(res.game, ver, L, U, cur)
-        polished = True
+        polished, accepted = True, accepted + 1
         raw = values if (r == 0 or whole) else None
         if r > 0 and float(relative_gap(L, U, floor).sum()) > progress * total:
             break  # no longer closing fast enough (summed over the states)
@@ -284,6 +293,7 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
         return res
     gap = float(relative_gap(L, U, floor).max())
     out = replace(res, v_lower=L, v_upper=U, **cur, gap=gap, polished=True,
-                  best_response_values=raw)
+                  best_response_values=raw,
+                  stage_stats={**res.stage_stats, "polish_rounds": accepted})
     _PROOFS[out] = proof  # the last accepted candidate's check of these arrays (take_proof)
     return out

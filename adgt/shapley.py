@@ -59,7 +59,15 @@ from .errors import ConvergenceWarning, OptionError, SolverError
 from .matrix_games import SOLVERS, BlockSolution, BlockSolver, WarmStart
 from .matrix_games.exact import segment_argmin_factored, undominated_factored
 from .model import Model
-from .polish import POLISH_ROUNDS, STRATEGY_ITERATION_ROUNDS, _current, polish_bracket, take_proof
+from .polish import (
+    POLISH_PROGRESS,
+    POLISH_ROUNDS,
+    POLISH_TARGET,
+    STRATEGY_ITERATION_ROUNDS,
+    _current,
+    polish_bracket,
+    take_proof,
+)
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
 from .result import SolveResult, block_strategy_arrays, relative_gap, value_floor
 from .stage_games import kept_csr, undominated_columns, value_rows
@@ -567,9 +575,10 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     if skip is not None:
         res = replace(res, stage_stats={**res.stage_stats, "polish_skipped": skip})
     if polish:
-        # closed: tighten with a few rounds while they halve the bracket; stalled: strategy
-        # iteration for as long as it makes progress
-        res = (polish_bracket(res, rounds=POLISH_ROUNDS, from_strategies=False)
+        # closed: tighten with a few rounds while each shrinks the bracket by a tenth and it
+        # is not yet narrow everywhere; stalled: strategy iteration while it makes progress
+        res = (polish_bracket(res, rounds=POLISH_ROUNDS, progress=POLISH_PROGRESS,
+                              target=POLISH_TARGET, from_strategies=False)
                if run.converged else
                polish_bracket(res, rounds=STRATEGY_ITERATION_ROUNDS, progress=1 - 1e-3))
     t1 = time.perf_counter()

@@ -100,3 +100,32 @@ def test_skipping_round_zero_saves_a_pair_of_best_responses(raw, monkeypatch):
                                       out.blue_ptr, out.blue_act, out.blue_prob)
     assert ver.ok
     assert np.all(out.v_lower >= raw.v_lower) and np.all(out.v_upper <= raw.v_upper)
+
+
+def test_the_stop_rule_counts_rounds_and_running_longer_only_narrows(raw, monkeypatch):
+    calls: list = []
+    real = polish._best_responses
+
+    def counted(*args, **kw):
+        calls.append(1)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(polish, "_best_responses", counted)
+    halving = polish.polish_bracket(raw, rounds=polish.POLISH_ROUNDS, progress=0.5,
+                                    target=polish.POLISH_TARGET, from_strategies=False)
+    n_halving, calls[:] = len(calls), []
+    default = polish.polish_bracket(raw, rounds=polish.POLISH_ROUNDS,
+                                    progress=polish.POLISH_PROGRESS,
+                                    target=polish.POLISH_TARGET, from_strategies=False)
+    n_default = len(calls)
+    # every pair of best responses ran for a round; an accepted round is counted
+    assert 1 <= halving.stage_stats["polish_rounds"] <= n_halving <= polish.POLISH_ROUNDS
+    assert 1 <= default.stage_stats["polish_rounds"] <= n_default <= polish.POLISH_ROUNDS
+    assert n_default >= n_halving
+    # the rounds are deterministic, so the looser stop runs the same rounds and then more:
+    # a bracket inside the other at every state, never a different one
+    assert np.all(default.v_lower >= halving.v_lower)
+    assert np.all(default.v_upper <= halving.v_upper)
+    sol = adgt.solve(raw.model)
+    assert sol.stage_stats["polish_rounds"] == default.stage_stats["polish_rounds"]
+    assert "polish_rounds" not in raw.stage_stats  # polish=False: no rounds
