@@ -258,7 +258,7 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
     L, U = res.v_lower, res.v_upper
     mid_lo, mid_up = L, U
     cur = _current(res)
-    polished, raw, warm, proof = False, None, None, None
+    raw, warm, proof = None, None, None
     accepted = 0  # rounds whose candidate entered the bracket
     stage_warm: dict = {}  # the stage games' bases, round to round
     for r in range(0 if from_strategies else 1, rounds + 1):
@@ -285,11 +285,11 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
         # copies of what was just checked (before anything else runs; one record at a time)
         proof = None
         proof = _Proof.of(res.game, ver, L, U, cur)
-        polished, accepted = True, accepted + 1
+        accepted += 1
         raw = values if (r == 0 or whole) else None
         if r > 0 and float(relative_gap(L, U, floor).sum()) > progress * total:
             break  # no longer closing fast enough (summed over the states)
-    if not polished:
+    if not accepted:
         return res
     gap = float(relative_gap(L, U, floor).max())
     out = replace(res, v_lower=L, v_upper=U, **cur, gap=gap, polished=True,

@@ -80,15 +80,23 @@ def test_re_pruning_the_kept_columns_gives_the_fresh_mask(raw):
     assert sum(v[0].size for v in warm.values()) < sum(v.size for v in first.values())
 
 
-def test_skipping_round_zero_saves_a_pair_of_best_responses(raw, monkeypatch):
+@pytest.fixture
+def br_calls(monkeypatch) -> list:
+    """One entry per pair of best responses the polish computes: True for round 0 (the
+    returned strategies), False for a later round."""
     calls: list = []
     real = polish._best_responses
 
     def counted(*args, **kw):
-        calls.append(args[1] is None)  # True: round 0 (the returned strategies)
+        calls.append(args[1] is None)
         return real(*args, **kw)
 
     monkeypatch.setattr(polish, "_best_responses", counted)
+    return calls
+
+
+def test_skipping_round_zero_saves_a_pair_of_best_responses(raw, br_calls):
+    calls = br_calls
     out = polish.polish_bracket(raw, rounds=2, from_strategies=False)
     assert calls and not any(calls)  # round 0 never ran
     assert len(calls) <= 2
@@ -102,15 +110,8 @@ def test_skipping_round_zero_saves_a_pair_of_best_responses(raw, monkeypatch):
     assert np.all(out.v_lower >= raw.v_lower) and np.all(out.v_upper <= raw.v_upper)
 
 
-def test_the_stop_rule_counts_rounds_and_running_longer_only_narrows(raw, monkeypatch):
-    calls: list = []
-    real = polish._best_responses
-
-    def counted(*args, **kw):
-        calls.append(1)
-        return real(*args, **kw)
-
-    monkeypatch.setattr(polish, "_best_responses", counted)
+def test_the_stop_rule_counts_rounds_and_running_longer_only_narrows(raw, br_calls):
+    calls = br_calls
     halving = polish.polish_bracket(raw, rounds=polish.POLISH_ROUNDS, progress=0.5,
                                     target=polish.POLISH_TARGET, from_strategies=False)
     n_halving, calls[:] = len(calls), []
