@@ -29,8 +29,9 @@ from .errors import (
 #: (:func:`__getattr__`), so that ``import adgt`` (and the command line, which imports only
 #: what its command needs) does not load scipy, networkx, numba and every module up front.
 _EXPORTS: dict[str, tuple[str, ...]] = {
-    "evaluation": ("BestResponse", "EquilibriumCheck", "Evaluation", "blue_best_response",
-                   "check_equilibrium", "evaluate", "exploitability", "red_best_response"),
+    "best_response": ("BestResponse", "blue_best_response", "red_best_response"),
+    "evaluation": ("EquilibriumCheck", "Evaluation", "check_equilibrium", "evaluate",
+                   "exploitability"),
     "generators": ("random_model",),
     "matrix_games": ("SOLVERS", "MatrixGameSolution", "solve_matrix_game"),
     "model": ("AUTO_DISCOUNT", "Model"),

@@ -393,7 +393,7 @@ def red_block(seg, nxt_e, y_e, c_e, moves, k, Jprev, gamma, P):  # pragma: no co
     positions, from 0; ``nxt_e``, ``y_e``, ``c_e``: next position, probability, cost).
 
     Returns ``(indptr, indices, data, r, dup)``: the canonical CSR rows (by increasing
-    column) and rewards of ``evaluation._red_block``, computed with the operations, in the
+    column) and rewards of ``best_response._red_block``, computed with the operations, in the
     order, of its numpy code (``np.bincount`` sums each position's entries in entry order from
     0.0); ``dup``: some position has two entries with the same next position (then the
     canonical rows need a sum of duplicates: the caller uses the numpy code instead).

@@ -2,7 +2,7 @@
 
 For *any* stationary blue strategy y, red's best-response value :math:`J^{max}_y` bounds
 :math:`V^*` from above, and for any red strategy x blue's best response :math:`J^{min}_x`
-bounds it from below; both are MDP solutions (:mod:`adgt.evaluation`). :func:`polish_bracket`
+bounds it from below; both are MDP solutions (:mod:`adgt.best_response`). :func:`polish_bracket`
 starts from the strategies value iteration returned and takes Hoffman-Karp steps on both
 sides (red's stage-game strategies at L, blue's at U, then the other player's exact best
 response). Every candidate is floating point, so it enters the bracket only after
@@ -22,10 +22,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from .best_response import blue_best_response, red_best_response
 from .certify import Verification, inflate_lower, inflate_upper, verify_bracket
 from .errors import ConvergenceWarning, SolverError
 from .matrix_games import BlockSolver
 from .matrix_games.exact import undominated_factored
+from .policy import equilibrium_policies
 from .result import SolveResult, relative_gap, strategy_arrays, value_floor
 from .stage_games import kept_csr, value_rows
 from .state_space import JointStateGraph
@@ -96,9 +98,6 @@ def _best_responses(res: SolveResult, strategies: dict | None, warm: tuple | Non
     (exact MDP solutions), or None. ``strategies``: None for ``res``'s own (already checked
     when ``res`` was built). ``warm``: the previous round's best-response policies, policy
     iteration's starting point (blue's is made proper per block where needed)."""
-    from .evaluation import blue_best_response, red_best_response  # evaluation -> policy
-    from .policy import equilibrium_policies
-
     blue, red = equilibrium_policies(res if strategies is None else replace(res, **strategies))
     b0, r0 = warm if warm is not None else (None, None)
     with warnings.catch_warnings():
@@ -234,7 +233,7 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
     For *any* stationary blue strategy y, red's best-response value :math:`J^{max}_y` bounds
     :math:`V^*` from above, and for any red strategy x blue's best response :math:`J^{min}_x`
     bounds it from below; both are MDP solutions (policy iteration with sparse linear
-    solves, :mod:`adgt.evaluation`). Round 0 uses the returned strategies, so the bracket
+    solves, :mod:`adgt.best_response`). Round 0 uses the returned strategies, so the bracket
     becomes their exploitability. Each further round is a symmetric strategy-iteration step:
     both players' stage-game strategies at the midpoint of the last best-response values,
     then each player's exact best response to the other's. (Hoffman-Karp on each side alone,

@@ -329,11 +329,11 @@ EXACT_COUNT_MAX_ACTIONS = 600_000_000
 #: Joint actions counted per second by :func:`~adgt.state_space.count_joint_game` (measured
 #: 0.65 M/s on the 64.6 M-action game of ``docs/performance.md``; a round lower figure).
 COUNT_ACTIONS_PER_SECOND = 500_000
-#: Bytes of the best responses (:mod:`adgt.evaluation`, solved one (ammo, graph) block at a
+#: Bytes of the best responses (:mod:`adgt.best_response`, solved one (ammo, graph) block at a
 #: time): per joint action (blue's block MDP: rewards, transitions, Q values and
 #: policy-iteration temporaries over the A choices of a block), per blue strategy entry (red's
 #: block MDP) and per state (values, policies, the strategies' full-size arrays). Counted
-#: from the arrays :mod:`adgt.evaluation` allocates and checked by
+#: from the arrays :mod:`adgt.best_response` allocates and checked by
 #: ``benchmarks/bench_memory.py --calibrate --check``; see ``docs/performance.md``.
 BR_PER_ACTION = 120
 BR_PER_ENTRY = 100

@@ -1,4 +1,4 @@
-"""The block best responses of :mod:`adgt.evaluation` as they were before their compiled
+"""The block best responses of :mod:`adgt.best_response` as they were before their compiled
 blocks (numpy/scipy block MDPs, graph fixpoints by sparse products, ``spsolve``): the
 reference that tests/test_evaluation_kernels.py compares the compiled code with, bit for bit.
 
@@ -17,19 +17,18 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from adgt import _evaluation_kernels as kern
-from adgt.errors import SolverError
-from adgt.evaluation import (
+from adgt._markov import _avoid_sets, _check_game
+from adgt.best_response import (
     _EXIT_MIN,
     _MDP,
-    _avoid_sets,
     _best_response,
     _blocks,
     _blue_block,
-    _check_game,
     _check_options,
     _red_block_numpy,
     _start_choices,
 )
+from adgt.errors import SolverError
 from adgt.policy import security_policy
 
 
@@ -53,7 +52,7 @@ _SOLVE = [linear_solve]
 @contextlib.contextmanager
 def solved_by(solve):
     """Within the block, the linear solves of policy iteration are ``solve(A, b, free,
-    known)`` (e.g. :func:`adgt.evaluation._linear_solve`) instead of :func:`linear_solve`."""
+    known)`` (e.g. :func:`adgt._markov._linear_solve`) instead of :func:`linear_solve`."""
     _SOLVE.append(solve)
     try:
         yield

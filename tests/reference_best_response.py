@@ -1,5 +1,5 @@
 """The full-MDP best responses (one MDP over all (ammo + 1) K P states): a reference for
-the block-by-block implementation of :mod:`adgt.evaluation` (tests/test_evaluation.py).
+the block-by-block implementation of :mod:`adgt.best_response` (tests/test_evaluation.py).
 
 Values only: ``(red_values, blue_values)`` of shape (ammo + 1, K, P), ``inf`` where red keeps
 blue from the goal (gamma = 1).
@@ -13,14 +13,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from adgt.evaluation import (
-    _MDP,
-    _avoid_sets,
-    _blue_entries,
-    _first_in_segment,
-    _policy_iteration,
-    _terminal_mask,
-)
+from adgt._markov import _avoid_sets, _blue_entries, _first_in_segment, _terminal_mask
+from adgt.best_response import _MDP, _policy_iteration
 from adgt.policy import BluePolicy, RedPolicy, security_policy
 from adgt.state_space import JointStateGraph
 

@@ -12,17 +12,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import adgt
+from adgt.best_response import blue_best_response, red_best_response
 from adgt.bounds import ammo_zero_values, lower_bound, upper_bound
 from adgt.cli import main
 from adgt.errors import ModelWarning, OptionError, PolicyError
-from adgt.evaluation import (
-    blue_best_response,
-    check_equilibrium,
-    evaluate,
-    exploitability,
-    named_policies,
-    red_best_response,
-)
+from adgt.evaluation import check_equilibrium, evaluate, exploitability, named_policies
 from adgt.policy import (
     blue_from_robot_kernel,
     blue_from_robot_table,

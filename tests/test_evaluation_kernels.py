@@ -17,17 +17,10 @@ from legacy_best_response import solved_by
 
 import adgt
 from adgt import _evaluation_kernels as kern
+from adgt._markov import _SCC_LIMIT, _csr_solve, _linear_solve
+from adgt.best_response import _red_block, _red_block_numpy, blue_best_response, red_best_response
 from adgt.errors import ConvergenceWarning, SolverError
-from adgt.evaluation import (
-    _SCC_LIMIT,
-    _csr_solve,
-    _linear_solve,
-    _red_block,
-    _red_block_numpy,
-    blue_best_response,
-    evaluate,
-    red_best_response,
-)
+from adgt.evaluation import evaluate
 from adgt.policy import (
     blue_from_robot_kernel,
     equilibrium_policies,
@@ -312,7 +305,7 @@ def test_csr_solve_singular_systems_raise():
 
 
 def test_is_canonical_is_scipys_canonical_format():
-    from adgt.evaluation import _is_canonical
+    from adgt.best_response import _is_canonical
 
     rng = np.random.default_rng(5)
     seen = set()

@@ -39,11 +39,12 @@ LAYERS: list[list[str]] = [
     ["bounds", "resources", "certify",                   # bounds, sizes, certificates
      "matrix_games.exact", "matrix_games.lp", "matrix_games.support"],  # stage-game backends
     ["matrix_games.block", "policy", "stage_games"],      # block driver; strategies; Q
-    ["matrix_games", "result"],                           # the backends' API; the result
-    ["evaluation", "simulate"],                           # strategies evaluated and played
-    ["polish"],                                           # best responses, strategy iteration
-    ["shapley", "tables"],                                # the solver; state tables
-    ["sensitivity"],                                      # derivatives of the value
+    ["matrix_games", "result", "_markov"],                # the backends' API; the result; chains
+    ["best_response", "simulate"],                        # best responses; strategies played
+    ["polish"],                                           # strategy iteration on the bracket
+    ["shapley"],                                          # the solver
+    ["evaluation"],                                       # strategies evaluated, solves checked
+    ["sensitivity", "tables"],                            # derivatives of the value; state tables
     ["plots", "export"],                                  # figures and exchange formats
     ["studies.spec", "studies.table"],                    # study files; study tables
     ["studies.cases", "studies.claims"],                  # cases of a study; the paper's claims

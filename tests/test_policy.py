@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 import adgt
+from adgt.best_response import red_best_response
 from adgt.errors import OptionError, PolicyError, StateError
-from adgt.evaluation import evaluate, red_best_response
+from adgt.evaluation import evaluate
 from adgt.policy import (
     BluePolicy,
     RedPolicy,

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import adgt
+from adgt.best_response import red_best_response
 from adgt.cli import main
 from adgt.errors import OptionError
-from adgt.evaluation import evaluate, red_best_response
+from adgt.evaluation import evaluate
 from adgt.policy import (
     blue_from_robot_table,
     equilibrium_policies,

@@ -5,7 +5,7 @@ import pytest
 import scipy.sparse as sp
 
 import adgt
-from adgt import evaluation, policy, stage_games
+from adgt import _markov, policy, stage_games
 from adgt.matrix_games import BlockSolver
 from adgt.matrix_games.exact import _check_csr
 from adgt.state_space import JointStateGraph
@@ -32,9 +32,9 @@ def test_avoid_sets_counts_equal_products(zeros):
     rng = np.random.default_rng(1)
     for _ in range(200):
         T, cptr, target = _random_mdp(rng, int(rng.integers(2, 30)), zeros)
-        ref = evaluation._avoid_sets_matvec(T, cptr, target)
+        ref = _markov._avoid_sets_matvec(T, cptr, target)
         for arg in (T, (T.indptr, T.indices, T.data)):
-            got = evaluation._avoid_sets(arg, cptr, target)
+            got = _markov._avoid_sets(arg, cptr, target)
             for r, g in zip(ref, got, strict=True):
                 assert r.dtype == g.dtype and np.array_equal(r, g)
 
@@ -43,9 +43,9 @@ def test_avoid_sets_other_entries_take_the_products():
     # a negative entry cancels a positive one: only the products see that
     T = sp.csr_matrix(np.array([[1.0, -1.0], [0.0, 1.0], [0.0, 1.0]]))
     cptr, target = np.array([0, 1, 3]), np.array([False, False])
-    ref = evaluation._avoid_sets_matvec(T, cptr, target)
+    ref = _markov._avoid_sets_matvec(T, cptr, target)
     for arg in (T, (T.indptr, T.indices, T.data)):
-        for r, g in zip(ref, evaluation._avoid_sets(arg, cptr, target), strict=True):
+        for r, g in zip(ref, _markov._avoid_sets(arg, cptr, target), strict=True):
             assert np.array_equal(r, g)
 
 

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 import adgt
+from adgt._markov import _chain
 from adgt.cli import main
-from adgt.evaluation import _chain, reach_probabilities
+from adgt.evaluation import reach_probabilities
 from adgt.policy import equilibrium_policies, naive_policy, red_security_policy
 from adgt.tables import COLUMNS, state_table
 from conftest import MODELS, tiny_random_model

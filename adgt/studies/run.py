@@ -150,7 +150,7 @@ def _top_gradients(sol: Any) -> dict:
 
 def _strategy_costs(game, metric: str, levels: Iterable[int], k: int, p: int) -> list[float]:
     """Worst-case expected cost (red's best response) of a blue baseline at each ammo level."""
-    from ..evaluation import red_best_response
+    from ..best_response import red_best_response
     from ..policy import naive_policy, security_policy
 
     blue = security_policy(game) if metric == "security" else naive_policy(game)

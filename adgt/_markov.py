@@ -1,0 +1,264 @@
+"""Markov chains of stationary strategies: graph fixpoints and exact linear solves.
+
+The layer under :mod:`adgt.best_response` and :mod:`adgt.evaluation`. A pair of stationary
+strategies :math:`(\\pi_{blue}, \\pi_{red})` turns the game into a Markov chain on the flat
+states ``s = game.flat_index(alpha, k, p)``: blue's action and red's next graph are drawn
+independently, so :math:`T_{ss'} = \\sum_{p^+, k^+} \\pi_{blue}(p^+|s)\\,\\pi_{red}(k^+|s)`
+over the pairs that lead to :math:`s' = (p^+, k^+, \\alpha - [k^+ \\ne k])`, and the expected
+discounted cost is the solution of :math:`(I - \\gamma T) J = c` with
+:math:`c(s) = \\sum_{p^+} \\pi_{blue}(p^+|s) C_k(p, p^+)` and :math:`J = 0` once every robot
+is at the goal (:func:`markov_chain`).
+
+Graph fixpoints (:func:`_avoid_sets`, Baier & Katoen Sec. 10.6): of a chain, or of an MDP
+whose chooser tries to avoid a target set, the states that can avoid it surely and those
+that reach it with probability 1; they decide which linear systems are non-singular.
+
+Linear solves (:func:`_solve_on`, :func:`_linear_solve`, :func:`_csr_solve`): direct solves by
+strongly connected components (compiled, :mod:`adgt._evaluation_kernels`), with SuperLU
+(``scipy.sparse.linalg.spsolve``) where a component is large.
+
+References
+----------
+C. Baier and J.-P. Katoen, *Principles of Model Checking*, MIT Press 2008, Sec. 10.6.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+from .errors import PolicyError, SolverError
+from .policy import BluePolicy, RedPolicy
+from .state_space import JointStateGraph
+
+__all__ = ["markov_chain"]
+
+
+def _check_game(game: JointStateGraph, *policies) -> None:
+    for pol in policies:
+        if pol.game is not game and (pol.game.model is not game.model
+                                     or pol.game.num_states != game.num_states):
+            raise PolicyError(f"{type(pol).__name__} '{pol.name}': defined on another game; "
+                              "build it from the same JointStateGraph")
+
+
+def _terminal_mask(game: JointStateGraph) -> NDArray[np.bool_]:
+    mask = np.zeros(game.num_states, dtype=bool)
+    mask[game.terminal::game.num_positions] = True
+    return mask
+
+
+def _blue_entries(game: JointStateGraph, blue: BluePolicy):
+    s = np.repeat(np.arange(game.num_states), np.diff(blue.ptr))
+    a, k, _ = game.split_index(s)
+    return s, a, k, game.act_next[blue.act]
+
+
+def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
+    """Transition matrix (S, S) and expected stage cost (S,) of the induced Markov chain."""
+    S, K = game.num_states, game.num_graphs
+    s, a, k, nxt = _blue_entries(game, blue)
+    X = red.prob.reshape(S, K)
+    rows, cols, vals = [], [], []
+    for kp in range(K):
+        w = blue.prob * X[s, kp]
+        keep = w > 0
+        ap = a[keep] - (k[keep] != kp)
+        rows.append(s[keep])
+        cols.append(game.flat_index(ap, kp, nxt[keep]))
+        vals.append(w[keep])
+    T = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(S, S))
+    c = np.bincount(s, weights=blue.prob * blue.entry_cost, minlength=S)
+    return T, c
+
+
+def markov_chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy
+                 ) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
+    """The Markov chain induced by a pair of stationary strategies.
+
+    Returns the transition matrix :math:`T`, shape (S, S), and the expected stage cost
+    :math:`c`, shape (S,), over the flat states (the module docstring gives the formulas);
+    the terminal states keep their self-loop, with cost 0.
+    """
+    _check_game(game, blue, red)
+    return _chain(game, blue, red)
+
+
+def _segment_any(x: NDArray[np.bool_], cptr: NDArray[np.int64]) -> NDArray[np.bool_]:
+    return np.logical_or.reduceat(x, cptr[:-1])
+
+
+def _first_in_segment(x: NDArray[np.bool_], cptr: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Global index of the first True of each segment (-1 where none)."""
+    n = cptr.size - 1
+    big = np.iinfo(np.int64).max
+    idx = np.where(x, np.arange(x.size), big)
+    first = np.minimum.reduceat(idx, cptr[:-1])
+    return np.where(first == big, -1, first).astype(np.int64)[:n]
+
+
+def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.bool_]):
+    """Graph fixpoints of an MDP whose chooser tries to avoid ``target``.
+
+    Returns ``(never, sure, trap)``: ``never`` the states from which the chooser can avoid the
+    target surely; ``sure`` the states from which every strategy reaches it with
+    probability 1; ``trap`` a choice per state of ``~sure`` realising a positive probability
+    of missing the target (-1 elsewhere). A Markov chain is the case of one choice per state.
+    ``Tc``: the choices' transition matrix, or its CSR arrays ``(indptr, indices, data)``.
+    Sparse products and segment reductions (a compiled work-list version saved no measurable
+    time on the benchmarks and cost 7.5 s of cold compile, so it was not kept).
+    """
+    if isinstance(Tc, tuple):
+        indptr, indices, data = Tc
+    else:
+        indptr, indices, data = Tc.indptr, Tc.indices, Tc.data
+    if not np.all((data >= 0) & (data < np.inf)):  # pragma: no cover - not a probability
+        if isinstance(Tc, tuple):
+            Tc = sp.csr_matrix((data, indices, indptr), shape=(indptr.size - 1, target.size))
+        return _avoid_sets_matvec(Tc, cptr, target)
+    # finite non-negative entries: a row's product with a 0/1 vector is > 0 exactly when one
+    # of its positive entries meets a 1 (a sum of non-negative terms, no cancellation), so
+    # the signs of the products are counts of such entries (the same sets, without the
+    # floating-point products)
+    pos = data > 0
+    col = indices[pos]
+    seen = np.zeros(pos.size + 1, dtype=np.int64)
+    np.cumsum(pos, out=seen[1:])
+    lo, hi = seen[indptr[:-1]], seen[indptr[1:]]  # each row's positive entries: col[lo:hi]
+    run = np.zeros(col.size + 1, dtype=np.int64)
+
+    def meets(v: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        np.cumsum(v[col], out=run[1:])
+        return run[hi] > run[lo]
+
+    return _fixpoints(lambda X: ~meets(~X), meets, cptr, target)
+
+
+def _avoid_sets_matvec(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.bool_]):
+    """:func:`_avoid_sets` by sparse products (any entries)."""
+    return _fixpoints(lambda X: np.asarray(Tc @ (~X).astype(np.float64)) <= 0,
+                      lambda Y: np.asarray(Tc @ Y.astype(np.float64)) > 0, cptr, target)
+
+
+def _fixpoints(stays: Callable, enters: Callable, cptr: NDArray[np.int64],
+               target: NDArray[np.bool_]):
+    """The two fixpoints of :func:`_avoid_sets`, given per choice whether it surely stays in a
+    set (``stays(X)``) and whether it enters one with positive probability (``enters(Y)``)."""
+    X = ~target
+    n_x = np.count_nonzero(X)
+    while True:  # greatest fixpoint: keep states with a choice that stays in X
+        good = stays(X)
+        keep = X & _segment_any(good, cptr)
+        n_keep = np.count_nonzero(keep)
+        if n_keep == n_x:  # keep is a subset of X
+            break
+        X, n_x = keep, n_keep
+    trap = np.full(X.size, -1, dtype=np.int64)
+    trap[X] = _first_in_segment(good, cptr)[X]
+    Y = X.copy()
+    while True:  # least fixpoint: states with a choice entering Y with positive probability
+        hit = enters(Y)
+        new = ~Y & ~target & _segment_any(hit, cptr)
+        if not new.any():
+            break
+        trap[new] = _first_in_segment(hit, cptr)[new]
+        Y |= new
+    return X, ~Y, trap
+
+
+def _solve_on(T: sp.csr_matrix, c: NDArray[np.float64], free: NDArray[np.bool_],
+              known: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
+    """Solve ``J = c + gamma T J`` on the states ``free`` given ``known`` (finite) elsewhere.
+
+    ``T`` is square; the other states' rows become identity rows with right-hand side
+    ``known``, so no column slicing is needed. Returns the whole vector (``known`` off
+    ``free``).
+    """
+    n = free.size
+    T = T.tocsr()
+    rows = np.repeat(np.arange(n), np.diff(T.indptr))
+    diag = np.arange(n)
+    A = sp.csr_matrix((np.concatenate([-gamma * T.data * free[rows], np.ones(n)]),
+                       (np.concatenate([rows, diag]), np.concatenate([T.indices, diag]))),
+                      shape=(n, n))
+    return _linear_solve(A, np.where(free, c, known), free, known)
+
+
+def _linear_solve(A: sp.csr_matrix, b: NDArray[np.float64], free: NDArray[np.bool_],
+                  known: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``A^{-1} b`` on ``free``, ``known`` elsewhere (A's rows there: identity), by
+    :func:`_csr_solve` (components, or sparse LU); SolverError when A is singular or the
+    solution is not finite."""
+    n = free.size
+    if n > 1 and A.format == "csr" and A.dtype == np.float64 and b.dtype == np.float64:
+        A.sum_duplicates()  # (as spsolve does)
+        return _csr_solve(A.data, A.indices, A.indptr, b, free, known)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", spla.MatrixRankWarning)
+        try:
+            x = spla.spsolve(A, b) if n > 1 else b / A.toarray()[0]
+        except (spla.MatrixRankWarning, RuntimeError) as exc:
+            raise SolverError(f"evaluation: singular linear system ({exc})") from None
+    return _checked(x, free, known)
+
+
+def _checked(x, free: NDArray[np.bool_], known: NDArray[np.float64]) -> NDArray[np.float64]:
+    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    if not np.all(np.isfinite(x[free])):
+        raise SolverError("evaluation: the linear solve returned non-finite values")
+    return np.where(free, x, known)
+
+
+_SCC_LIMIT = 64  # the largest strongly connected component solved densely (m^2 memory, m^3/3)
+
+
+def _csr_solve(data: NDArray[np.float64], indices: NDArray, indptr: NDArray,
+               b: NDArray[np.float64], free: NDArray[np.bool_],
+               known: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`_linear_solve` of the canonical CSR matrix ``(data, indices, indptr)`` (n > 1).
+
+    By strongly connected components (compiled, :func:`adgt._evaluation_kernels.scc_solve`):
+    a substitution in dependency order, dense partial-pivoting LU of the components of 2 to
+    ``_SCC_LIMIT`` states (the systems of the best responses are triangular up to components
+    of one or two states). Where a component is larger, the whole system goes to SuperLU
+    (:func:`_superlu_solve`). Both are backward-stable direct solves; they round differently
+    (not the same bits). An exactly zero pivot or a non-finite value on ``free``: SolverError.
+    """
+    ind32 = indices.astype(np.intc, copy=False)
+    ptr32 = indptr.astype(np.intc, copy=False)
+    x, status = _kernels().scc_solve(ptr32, ind32, np.ascontiguousarray(data, dtype=np.float64),
+                                     np.ascontiguousarray(b, dtype=np.float64), _SCC_LIMIT)
+    if status == 0:
+        return _checked(x, free, known)
+    if status == 2:
+        raise SolverError("evaluation: singular linear system (Matrix is exactly singular)")
+    return _superlu_solve(data, ind32, ptr32, b, free, known)
+
+
+def _superlu_solve(data: NDArray[np.float64], indices: NDArray, indptr: NDArray,
+                   b: NDArray[np.float64], free: NDArray[np.bool_],
+                   known: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`_csr_solve` by SuperLU: ``scipy.sparse.linalg.spsolve`` of the CSR matrix, with
+    SuperLU's COLAMD ordering (scipy's default) and never UMFPACK, so that the bits do not
+    depend on whether scikit-umfpack is installed."""
+    n = free.size
+    A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", spla.MatrixRankWarning)
+        try:
+            x = spla.spsolve(A, b, permc_spec="COLAMD", use_umfpack=False)
+        except (spla.MatrixRankWarning, RuntimeError) as exc:
+            raise SolverError(f"evaluation: singular linear system ({exc})") from None
+    return _checked(x, free, known)
+
+
+def _kernels():
+    from . import _evaluation_kernels  # numba: compiled (or loaded from its cache) on first use
+
+    return _evaluation_kernels
