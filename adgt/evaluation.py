@@ -87,8 +87,8 @@ class Evaluation:
     values : ndarray, shape (ammo + 1, K, P)
         Expected discounted cost :math:`J(s, \\sigma_{blue}, \\sigma_{red})`; ``inf`` where it
         is infinite (:math:`\\gamma = 1` and the goal is missed with positive probability).
-        (``values`` is the one name of a value array, as in :class:`BestResponse`; ``cost``
-        is kept as a read-only alias.)
+        (``values`` is the one name of a value array, as in
+        :class:`~adgt.best_response.BestResponse`.)
     goal_probability : ndarray, shape (ammo + 1, K, P)
         Probability that every robot eventually reaches the goal.
     blue, red : str
@@ -100,11 +100,6 @@ class Evaluation:
     goal_probability: NDArray[np.float64] = field(repr=False)
     blue: str = "user"
     red: str = "user"
-
-    @property
-    def cost(self) -> NDArray[np.float64]:
-        """Alias of :attr:`values` (the expected discounted cost at every state)."""
-        return self.values
 
     def value(self, state: Any = None) -> float:
         """Expected cost at a state (labels ``(positions, graph, ammo)``; None = start)."""

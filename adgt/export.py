@@ -44,10 +44,11 @@ from typing import Any
 
 import numpy as np
 
+from ._brackets import relative_gap, strategy_policies, value_floor
 from .errors import ModelError, PolicyError
 from .model import Model
 from .report import to_json
-from .result import SolveResult, relative_gap, value_floor
+from .result import SolveResult
 from .state_space import JointStateGraph
 
 __all__ = [
@@ -399,8 +400,10 @@ def solution_from_dict(data: dict) -> SolveResult:
     try:
         return SolveResult(
             game=game, v_lower=v_lo, v_upper=v_up, bound_lower=b_lo, bound_upper=b_up,
-            red_prob=red, blue_ptr=ptr, blue_act=np.array([j for j, _ in flat], dtype=np.int64),
-            blue_prob=np.array([q for _, q in flat]), num_iter=int(solver["iterations"]),
+            **strategy_policies(game, red_prob=red, blue_ptr=ptr,
+                                blue_act=np.array([j for j, _ in flat], dtype=np.int64),
+                                blue_prob=np.array([q for _, q in flat])),
+            num_iter=int(solver["iterations"]),
             converged=bool(data["converged"]),
             gap=float(relative_gap(v_lo, v_up, value_floor(model)).max()),
             method=str(solver["method"]), solver=str(solver["backend"]),

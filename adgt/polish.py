@@ -22,13 +22,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ._brackets import relative_gap, strategy_arrays, strategy_policies, value_floor
 from .best_response import blue_best_response, red_best_response
 from .certify import Verification, inflate_lower, inflate_upper, verify_bracket
 from .errors import ConvergenceWarning, SolverError
 from .matrix_games import BlockSolver
 from .matrix_games.exact import undominated_factored
 from .policy import equilibrium_policies
-from .result import SolveResult, relative_gap, strategy_arrays, value_floor
+from .result import SolveResult
 from .stage_games import kept_csr, value_rows
 from .state_space import JointStateGraph
 
@@ -98,7 +99,8 @@ def _best_responses(res: SolveResult, strategies: dict | None, warm: tuple | Non
     (exact MDP solutions), or None. ``strategies``: None for ``res``'s own (already checked
     when ``res`` was built). ``warm``: the previous round's best-response policies, policy
     iteration's starting point (blue's is made proper per block where needed)."""
-    blue, red = equilibrium_policies(res if strategies is None else replace(res, **strategies))
+    blue, red = equilibrium_policies(
+        res if strategies is None else replace(res, **strategy_policies(res.game, **strategies)))
     b0, r0 = warm if warm is not None else (None, None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -291,7 +293,8 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
     if not accepted:
         return res
     gap = float(relative_gap(L, U, floor).max())
-    out = replace(res, v_lower=L, v_upper=U, **cur, gap=gap, polished=True,
+    out = replace(res, v_lower=L, v_upper=U, **strategy_policies(res.game, **cur), gap=gap,
+                  polished=True,
                   best_response_values=raw,
                   stage_stats={**res.stage_stats, "polish_rounds": accepted})
     _PROOFS[out] = proof  # the last accepted candidate's check of these arrays (take_proof)

@@ -10,20 +10,20 @@ live in :mod:`adgt.report`.
 from __future__ import annotations
 
 import os
-from dataclasses import InitVar, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import AdgtError
+from .errors import AdgtError, PolicyError
 from .model import Model
 from .policy import BluePolicy, RedPolicy
 from .report import summary_text
 from .state_space import JointStateGraph, State
 
-__all__ = ["SolveResult", "State", "relative_gap", "strategy_arrays", "value_floor"]
+__all__ = ["SolveResult", "State"]
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -45,10 +45,9 @@ class SolveResult:
     red : RedPolicy
         Red's mixed strategy :math:`\\sigma_{red}`: probability of each next graph.
     red_prob, blue_ptr, blue_act, blue_prob : ndarray (read-only properties)
-        Views of the policies' arrays (``red.prob``, ``blue.ptr``, ``blue.act``,
-        ``blue.prob``), kept for the solver and older callers. The constructor and
-        ``dataclasses.replace`` take the strategies under these names (``blue`` and ``red``
-        are built from them and cannot be passed).
+        The policies' arrays (``red.prob``, ``blue.ptr``, ``blue.act``, ``blue.prob``), as
+        the solver and :mod:`adgt.certify` use them; :func:`adgt._brackets.strategy_policies`
+        builds ``blue`` and ``red`` from such arrays.
     polished : bool
         Whether the bracket was tightened to the players' exact best responses to the
         returned strategies (``v_lower`` = blue's best response to red's strategy,
@@ -69,7 +68,7 @@ class SolveResult:
     Raises
     ------
     PolicyError
-        If the strategy arrays are not strategies of ``game``.
+        If ``blue`` or ``red`` is not a policy of ``game``.
     """
 
     game: JointStateGraph = field(repr=False)
@@ -77,12 +76,8 @@ class SolveResult:
     v_upper: NDArray[np.float64] = field(repr=False)
     bound_lower: NDArray[np.float64] = field(repr=False)
     bound_upper: NDArray[np.float64] = field(repr=False)
-    blue: BluePolicy = field(init=False, repr=False)
-    red: RedPolicy = field(init=False, repr=False)
-    red_prob: InitVar[NDArray[np.float64] | None] = None
-    blue_ptr: InitVar[NDArray[np.int64] | None] = None
-    blue_act: InitVar[NDArray[np.int64] | None] = None
-    blue_prob: InitVar[NDArray[np.float64] | None] = None
+    blue: BluePolicy = field(repr=False)
+    red: RedPolicy = field(repr=False)
     num_iter: int
     converged: bool
     gap: float
@@ -97,24 +92,15 @@ class SolveResult:
     polished: bool = False
     best_response_values: tuple | None = field(default=None, repr=False)
 
-    def __post_init__(self, red_prob, blue_ptr, blue_act, blue_prob) -> None:
-        # The one mutation of a frozen result: ``blue`` and ``red`` are derived from the
-        # solver's arrays (init-only, so that ``replace(res, blue_ptr=...)`` keeps working).
-        if any(x is None for x in (red_prob, blue_ptr, blue_act, blue_prob)):
-            raise TypeError("SolveResult: red_prob, blue_ptr, blue_act and blue_prob are "
-                            "required")
-        object.__setattr__(self, "red", RedPolicy(self.game, red_prob, name="equilibrium"))
-        object.__setattr__(self, "blue", BluePolicy(self.game, blue_ptr, blue_act, blue_prob,
-                                                    name="equilibrium"))
-
-    # ------------------------------------------------------------------ construction
-    @classmethod
-    def from_blocks(cls, *, game: JointStateGraph, v_lower, v_upper, blocks, **kw) -> SolveResult:
-        """Assemble the result from the solver's per-(alpha, k) blocks (internal)."""
-        strategies = block_strategy_arrays(game, blocks)
-        rel = relative_gap(v_lower, v_upper, value_floor(game.model))
-        return cls(game=game, v_lower=v_lower, v_upper=v_upper, gap=float(rel.max()),
-                   **strategies, **kw)
+    def __post_init__(self) -> None:
+        for name, cls in (("blue", BluePolicy), ("red", RedPolicy)):
+            pol = getattr(self, name)
+            if not isinstance(pol, cls):
+                raise PolicyError(f"SolveResult.{name}: expected a {cls.__name__}, got "
+                                  f"{type(pol).__name__}")
+            if pol.game is not self.game:
+                raise PolicyError(f"SolveResult.{name}: a policy of another game; build it "
+                                  "from the result's JointStateGraph")
 
     # ------------------------------------------------------------------ states
     @property
@@ -156,6 +142,26 @@ class SolveResult:
         return float(self.bound_lower[a, k, p]), float(self.bound_upper[a, k, p])
 
     # ------------------------------------------------------------------ strategies
+    @property
+    def red_prob(self) -> NDArray[np.float64]:
+        """Red's strategy, ``red.prob``, shape (ammo + 1, K, P, K)."""
+        return self.red.prob
+
+    @property
+    def blue_ptr(self) -> NDArray[np.int64]:
+        """Blue's CSR pointer over the flat states, ``blue.ptr``."""
+        return self.blue.ptr
+
+    @property
+    def blue_act(self) -> NDArray[np.int64]:
+        """Blue's global actions, ``blue.act``."""
+        return self.blue.act
+
+    @property
+    def blue_prob(self) -> NDArray[np.float64]:
+        """Blue's probabilities, ``blue.prob``."""
+        return self.blue.prob
+
     def flat_index(self, a: int, k: int, p: int) -> int:
         """Flat state index: :meth:`JointStateGraph.flat_index`."""
         return self.game.flat_index(a, k, p)
@@ -258,79 +264,3 @@ class SolveResult:
         return (f"SolveResult(model={self.model.name!r}, converged={self.converged}, "
                 f"gap={self.gap:.2g}, num_iter={self.num_iter}, method={self.method!r}, "
                 f"solver={self.solver!r})")
-
-
-def value_floor(model: Model) -> float:
-    """The absolute floor of the stopping rule: the smallest positive weight (1 if none).
-
-    The rule is ``U - L <= tol * max(U, floor)`` at every state, so a value of 0 (or one far
-    below every cost) converges with an absolute width of ``tol * floor``.
-    """
-    w = model.weights[model.weights > 0]
-    return float(w.min()) if w.size else 1.0
-
-
-def relative_gap(v_lower: NDArray[np.float64], v_upper: NDArray[np.float64],
-                 floor: float = 0.0) -> NDArray:
-    """Bracket width relative to ``max(|U|, floor)`` per state (0 where ``L == U``)."""
-    gap = v_upper - v_lower
-    scale = np.maximum(np.abs(v_upper), max(floor, 1e-300))
-    with np.errstate(invalid="ignore"):
-        return np.where(gap == 0, 0.0, gap / scale)
-
-
-def strategy_arrays(game: JointStateGraph, blocks) -> dict[str, NDArray]:
-    """Both players' strategies as :class:`SolveResult` arrays.
-
-    ``blocks`` yields ``(rows, x, y)`` per block in ``(alpha, k)`` order: red's moves, red's
-    strategies (P, m) and blue's strategy, dense over all actions or sparse as a pair
-    ``(actions, probabilities)`` (distinct global actions, any order). Returns ``red_prob``,
-    ``blue_ptr``, ``blue_act`` and ``blue_prob``; the terminal position is pinned (red stays).
-    """
-    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
-    red = np.zeros((A1 * K, P, K))
-    counts, acts, probs = [], [], []
-    for b, (rows, x, y) in enumerate(blocks):
-        red[b][:, list(rows)] = x
-        if isinstance(y, tuple):  # sparse: sorted by action, the zeros dropped
-            act, prob = y
-            order = np.argsort(act, kind="stable")
-            act, prob = act[order], prob[order]
-            nz = act[prob > 0]
-            val = prob[prob > 0]
-        else:
-            nz = np.flatnonzero(y > 0)
-            val = y[nz]
-        pos = np.searchsorted(game.act_ptr, nz, side="right") - 1
-        counts.append(np.bincount(pos, minlength=P))
-        acts.append(nz)
-        probs.append(val)
-    red = red.reshape(A1, K, P, K)
-    red[:, :, game.terminal, :] = 0.0
-    for k in range(K):
-        red[:, k, game.terminal, k] = 1.0
-    ptr = np.concatenate([[0], np.cumsum(np.concatenate(counts))]).astype(np.int64)
-    return {"red_prob": red, "blue_ptr": ptr, "blue_act": np.concatenate(acts),
-            "blue_prob": np.concatenate(probs)}
-
-
-def block_strategy_arrays(game: JointStateGraph, blocks: dict) -> dict[str, NDArray]:
-    """:func:`strategy_arrays` of the solver's per-(alpha, k) blocks (``rows``, red's ``x``
-    and blue's sparse ``y_col``, ``y_prob``)."""
-    return strategy_arrays(game, ((blocks[(a, k)].rows, blocks[(a, k)].x,
-                                   (blocks[(a, k)].y_col, blocks[(a, k)].y_prob))
-                                  for a in range(game.num_ammo)
-                                  for k in range(game.num_graphs)))
-
-
-def _array_view(player: str, name: str, doc: str) -> property:
-    return property(lambda self: getattr(getattr(self, player), name), doc=doc)
-
-
-# Read-only views with the solver's names, attached after the dataclass is built so that the
-# init-only arguments of the same names keep their ``None`` defaults.
-SolveResult.red_prob = _array_view("red", "prob", "Red's strategy, ``red.prob``, shape "
-                                   "(ammo + 1, K, P, K).")
-SolveResult.blue_ptr = _array_view("blue", "ptr", "Blue's CSR pointer, ``blue.ptr``.")
-SolveResult.blue_act = _array_view("blue", "act", "Blue's global actions, ``blue.act``.")
-SolveResult.blue_prob = _array_view("blue", "prob", "Blue's probabilities, ``blue.prob``.")

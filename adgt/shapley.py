@@ -46,6 +46,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ._brackets import (
+    block_strategy_arrays,
+    relative_gap,
+    strategy_policies,
+    value_floor,
+)
 from .bounds import ammo_zero_values, lower_bound, upper_bound, worst_case_distances
 from .certify import (
     cost_roundings,
@@ -69,7 +75,7 @@ from .polish import (
     take_proof,
 )
 from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
-from .result import SolveResult, block_strategy_arrays, relative_gap, value_floor
+from .result import SolveResult
 from .stage_games import kept_csr, undominated_columns, value_rows
 from .state_space import JointStateGraph, check_workers
 
@@ -501,7 +507,7 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     tol : float
         Width of the certified bracket at which to stop: ``U - L <= tol * max(U, floor)`` at
         every state, with ``floor`` the smallest positive weight of the model
-        (:func:`~adgt.result.value_floor`), so that a value of 0 converges too.
+        (:func:`~adgt._brackets.value_floor`), so that a value of 0 converges too.
     max_iter : int
         Maximum number of sweeps (per sub-game for ``"layered"``).
     reduce : bool
@@ -745,8 +751,10 @@ def _assemble(game: JointStateGraph, start: _Start, run: _Run, method: str, solv
     """The result of an iteration method (bounds checked for crossing, never clamped)."""
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
     _check_crossing(game, run.L, run.U)
-    return SolveResult.from_blocks(
-        game=game, v_lower=run.L, v_upper=run.U, blocks=run.blocks, bound_lower=start.J_lo,
+    strategies = strategy_policies(game, **block_strategy_arrays(game, run.blocks))
+    gap = float(relative_gap(run.L, run.U, value_floor(game.model)).max())
+    return SolveResult(
+        game=game, v_lower=run.L, v_upper=run.U, **strategies, gap=gap, bound_lower=start.J_lo,
         bound_upper=np.broadcast_to(start.J_up, (A1, K, P)).copy(), num_iter=run.sweeps,
         converged=run.converged, method=method, solver=solver, tol=tol, max_iter=max_iter,
         wall_time_s=0.0, build_time_s=t_build, history=run.history,
@@ -831,5 +839,5 @@ def _final_verification(res: SolveResult, L0, U0, start: dict) -> SolveResult:
     stats["verified"] = False
     stats["verification_problems"] = ver.structure or ["the bracket could not be proved"]
     gap = float(relative_gap(L0, U0, floor).max())
-    return replace(res, v_lower=L0, v_upper=U0, **start, gap=gap, converged=False,
-                   stage_stats=stats, polished=False, best_response_values=None)
+    return replace(res, v_lower=L0, v_upper=U0, **strategy_policies(game, **start), gap=gap,
+                   converged=False, stage_stats=stats, polished=False, best_response_values=None)

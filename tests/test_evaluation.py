@@ -128,9 +128,9 @@ def test_red_best_response_at_every_state_is_consistent(two):
         br = red_best_response(game, blue)
         assert br.residual < 1e-9
         again = evaluate(game, blue, br.policy)
-        np.testing.assert_allclose(again.cost, br.values, atol=1e-9)
+        np.testing.assert_allclose(again.values, br.values, atol=1e-9)
         for red in (stay_policy(game), red_security_policy(game)):
-            assert np.all(evaluate(game, blue, red).cost <= br.values + 1e-9)
+            assert np.all(evaluate(game, blue, red).values <= br.values + 1e-9)
 
 
 # ---------------------------------------------------------------------- gamma = 1, traps
@@ -173,7 +173,7 @@ def test_red_can_trap_a_graph_dependent_blue(undiscounted):
     # red's trapping strategy really traps
     ev = evaluate(game, pol, br.policy)
     assert ev.value() == np.inf and ev.probability() == 0.0
-    np.testing.assert_array_equal(np.isinf(ev.cost), np.isinf(br.values))
+    np.testing.assert_array_equal(np.isinf(ev.values), np.isinf(br.values))
 
 
 def test_partial_goal_probability_with_discount():
@@ -404,9 +404,9 @@ def test_property_best_responses_bracket_fixed_strategies(seed, n, robots, ammo)
     for blue in (sec, naive):
         worst = red_best_response(game, blue).values
         for red in (stay, rsec):
-            assert np.all(evaluate(game, blue, red).cost <= worst + 1e-9)
+            assert np.all(evaluate(game, blue, red).values <= worst + 1e-9)
         best_vs_rsec = blue_best_response(game, rsec).values
-        assert np.all(best_vs_rsec <= evaluate(game, blue, rsec).cost + 1e-9)
+        assert np.all(best_vs_rsec <= evaluate(game, blue, rsec).values + 1e-9)
     assert np.all(red_best_response(game, sec).values <= J_up[None] + 1e-9)
     np.testing.assert_allclose(blue_best_response(game, stay).values,
                                np.broadcast_to(ammo_zero_values(game), (ammo + 1,) + J_up.shape),
@@ -418,7 +418,7 @@ def test_vocabulary_values_and_to_dict(two):
     _, game = two
     sec = security_policy(game)
     ev = evaluate(game, sec, stay_policy(game))
-    assert ev.cost is ev.values
+    assert not hasattr(ev, "cost")
     br = red_best_response(game, sec)
     d = br.to_dict()
     assert d["player"] == "red" and d["value"] == pytest.approx(br.value())

@@ -39,7 +39,7 @@ LAYERS: list[list[str]] = [
     ["bounds", "resources", "certify",                   # bounds, sizes, certificates
      "matrix_games.exact", "matrix_games.lp", "matrix_games.support"],  # stage-game backends
     ["matrix_games.block", "policy", "stage_games"],      # block driver; strategies; Q
-    ["matrix_games", "result", "_markov"],                # the backends' API; the result; chains
+    ["matrix_games", "result", "_markov", "_brackets"],   # backends' API; result; chains; gaps
     ["best_response", "simulate"],                        # best responses; strategies played
     ["polish"],                                           # strategy iteration on the bracket
     ["shapley"],                                          # the solver

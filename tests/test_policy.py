@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import adgt
+from adgt._brackets import strategy_policies
 from adgt.best_response import red_best_response
 from adgt.errors import OptionError, PolicyError, StateError
 from adgt.evaluation import evaluate
@@ -300,11 +301,15 @@ def test_result_holds_policies(game):
     assert isinstance(sol.blue, BluePolicy) and isinstance(sol.red, RedPolicy)
     assert sol.blue_ptr is sol.blue.ptr and sol.blue_act is sol.blue.act
     assert sol.blue_prob is sol.blue.prob and sol.red_prob is sol.red.prob
-    red = sol.red_prob.copy()
-    again = dataclasses.replace(sol, red_prob=red)
-    assert again.red.prob is red and again.blue_ptr is sol.blue_ptr
+    red = RedPolicy(sol.game, sol.red_prob.copy(), name="equilibrium")
+    again = dataclasses.replace(sol, red=red)
+    assert again.red is red and again.red_prob is red.prob and again.blue_ptr is sol.blue_ptr
     assert dataclasses.replace(sol, gap=0.0).blue_prob is sol.blue_prob
-    with pytest.raises(ValueError, match="init=False"):
-        dataclasses.replace(sol, blue=sol.blue)
+    with pytest.raises(PolicyError, match="SolveResult.blue: expected a BluePolicy"):
+        dataclasses.replace(sol, blue=sol.red)
+    other = JointStateGraph.from_model(game.model)
+    with pytest.raises(PolicyError, match="another game"):
+        dataclasses.replace(sol, red=RedPolicy(other, sol.red_prob, name="equilibrium"))
     with pytest.raises(PolicyError, match="sum to"):
-        dataclasses.replace(sol, blue_prob=0.5 * sol.blue_prob)
+        strategy_policies(sol.game, red_prob=sol.red_prob, blue_ptr=sol.blue_ptr,
+                          blue_act=sol.blue_act, blue_prob=0.5 * sol.blue_prob)
