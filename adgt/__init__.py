@@ -9,8 +9,6 @@ Typical use::
 """
 
 import importlib
-import sys
-import types
 from typing import Any
 
 from .errors import (
@@ -40,9 +38,9 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
                "red_from_table", "red_security_policy", "security_policy", "stay_policy"),
     "result": ("SolveResult",),
     "scenario": ("dump_model", "dumps_model", "load_model", "loads_model"),
-    "sensitivity": ("Sensitivity", "sensitivity"),
+    "sensitivities": ("Sensitivity", "sensitivity"),
     "shapley": ("METHODS", "solve"),
-    "simulate": ("MonteCarloSummary", "Trajectory", "monte_carlo", "simulate"),
+    "simulation": ("MonteCarloSummary", "Trajectory", "monte_carlo", "simulate"),
     "state_space": ("JointStateGraph",),
     "studies": ("Study", "StudyResult", "load_study", "run_study"),
 }
@@ -68,20 +66,6 @@ def __getattr__(name: str) -> Any:
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_MODULE_OF))
 
-
-class _Package(types.ModuleType):
-    """The package's module type: importing ``adgt.simulate`` or ``adgt.sensitivity`` (the
-    modules) must not replace the functions of the same names re-exported here, as the
-    import system does when it binds a submodule to its parent."""
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if (isinstance(value, types.ModuleType) and name in _MODULE_OF
-                and value.__name__ == f"{__name__}.{name}"):
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package
 
 __version__ = "0.1.0"
 

@@ -421,7 +421,7 @@ def _add_simulate(sub) -> None:
     p.add_argument("--seed", type=int, required=True, help="seed of the random generator")
     p.add_argument("--runs", type=int, default=1, help="number of runs (default 1: print "
                    "the trajectory; N > 1: Monte Carlo summary)")
-    from .simulate import DEFAULT_MAX_STEPS
+    from .simulation import DEFAULT_MAX_STEPS
 
     p.add_argument("--max-steps", type=int, default=DEFAULT_MAX_STEPS,
                    help=f"cap on the steps of a run (default {DEFAULT_MAX_STEPS})")
@@ -430,7 +430,7 @@ def _add_simulate(sub) -> None:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from .errors import OptionError
-    from .simulate import monte_carlo, simulate
+    from .simulation import monte_carlo, simulate
 
     if args.runs < 1:
         raise OptionError(f"--runs: must be an integer >= 1, got {args.runs}")
@@ -627,7 +627,7 @@ def _add_sensitivity(sub) -> None:
 
 
 def _cmd_sensitivity(args: argparse.Namespace) -> int:
-    from .sensitivity import sensitivity
+    from .sensitivities import sensitivity
 
     sol = solve_from_args(args)
     if not sol.converged:

@@ -17,13 +17,13 @@ start state (best responses: :mod:`adgt.best_response`); the solver's certificat
 by the width of the value bracket. This module sits above the solver: it checks a solve.
 
 Conventions (the whole analysis layer: this module, :mod:`adgt.best_response`,
-:mod:`adgt.simulate`, :mod:`adgt.sensitivity`, :mod:`adgt.tables`, :mod:`adgt.explorer`,
+:mod:`adgt.simulation`, :mod:`adgt.sensitivities`, :mod:`adgt.tables`, :mod:`adgt.explorer`,
 :mod:`adgt.plots`): a function of *given strategies* takes the
 :class:`~adgt.state_space.JointStateGraph` first, then ``blue``, ``red`` (:func:`evaluate`,
 :func:`markov_chain`, :func:`reach_probabilities`, the best responses,
-:func:`adgt.simulate.simulate`); a function of *a solve's equilibrium* takes the
+:func:`adgt.simulation.simulate`); a function of *a solve's equilibrium* takes the
 :class:`~adgt.result.SolveResult` first (:func:`exploitability`, :func:`check_equilibrium`,
-:func:`adgt.sensitivity.sensitivity`, :func:`adgt.tables.state_table`). Arrays of per-state
+:func:`adgt.sensitivities.sensitivity`, :func:`adgt.tables.state_table`). Arrays of per-state
 values are called ``values`` (``Evaluation.values``, ``BestResponse.values``), shape
 ``(ammo + 1, K, P)``; a state is given by labels as accepted by
 :meth:`~adgt.state_space.JointStateGraph.state_index`; results export with ``to_dict()``.

@@ -12,7 +12,7 @@ Python, from the :class:`~adgt.result.SolveResult`; the page only looks values u
   (:meth:`~adgt.result.SolveResult.strategies`), the expected number of robots on each edge
   (:meth:`~adgt.result.SolveResult.edge_robots`, as ``adgt draw --what policy``) and red's
   next-graph distribution;
-* plays: trajectories sampled by :func:`adgt.simulate.simulate` (the sampler of
+* plays: trajectories sampled by :func:`adgt.simulation.simulate` (the sampler of
   ``adgt simulate``) for a few seeds, and the most likely play (both players take their most
   probable action, until the goal, a repeated state or ``max_steps``);
 * the value at the start positions and graph against red's ammo
@@ -107,7 +107,7 @@ def most_likely_play(sol: SolveResult, *, max_steps: int = 200) -> dict:
     dict
         ``{"states": [(alpha, k, p), ...], "cost": [...], "end": "goal" | "cycle" |
         "max_steps"}``; ``cost`` is the cumulative undiscounted cost, as in
-        :class:`adgt.simulate.Trajectory`.
+        :class:`adgt.simulation.Trajectory`.
     """
     game = sol.game
     a, k, p = game.start_state
@@ -164,7 +164,7 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
     sol : SolveResult
         The solved game.
     seeds : iterable of int
-        Seeds of the sampled plays (:func:`adgt.simulate.simulate` of the equilibrium).
+        Seeds of the sampled plays (:func:`adgt.simulation.simulate` of the equilibrium).
     max_steps : int
         Cap on the length of each play.
     all_states : bool
@@ -248,7 +248,7 @@ def _check_page_options(game: Any, max_steps: Any, max_states: Any, all_states: 
 def _plays(sol: SolveResult, seeds: Iterable[int], max_steps: int) -> list[dict]:
     """The sampled equilibrium plays (one per seed), then the most likely play."""
     from .policy import equilibrium_policies
-    from .simulate import simulate
+    from .simulation import simulate
 
     game, model = sol.game, sol.model
     blue_pol, red_pol = equilibrium_policies(sol)

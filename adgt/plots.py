@@ -854,7 +854,7 @@ def trajectory_steps(trajectory: Any) -> list[TrajectoryStep]:
     Parameters
     ----------
     trajectory : object
-        A :class:`adgt.simulate.Trajectory` (or anything with ``rows()``, ``to_records()``,
+        A :class:`adgt.simulation.Trajectory` (or anything with ``rows()``, ``to_records()``,
         ``records()`` or ``steps``), or a sequence of mappings or
         objects with the fields ``positions``, ``graph``, ``ammo`` and ``cost`` (also accepted:
         ``cumulative_cost``, ``cost_so_far``) and optionally ``t``.
@@ -956,7 +956,7 @@ def draw_trajectory(model: Model, trajectory: Any, *, times: Sequence[int] | Non
     model : Model
         The scenario that was played (``sol.model``).
     trajectory : object
-        A trajectory of :func:`adgt.simulate.simulate`, or steps as accepted by
+        A trajectory of :func:`adgt.simulation.simulate`, or steps as accepted by
         :func:`trajectory_steps`. Robot ``m`` is the ``m``-th entry of every step's positions.
     times : sequence of int, optional
         Indices of the steps to draw; by default up to four steps spread over the play.
@@ -1032,7 +1032,7 @@ def draw(what: str, model: Model, sol: SolveResult | None = None, *, seed: int =
         ``"model"``: :func:`draw_model`; ``"policy"``: :func:`draw_policy` at the start state;
         ``"sensitivity"``: :func:`draw_sensitivity` of :func:`adgt.sensitivity`;
         ``"trajectory"``: one play of the equilibrium strategies sampled with ``seed``
-        (:func:`adgt.simulate.simulate`), drawn by :func:`draw_trajectory`.
+        (:func:`adgt.simulation.simulate`), drawn by :func:`draw_trajectory`.
     model : Model
         The scenario.
     sol : SolveResult, optional
@@ -1062,11 +1062,11 @@ def draw(what: str, model: Model, sol: SolveResult | None = None, *, seed: int =
     if what == "policy":
         return draw_policy(sol, layout=layout, seed=seed)
     if what == "sensitivity":
-        from .sensitivity import sensitivity
+        from .sensitivities import sensitivity
 
         return draw_sensitivity(sensitivity(sol, directional=False), layout=layout, seed=seed)
     from .policy import equilibrium_policies
-    from .simulate import simulate
+    from .simulation import simulate
 
     blue, red = equilibrium_policies(sol)
     run = simulate(sol.game, blue, red, seed=seed, max_steps=max_steps)

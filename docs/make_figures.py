@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import adgt  # noqa: E402
 from adgt.plots import draw_model, draw_policy, draw_trajectory, save_figure  # noqa: E402
 from adgt.policy import equilibrium_policies  # noqa: E402
-from adgt.simulate import simulate  # noqa: E402
+from adgt.simulation import simulate  # noqa: E402
 
 OUT = Path("docs/images")
 DPI = 80

@@ -116,7 +116,7 @@ def test_solver_option_defaults_come_from_the_library():
     from adgt.cli import build_parser
     from adgt.explorer import page_data
     from adgt.generators import random_model
-    from adgt.simulate import DEFAULT_MAX_STEPS
+    from adgt.simulation import DEFAULT_MAX_STEPS
 
     sig = inspect.signature(adgt.solve).parameters
     parser = build_parser()

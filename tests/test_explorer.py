@@ -16,7 +16,7 @@ from adgt.errors import OptionError
 from adgt.evaluation import evaluate, named_policies
 from adgt.export import solution_from_dict, solution_to_dict
 from adgt.policy import equilibrium_policies, state_labels
-from adgt.simulate import simulate
+from adgt.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = re.compile(r'<script id="adgt-data" type="application/json">(.*?)</script>', re.S)

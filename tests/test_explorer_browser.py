@@ -17,7 +17,7 @@ import pytest
 
 import adgt
 from adgt.policy import equilibrium_policies, state_labels
-from adgt.simulate import simulate
+from adgt.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ("install headless Chromium with: apt-get install -y chromium chromium-driver, and "

@@ -40,11 +40,11 @@ LAYERS: list[list[str]] = [
      "matrix_games.exact", "matrix_games.lp", "matrix_games.support"],  # stage-game backends
     ["matrix_games.block", "policy", "stage_games"],      # block driver; strategies; Q
     ["matrix_games", "result", "_markov", "_brackets"],   # backends' API; result; chains; gaps
-    ["best_response", "simulate"],                        # best responses; strategies played
+    ["best_response", "simulation"],                      # best responses; strategies played
     ["polish"],                                           # strategy iteration on the bracket
     ["shapley"],                                          # the solver
     ["evaluation"],                                       # strategies evaluated, solves checked
-    ["sensitivity", "tables"],                            # derivatives of the value; state tables
+    ["sensitivities", "tables"],                          # derivatives of the value; state tables
     ["plots", "export"],                                  # figures and exchange formats
     ["studies.spec", "studies.table"],                    # study files; study tables
     ["studies.cases", "studies.claims"],                  # cases of a study; the paper's claims

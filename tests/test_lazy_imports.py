@@ -3,7 +3,7 @@
 ``adgt/__init__`` re-exports its names lazily (module ``__getattr__``) and the command line
 builds only the parser of the command it runs; these tests check that nothing public changed
 (every documented name, the submodules as attributes, the functions ``adgt.simulate`` and
-``adgt.sensitivity`` that share their module's name, every command's options) and that the
+``adgt.sensitivity`` beside their modules, every command's options) and that the
 heavy dependencies stay out of the processes that do not need them.
 """
 
@@ -43,14 +43,14 @@ def test_every_exported_name_is_its_modules_object():
     assert set(adgt._MODULE_OF) <= set(adgt.__all__) <= set(dir(adgt))
 
 
-def test_functions_named_like_their_module_stay_functions():
-    code = ("import adgt\nfrom adgt.sensitivity import with_weight\nimport adgt.simulate\n"
+def test_importing_the_modules_keeps_the_functions():
+    code = ("import adgt\nfrom adgt.sensitivities import with_weight\nimport adgt.simulation\n"
             "print(callable(adgt.sensitivity), callable(adgt.simulate), "
             "adgt.sensitivity.__module__, adgt.simulate.__module__, "
-            "type(adgt.bounds).__name__)")
+            "type(adgt.bounds).__name__, type(adgt).__name__)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=ROOT).stdout.split()
-    assert out == ["True", "True", "adgt.sensitivity", "adgt.simulate", "module"]
+    assert out == ["True", "True", "adgt.sensitivities", "adgt.simulation", "module", "module"]
 
 
 def test_unknown_attribute_raises_attribute_error():
@@ -85,6 +85,6 @@ def test_solve_imports_no_module_of_other_commands(tmp_path):
                             "with contextlib.redirect_stdout(io.StringIO()):\n"
                             f"    assert cli.main(['solve', {str(model)!r}]) == 0")
     assert not loaded & {"adgt.plots", "adgt.export", "adgt.explorer", "adgt.convert",
-                         "adgt.studies", "adgt.sensitivity", "adgt.simulate", "adgt.generators",
+                         "adgt.studies", "adgt.sensitivities", "adgt.simulation", "adgt.generators",
                          "matplotlib", "cvxpy"}
     assert "adgt.evaluation" in loaded  # the equilibrium check ran

@@ -11,7 +11,7 @@ import pytest
 
 import adgt
 from adgt.policy import equilibrium_policies
-from adgt.simulate import simulate
+from adgt.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"

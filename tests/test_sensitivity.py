@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 import adgt
 from adgt.cli import main
 from adgt.errors import ModelError
-from adgt.sensitivity import stage_traversals, with_weight
+from adgt.sensitivities import stage_traversals, with_weight
 
 TOL = 1e-10
 

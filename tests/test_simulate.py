@@ -20,7 +20,7 @@ from adgt.policy import (
     security_policy,
     stay_policy,
 )
-from adgt.simulate import monte_carlo, simulate
+from adgt.simulation import monte_carlo, simulate
 from adgt.state_space import JointStateGraph
 
 ROOT = Path(__file__).resolve().parents[1]

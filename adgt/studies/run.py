@@ -139,7 +139,7 @@ def _level_columns(sol: Any, state: tuple[int, int, int], robots: int) -> dict:
 
 def _top_gradients(sol: Any) -> dict:
     """The sensitivity columns of a case's full-ammo row."""
-    from ..sensitivity import sensitivity
+    from ..sensitivities import sensitivity
 
     sens = sensitivity(sol, directional=False)
     top = "; ".join(f"{d['from']}->{d['to']}@{d['graph']}={d['dvalue']:.6g}"
