@@ -18,12 +18,15 @@ graph k, distances add over robots: :math:`D_k(p) = \\sum_m d_{G^k}(p_m, N)`.
 
 from __future__ import annotations
 
+import warnings
+
 import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
+from .errors import ModelWarning
 from .model import Model
 from .state_space import JointStateGraph, count_joint_positions
 
@@ -34,6 +37,7 @@ __all__ = [
     "lower_bound",
     "ammo_zero_values",
     "worst_case_distances",
+    "check_discount",
     "discount_condition",
     "red_security_exponent",
     "red_security_scores",
@@ -233,6 +237,22 @@ def discount_condition(model: Model) -> tuple[bool, float]:
         return True, 0.0
     threshold = 1.0 - model.C_min / d_max
     return bool(model.discount >= threshold), threshold
+
+
+def check_discount(model: Model) -> None:
+    """Warn (:class:`~adgt.errors.ModelWarning`) when the discount condition of the paper
+    fails (:func:`discount_condition`; never for :math:`\\gamma = 1`)."""
+    if model.discount >= 1.0:
+        return
+    holds, threshold = discount_condition(model)
+    if not holds:
+        warnings.warn(
+            f"discount: gamma = {model.discount!r} < 1 - C_min/d_max = {threshold:.12g}; "
+            "the lower bound J_lower and the guarantee that blue reaches the goal "
+            "(Theorems 2 and 3) may not hold",
+            ModelWarning,
+            stacklevel=2,
+        )
 
 
 def ammo_zero_values(game: JointStateGraph) -> NDArray[np.float64]:

@@ -23,11 +23,40 @@ from .report import evaluation_text, to_json
 __all__ = ["build_parser", "library_default", "main"]
 
 EXIT_OK, EXIT_UNCERTIFIED, EXIT_USAGE = 0, 1, 2
+#: Cap on the length of the play that ``adgt draw --what trajectory`` samples.
+DRAW_MAX_STEPS = 200
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # argparse's usage errors: one line, exit 2
         self.exit(EXIT_USAGE, f"adgt: error: {message}\n")
+
+
+def _uncertified(sol: Any, max_iter: int | None) -> str:
+    """Why a solve is not certified, with its bracket at the start state (full precision):
+    the bracket could not be proved, or it did not close (within ``--max-iter max_iter``
+    when this command ran the solve)."""
+    lo, up = sol.interval()
+    if not sol.stage_stats.get("verified", True):
+        why = "the bracket could not be proved"
+    else:
+        why = "the value bracket did not close"
+        if max_iter is not None:
+            why += f" within --max-iter {max_iter}"
+    return f"{why}: value in [{lo!r}, {up!r}]"
+
+
+@contextlib.contextmanager
+def _as_flag(parameter: str, flag: str):
+    """Name a library error about ``parameter`` after the command's ``flag`` (the library
+    names its parameters, the command line its options)."""
+    try:
+        yield
+    except OptionError as exc:
+        text = str(exc)
+        if not text.startswith(f"{parameter}: "):
+            raise
+        raise OptionError(f"{flag}: {text[len(parameter) + 2:]}") from None
 
 
 def _discount(text: str) -> Any:
@@ -130,8 +159,10 @@ def _add_validate(sub) -> None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from .bounds import check_discount
+
     model = load_with_overrides(args)
-    model.check_discount()
+    check_discount(model)
     print(f"{args.model}: valid model '{model.name}': {model.num_nodes} nodes, "
           f"{len(model.edges)} edges (loops included), {model.num_graphs} graphs, "
           f"{model.robots} robot(s), ammo {model.ammo}, discount {model.discount:.10g}")
@@ -168,7 +199,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     if states is not None:
         from .tables import write_states
 
-        write_states(sol, states)
+        with _as_flag("path", "--states"):
+            write_states(sol, states)
         print(f"wrote {states}: {sol.game.num_states} states", file=sys.stderr)
     check = None
     if sol.converged and not getattr(args, "no_check", False):
@@ -194,10 +226,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
                   f"{check.red_best_response:.10g}, blue {check.blue_best_response:.10g})")
             print(f"goal reached:    probability {check.goal_probability:.12g}")
     if not sol.converged:
-        lo, up = sol.interval()
-        why = ("the bracket could not be proved" if not sol.stage_stats.get("verified", True)
-               else f"the value bracket did not close within --max-iter {args.max_iter}")
-        print(f"adgt: error: {why}: value in [{lo!r}, {up!r}]", file=sys.stderr)
+        print(f"adgt: error: {_uncertified(sol, args.max_iter)}", file=sys.stderr)
         return EXIT_UNCERTIFIED
     return EXIT_OK
 
@@ -341,10 +370,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         _write_text(args.out, text + "\n")
         print(f"wrote {args.out}: {sol.game.num_states} states", file=sys.stderr)
     if not sol.converged:
-        lo, up = sol.interval()
-        why = ("the bracket could not be proved" if not sol.stage_stats.get("verified", True)
-               else f"the value bracket did not close within --max-iter {args.max_iter}")
-        print(f"adgt: error: {why}: value in [{lo!r}, {up!r}]", file=sys.stderr)
+        print(f"adgt: error: {_uncertified(sol, args.max_iter)}", file=sys.stderr)
         return EXIT_UNCERTIFIED
     return EXIT_OK
 
@@ -369,9 +395,7 @@ def _policies_from_args(args: argparse.Namespace):
     if "equilibrium" in (args.blue, args.red):
         sol = solve_from_args(args)
         if not sol.converged:
-            lo, up = sol.interval()
-            raise _Uncertified(f"the value bracket did not close within --max-iter "
-                               f"{args.max_iter}: value in [{lo:.12g}, {up:.12g}]")
+            raise _Uncertified(_uncertified(sol, args.max_iter))
         game = sol.game
     else:
         model = load_with_overrides(args)
@@ -631,9 +655,7 @@ def _cmd_sensitivity(args: argparse.Namespace) -> int:
 
     sol = solve_from_args(args)
     if not sol.converged:
-        lo, up = sol.interval()
-        print(f"adgt: error: the value bracket did not close within --max-iter "
-              f"{args.max_iter}: value in [{lo:.12g}, {up:.12g}]", file=sys.stderr)
+        print(f"adgt: error: {_uncertified(sol, args.max_iter)}", file=sys.stderr)
         return EXIT_UNCERTIFIED
     sens = sensitivity(sol, directional=None if args.directional else False)
     if args.json:
@@ -665,7 +687,8 @@ def _add_draw(sub) -> None:
 def _cmd_draw(args: argparse.Namespace) -> int:
     from .plots import check_output_path, draw, save_figure
 
-    check_output_path(args.out)  # refuse a bad file name before solving
+    with _as_flag("path", "--out"):
+        check_output_path(args.out)  # refuse a bad file name before solving
     sol = None
     if args.what == "model":
         model = load_with_overrides(args)
@@ -673,15 +696,31 @@ def _cmd_draw(args: argparse.Namespace) -> int:
         sol = solve_from_args(args)
         model = sol.model
         if not sol.converged:
-            lo, up = sol.interval()
-            print(f"adgt: error: the value bracket did not close within --max-iter "
-                  f"{args.max_iter}: value in [{lo:.12g}, {up:.12g}]; nothing drawn",
+            print(f"adgt: error: {_uncertified(sol, args.max_iter)}; nothing drawn",
                   file=sys.stderr)
             return EXIT_UNCERTIFIED
-    save_figure(draw(args.what, model, sol, seed=args.seed, layout=args.layout), args.out,
-                dpi=args.dpi)
+    fig = draw(args.what, model, _draw_data(args.what, sol, args.seed), seed=args.seed,
+               layout=args.layout)
+    with _as_flag("path", "--out"):
+        save_figure(fig, args.out, dpi=args.dpi)
     print(f"{args.out}: {args.what} of model '{model.name}'")
     return EXIT_OK
+
+
+def _draw_data(what: str, sol: Any, seed: int) -> Any:
+    """What ``adgt draw --what`` draws besides the model: the solution, a play of its
+    equilibrium sampled with ``seed`` (at most 200 steps), or the value's derivatives."""
+    if what == "trajectory":
+        from .policy import equilibrium_policies
+        from .simulation import simulate
+
+        blue, red = equilibrium_policies(sol)
+        return simulate(sol.game, blue, red, seed=seed, max_steps=DRAW_MAX_STEPS)
+    if what == "sensitivity":
+        from .sensitivities import sensitivity
+
+        return sensitivity(sol, directional=False)
+    return sol
 
 
 # ---------------------------------------------------------------------- report
@@ -734,9 +773,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     print(f"{args.out}: explorer of model '{sol.model.name}', {c['embedded']} of {c['total']} "
           f"states embedded, {len(text.encode()) / 1024:.0f} KiB")
     if not sol.converged:
-        lo, up = sol.interval()
-        print(f"adgt: error: the value bracket did not close: value in [{lo:.12g}, {up:.12g}] "
-              "(the page says so)", file=sys.stderr)
+        print(f"adgt: error: {_uncertified(sol, None)} (the page says so)", file=sys.stderr)
         return EXIT_UNCERTIFIED
     return EXIT_OK
 

@@ -296,7 +296,7 @@ def read_graph(path: str | Path, fmt: str, *, weights: Sequence[str] = (),
     import networkx as nx
 
     if fmt not in GRAPH_FORMATS:
-        raise OptionError(f"--format: unknown format {fmt!r}; choose one of "
+        raise OptionError(f"fmt: unknown format {fmt!r}; choose one of "
                           f"{', '.join(GRAPH_FORMATS)}")
     p = Path(path)
     if not p.is_file():

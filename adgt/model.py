@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import difflib
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -123,30 +123,6 @@ class Model:
         if problems or model is None:
             raise ModelError(problems or ["model: invalid"], source=source)
         return model
-
-    @classmethod
-    def from_networkx(cls, G: Any, *, weights: str | Sequence[str], goal: Node, start: Any,
-                      **options: Any) -> Model:
-        """A model from a networkx ``DiGraph`` (or ``Graph``: both directions).
-
-        ``weights`` names one edge attribute per graph; the other options are those of
-        :func:`adgt.convert.from_networkx`. Validated like a YAML model (same messages).
-        """
-        from .convert import from_networkx  # lazy: convert imports model
-
-        return from_networkx(G, weights=weights, goal=goal, start=start, **options)
-
-    @classmethod
-    def from_arrays(cls, W: Any, *, goal: Node | None = None, start: Any = None,
-                    **options: Any) -> Model:
-        """A model from the weight matrices :math:`W^1..W^K`, shape (K, N, N).
-
-        ``inf`` or ``nan`` is no edge; ``labels`` (default ``1..N``), ``graphs`` and the other
-        options are those of :func:`adgt.convert.from_arrays`. Validated like a YAML model.
-        """
-        from .convert import from_arrays
-
-        return from_arrays(W, goal=goal, start=start, **options)
 
     def with_(self, **overrides: Any) -> Model:
         """Return a copy with some YAML keys overridden, validated like a new model.
@@ -331,27 +307,6 @@ class Model:
         from .display import model_html  # lazy: display draws with plots
 
         return model_html(self)
-
-    def discount_condition(self) -> tuple[bool, float]:
-        """Whether :math:`\\gamma \\ge 1 - C_{min}/d_{max}` holds: see
-        :func:`adgt.bounds.discount_condition` (it needs the shortest paths of the bounds)."""
-        from .bounds import discount_condition  # lazy: bounds is a layer above the model
-
-        return discount_condition(self)
-
-    def check_discount(self) -> None:
-        """Warn (``ModelWarning``) when the discount condition of the paper fails."""
-        if self.discount >= 1.0:
-            return
-        holds, threshold = self.discount_condition()
-        if not holds:
-            warnings.warn(
-                f"discount: gamma = {self.discount!r} < 1 - C_min/d_max = {threshold:.12g}; "
-                "the lower bound J_lower and the guarantee that blue reaches the goal "
-                "(Theorems 2 and 3) may not hold",
-                ModelWarning,
-                stacklevel=2,
-            )
 
 
 def _digraph(num_nodes: int, edges: Any, W: NDArray[np.float64] | None = None) -> nx.DiGraph:

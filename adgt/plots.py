@@ -45,7 +45,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .result import SolveResult
 
 __all__ = [
-    "FORMATS",
+    "IMAGE_FORMATS",
     "LAYOUTS",
     "WHATS",
     "TrajectoryStep",
@@ -1009,40 +1009,40 @@ def draw_trajectory(model: Model, trajectory: Any, *, times: Sequence[int] | Non
 # ---------------------------------------------------------------------------- one entry point
 #: What :func:`draw` can draw (``adgt draw --what``).
 WHATS = ("model", "policy", "trajectory", "sensitivity")
-#: File formats :func:`save_figure` writes, by extension.
-FORMATS = ("png", "svg", "pdf")
+#: Image formats :func:`save_figure` writes, by extension.
+IMAGE_FORMATS = ("png", "svg", "pdf")
 
 
 def check_output_path(path: str) -> str:
     """Return the format of an output file name (its extension), or raise OptionError."""
     ext = str(path).rsplit(".", 1)[-1].lower() if "." in str(path) else ""
-    if ext not in FORMATS:
-        raise OptionError(f"--out: {path!r} must end in one of "
-                          f"{', '.join('.' + f for f in FORMATS)}")
+    if ext not in IMAGE_FORMATS:
+        raise OptionError(f"path: {path!r} must end in one of "
+                          f"{', '.join('.' + f for f in IMAGE_FORMATS)}")
     return ext
 
 
-def draw(what: str, model: Model, sol: SolveResult | None = None, *, seed: int = 0,
-         layout: str = "layered", max_steps: int = 200) -> Figure:
-    """Draw one of :data:`WHATS`, as ``adgt draw --what`` does.
+def draw(what: str, model: Model, data: Any = None, *, seed: int = 0,
+         layout: str = "layered") -> Figure:
+    """Draw one of :data:`WHATS` from data the caller computed, as ``adgt draw --what`` does.
 
     Parameters
     ----------
     what : {"model", "policy", "trajectory", "sensitivity"}
         ``"model"``: :func:`draw_model`; ``"policy"``: :func:`draw_policy` at the start state;
-        ``"sensitivity"``: :func:`draw_sensitivity` of :func:`adgt.sensitivity`;
-        ``"trajectory"``: one play of the equilibrium strategies sampled with ``seed``
-        (:func:`adgt.simulation.simulate`), drawn by :func:`draw_trajectory`.
+        ``"trajectory"``: :func:`draw_trajectory`; ``"sensitivity"``:
+        :func:`draw_sensitivity`.
     model : Model
         The scenario.
-    sol : SolveResult, optional
-        Its solution; required for ``"policy"`` and ``"trajectory"``.
+    data : SolveResult, Trajectory or Sensitivity, optional
+        What is drawn besides the model: the solution (``"policy"``), a play
+        (``"trajectory"``, e.g. :func:`adgt.simulation.simulate` of the equilibrium) or the
+        value's derivatives (``"sensitivity"``, :func:`adgt.sensitivity`); unused for
+        ``"model"``.
     seed : int
-        Seed of the sampled play (and of the spring layout).
+        Seed of the spring layout.
     layout : {"layered", "spring"}
         Node layout.
-    max_steps : int
-        Cap on the length of the sampled play.
 
     Returns
     -------
@@ -1051,26 +1051,22 @@ def draw(what: str, model: Model, sol: SolveResult | None = None, *, seed: int =
     Raises
     ------
     OptionError
-        For an unknown ``what``, or a missing solution.
+        For an unknown ``what``, or missing data.
     """
     if what not in WHATS:
         raise OptionError(f"what: unknown picture {what!r}; choose one of {', '.join(WHATS)}")
     if what == "model":
         return draw_model(model, layout=layout, seed=seed)
-    if sol is None:
-        raise OptionError(f"what: drawing the {what} needs a solution (sol=adgt.solve(model))")
+    if data is None:
+        needs = {"policy": "a SolveResult (adgt.solve(model))",
+                 "trajectory": "a trajectory (adgt.simulate)",
+                 "sensitivity": "a Sensitivity (adgt.sensitivity)"}[what]
+        raise OptionError(f"data: drawing the {what} needs {needs}")
     if what == "policy":
-        return draw_policy(sol, layout=layout, seed=seed)
+        return draw_policy(data, layout=layout, seed=seed)
     if what == "sensitivity":
-        from .sensitivities import sensitivity
-
-        return draw_sensitivity(sensitivity(sol, directional=False), layout=layout, seed=seed)
-    from .policy import equilibrium_policies
-    from .simulation import simulate
-
-    blue, red = equilibrium_policies(sol)
-    run = simulate(sol.game, blue, red, seed=seed, max_steps=max_steps)
-    return draw_trajectory(sol.model, run, layout=layout, seed=seed)
+        return draw_sensitivity(data, layout=layout, seed=seed)
+    return draw_trajectory(model, data, layout=layout, seed=seed)
 
 
 def save_figure(fig: Figure, path: str, *, dpi: int = 150) -> None:
@@ -1079,7 +1075,7 @@ def save_figure(fig: Figure, path: str, *, dpi: int = 150) -> None:
     Raises
     ------
     OptionError
-        If the extension is not one of :data:`FORMATS`.
+        If the extension is not one of :data:`IMAGE_FORMATS`.
     """
     fmt = check_output_path(path)
     try:

@@ -52,7 +52,13 @@ from ._brackets import (
     strategy_policies,
     value_floor,
 )
-from .bounds import ammo_zero_values, lower_bound, upper_bound, worst_case_distances
+from .bounds import (
+    ammo_zero_values,
+    check_discount,
+    lower_bound,
+    upper_bound,
+    worst_case_distances,
+)
 from .certify import (
     cost_roundings,
     inflate_lower,
@@ -557,7 +563,7 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     _check_options(method, solver, tol, max_iter, workers)
     # refuse before building (issue 7)
     check_resources(model, reduce=reduce, game=game, workers=workers)
-    model.check_discount()
+    check_discount(model)
     t0 = time.perf_counter()
     if game is None:
         game = JointStateGraph.from_model(model, reduce=reduce, workers=workers)

@@ -124,19 +124,19 @@ def write_states(sol: SolveResult, path: str | os.PathLike[str], *, top: int = 3
     ------
     OptionError
         For another suffix, a missing pandas/pyarrow for Parquet, or a file that cannot be
-        written (the message names ``--states``).
+        written (the message names ``path``).
     """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in STATE_FORMATS:
-        raise OptionError(f"--states: expected a file name ending in .csv or .parquet, "
+        raise OptionError(f"path: expected a file name ending in .csv or .parquet, "
                           f"got {str(path)!r}")
     if suffix == ".parquet":
         try:
             import pandas  # noqa: F401
             import pyarrow  # noqa: F401
         except ImportError:
-            raise OptionError("--states: writing Parquet needs pandas and pyarrow "
+            raise OptionError("path: writing Parquet needs pandas and pyarrow "
                               "(pip install 'adgt[pandas]'); or write a .csv") from None
     cols = state_table(sol, top=top)
     try:
@@ -150,5 +150,5 @@ def write_states(sol: SolveResult, path: str | os.PathLike[str], *, top: int = 3
 
             pd.DataFrame(cols, columns=list(COLUMNS)).to_parquet(path, index=False)
     except OSError as exc:
-        raise OptionError(f"--states: cannot write {str(path)!r} ({exc.strerror})") from None
+        raise OptionError(f"path: cannot write {str(path)!r} ({exc.strerror})") from None
     return path

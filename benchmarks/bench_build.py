@@ -5,7 +5,7 @@ and M robots, one fresh subprocess per (N, M) times each phase in order: generat
 specification, validating it into a model (``Model.from_dict``), the dense weights
 ``Model.W``, the discount condition, the joint state graph (``JointStateGraph.from_model``),
 its count-only twin (``count_joint_game``), the bounds (blue's, red's, the ammo-0 values),
-``position_indices`` on every position, ``Model.from_networkx`` and the paper's random
+``position_indices`` on every position, ``adgt.from_networkx`` and the paper's random
 generator on N nodes at a sparse edge probability (6 / N). Each phase reports wall and CPU
 seconds and how much it raised the process's peak resident memory (``ru_maxrss``).
 
@@ -41,6 +41,7 @@ def run_one(rows: int, cols: int, robots: int, ammo: int, workers: int = 1) -> N
     import numpy as np
 
     from adgt import bounds, generators
+    from adgt.convert import from_networkx
     from adgt.model import Model
     from adgt.state_space import JointStateGraph, count_joint_game
 
@@ -61,13 +62,13 @@ def run_one(rows: int, cols: int, robots: int, ammo: int, workers: int = 1) -> N
     model = phase("load", lambda: Model.from_dict(spec))
     if robots == 1:
         phase("W", lambda: model.W)
-        phase("discount", model.discount_condition)
+        phase("discount", lambda: bounds.discount_condition(model))
         G = nx.DiGraph()
         G.add_nodes_from(model.nodes)
         for (a, b), w in zip(model.edges.tolist(), model.weights.tolist(), strict=True):
             if a != b:
                 G.add_edge(model.nodes[a], model.nodes[b], **{f"w{k}": x for k, x in enumerate(w)})
-        phase("from_networkx", lambda: Model.from_networkx(
+        phase("from_networkx", lambda: from_networkx(
             G, weights=["w0", "w1", "w2"], goal=model.nodes[model.goal],
             start=model.nodes[model.start_positions[0]], wait_cost=1, ammo=ammo))
         n = rows * cols

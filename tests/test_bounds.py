@@ -109,5 +109,5 @@ def test_policy_picks_a_maximiser_of_the_bound(robots, reduce):
 def test_discount_condition_lives_in_bounds(two_branches):
     m = two_branches.with_(discount=0.5)
     holds, threshold = discount_condition(m)
-    assert (holds, threshold) == m.discount_condition()  # the Model method only delegates
+    assert not hasattr(m, "discount_condition") and not hasattr(m, "check_discount")
     assert not holds and threshold == pytest.approx(1 - 1 / 12)

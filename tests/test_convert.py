@@ -49,7 +49,7 @@ def city_graph() -> nx.DiGraph:
 
 def test_from_networkx_equals_yaml():
     ref = adgt.loads_model(YAML)
-    m = adgt.Model.from_networkx(city_graph(), weights=["day", "night"], goal=4, start=1,
+    m = adgt.from_networkx(city_graph(), weights=["day", "night"], goal=4, start=1,
                                  **OPTIONS)
     same_model(m, ref)
     assert adgt.solve(m).value() == pytest.approx(adgt.solve(ref).value(), rel=1e-12)
@@ -60,7 +60,7 @@ def test_undirected_graph_is_both_directions():
     H = nx.Graph()
     H.add_edge("a", "b", w=2)
     H.add_edge("b", "c", w=3)
-    m = adgt.Model.from_networkx(H, weights="w", goal="c", start="a")
+    m = adgt.from_networkx(H, weights="w", goal="c", start="a")
     W = m.W[0]
     a, b, c = (m.node_index(x) for x in "abc")
     assert W[a, b] == W[b, a] == 2 and W[b, c] == 3 and W[c, b] == np.inf  # c: goal, dropped
@@ -71,14 +71,14 @@ def test_from_arrays_equals_yaml():
     ref = adgt.loads_model(YAML)
     W = ref.W.copy()
     W[1][np.isinf(W[1])] = np.nan  # nan is "no edge" too
-    m = adgt.Model.from_arrays(W, labels=ref.nodes, graphs=["day", "night"], goal=4, start=1,
+    m = adgt.from_arrays(W, labels=ref.nodes, graphs=["day", "night"], goal=4, start=1,
                                ammo=1, robots=2)
     same_model(m, ref)
 
 
 def test_from_arrays_defaults_are_the_papers():
     inf = np.inf
-    m = adgt.Model.from_arrays([[[1, 2, 5], [inf, 1, 1], [inf, inf, 0]]])
+    m = adgt.from_arrays([[[1, 2, 5], [inf, 1, 1], [inf, inf, 0]]])
     assert m.nodes == (1, 2, 3) and m.nodes[m.goal] == 3 and m.start_positions == (0,)
     assert m.graphs == ("g1",)
 
@@ -96,7 +96,7 @@ def test_bad_inputs_get_the_yaml_messages():
     del G[3][4]["night"]
     yaml_msg = "weights[1]: must be a finite number, got None"
     assert _message(lambda: adgt.Model.from_dict(bad)) == f"edges[3].{yaml_msg}"
-    assert _message(lambda: adgt.Model.from_networkx(G, weights=["day", "night"], goal=4,
+    assert _message(lambda: adgt.from_networkx(G, weights=["day", "night"], goal=4,
                                                      start=1, **OPTIONS)) \
         == f"edges[4].{yaml_msg} (edge 3 -> 4, attribute 'night')"
 
@@ -106,30 +106,30 @@ def test_bad_inputs_get_the_yaml_messages():
     G[1][2]["day"] = -2
     msg = "edges[0].weights[0]: negative weight -2 (edge costs must be >= 0)"
     assert _message(lambda: adgt.Model.from_dict(bad)) == msg
-    assert _message(lambda: adgt.Model.from_networkx(G, weights=["day", "night"], goal=4,
+    assert _message(lambda: adgt.from_networkx(G, weights=["day", "night"], goal=4,
                                                      start=1, **OPTIONS)) == \
         msg + " (edge 1 -> 2, attribute 'day')"
     W = adgt.loads_model(YAML).W
     W[0, 0, 1] = -2
     assert "negative weight -2.0 (edge costs must be >= 0)" in _message(
-        lambda: adgt.Model.from_arrays(W, goal=4))
+        lambda: adgt.from_arrays(W, goal=4))
 
     bad = yaml.safe_load(YAML)
     bad["goal"] = 9
     assert _message(lambda: adgt.Model.from_dict(bad)) == _message(
-        lambda: adgt.Model.from_networkx(city_graph(), weights=["day", "night"], goal=9,
+        lambda: adgt.from_networkx(city_graph(), weights=["day", "night"], goal=9,
                                          start=1, **OPTIONS)) == \
         "goal: 9 is not a node of any edge"
 
-    assert _message(lambda: adgt.Model.from_networkx(city_graph(), weights=["day", "nite"],
+    assert _message(lambda: adgt.from_networkx(city_graph(), weights=["day", "nite"],
                                                      goal=4, start=1)) == \
         "weights[1]: no edge has the attribute 'nite' (edge attributes: day, night)"
-    assert _message(lambda: adgt.Model.from_arrays(np.ones((2, 3, 4)))) == \
+    assert _message(lambda: adgt.from_arrays(np.ones((2, 3, 4)))) == \
         "W: expected an array of shape (K, N, N) (or (N, N) for K = 1), got shape (2, 3, 4)"
     W = adgt.loads_model(YAML).W
     W[1, 0, 1] = np.inf
-    assert "(the K graphs share their edges)" in _message(lambda: adgt.Model.from_arrays(W))
-    assert _message(lambda: adgt.Model.from_networkx(nx.MultiDiGraph([(1, 2)]), weights="w",
+    assert "(the K graphs share their edges)" in _message(lambda: adgt.from_arrays(W))
+    assert _message(lambda: adgt.from_networkx(nx.MultiDiGraph([(1, 2)]), weights="w",
                                                      goal=2, start=1)).startswith(
         "graph: multigraphs are not supported")
 

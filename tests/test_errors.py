@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 import adgt
+from adgt.bounds import check_discount
 from adgt.cli import main
 from adgt.scenario import MAX_MODEL_BYTES, loads_model
 
@@ -230,7 +231,7 @@ def test_warning_discount_condition():
     m = adgt.Model.from_dict(spec(discount=0.5))
     with pytest.warns(adgt.ModelWarning, match=r"discount: gamma = 0.5 < 1 - C_min/d_max = "
                                                r".*Theorems 2 and 3"):
-        m.check_discount()
+        check_discount(m)
 
 
 # ---------------------------------------------------------------------- model API

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 import adgt
 from adgt.best_response import blue_best_response, red_best_response
-from adgt.bounds import ammo_zero_values, lower_bound, upper_bound
+from adgt.bounds import ammo_zero_values, check_discount, lower_bound, upper_bound
 from adgt.cli import main
 from adgt.errors import ModelWarning, OptionError, PolicyError
 from adgt.evaluation import check_equilibrium, evaluate, exploitability, named_policies
@@ -181,7 +181,7 @@ def test_partial_goal_probability_with_discount():
     # from 1 go to 2 or 3 with 1/2 each; 3 waits forever
     pol = blue_from_robot_table(game, {1: {2: 0.5, 3: 0.5}, 2: 4, 3: 3})
     with pytest.warns(ModelWarning):
-        game.model.check_discount()
+        check_discount(game.model)
     ev = evaluate(game, pol, stay_policy(game))
     assert ev.probability() == pytest.approx(0.5)
     assert ev.value(([3], "g1", 1)) == pytest.approx(10.0)  # 1 / (1 - 0.9)

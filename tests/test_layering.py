@@ -56,10 +56,6 @@ LAYERS: list[list[str]] = [
 
 #: Lazy imports (inside a function) of a higher layer, each with the reason it is allowed.
 LAZY_UPWARD: dict[tuple[str, str], str] = {
-    ("model", "convert"): "Model.from_networkx / from_arrays: constructors as classmethods; "
-                          "convert builds the specification and calls Model.from_dict",
-    ("model", "bounds"): "Model.discount_condition: a public method kept as a one-line "
-                         "delegate to bounds.discount_condition (it needs shortest paths)",
     ("model", "display"): "Model._repr_html_: the Jupyter view draws with plots",
     ("result", "display"): "SolveResult._repr_html_: the Jupyter view",
     ("result", "explorer"): "SolveResult.to_html: a thin wrapper of explorer.write_html",

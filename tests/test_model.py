@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import adgt
+from adgt.bounds import check_discount, discount_condition
 from adgt.scenario import dumps_model, loads_model
 
 BASE = {
@@ -104,13 +105,13 @@ def test_zero_weight_refused_at_discount_1_warned_below():
 
 def test_discount_condition_warning():
     m = adgt.Model.from_dict(spec(discount=0.5))
-    holds, threshold = m.discount_condition()
+    holds, threshold = discount_condition(m)
     assert not holds and threshold == pytest.approx(1 - 1 / 12)
     with pytest.warns(adgt.ModelWarning, match="Theorems 2 and 3"):
-        m.check_discount()
+        check_discount(m)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        adgt.Model.from_dict(BASE).check_discount()
+        check_discount(adgt.Model.from_dict(BASE))
 
 
 def test_everything_reported_at_once():

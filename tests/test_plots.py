@@ -24,6 +24,8 @@ from adgt.plots import (  # noqa: E402
     node_layout,
     trajectory_steps,
 )
+from adgt.policy import equilibrium_policies  # noqa: E402
+from adgt.simulation import simulate  # noqa: E402
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 
@@ -183,9 +185,11 @@ def test_trajectory_steps_normalises_and_refuses() -> None:
 
 
 def test_draw_trajectory_of_a_simulated_play(mixing_sol) -> None:
-    fig = draw("trajectory", mixing_sol.model, mixing_sol, seed=0)
+    blue, red = equilibrium_policies(mixing_sol)
+    run = simulate(mixing_sol.game, blue, red, seed=0, max_steps=200)
+    fig = draw("trajectory", mixing_sol.model, run, seed=0)
     assert "a play" in fig.get_suptitle()
-    with pytest.raises(OptionError, match="needs a solution"):
+    with pytest.raises(OptionError, match="data: drawing the policy needs a SolveResult"):
         draw("policy", mixing_sol.model)
     with pytest.raises(OptionError, match="unknown picture"):
         draw("movie", mixing_sol.model, mixing_sol)
