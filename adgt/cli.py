@@ -18,7 +18,7 @@ from typing import Any
 
 from . import __version__
 from .errors import AdgtError, ConvergenceWarning, OptionError
-from .report import evaluation_text, to_json
+from .summary import evaluation_text, to_json
 
 __all__ = ["build_parser", "library_default", "main"]
 

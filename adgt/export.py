@@ -47,9 +47,9 @@ import numpy as np
 from ._brackets import relative_gap, strategy_policies, value_floor
 from .errors import ModelError, PolicyError
 from .model import Model
-from .report import to_json
 from .result import SolveResult
 from .state_space import JointStateGraph
+from .summary import to_json
 
 __all__ = [
     "FORMATS",

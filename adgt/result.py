@@ -4,7 +4,7 @@ The result holds the values (the certified bracket and the paper's bounds) and b
 strategies as policy objects (:class:`~adgt.policy.BluePolicy`,
 :class:`~adgt.policy.RedPolicy`, exactly the solver's arrays); states are addressed through
 the game (:meth:`~adgt.state_space.JointStateGraph.state_index`). Text and JSON formatting
-live in :mod:`adgt.report`.
+live in :mod:`adgt.summary`.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 from .errors import AdgtError, PolicyError
 from .model import Model
 from .policy import BluePolicy, RedPolicy
-from .report import summary_text
 from .state_space import JointStateGraph, State
+from .summary import summary_text
 
 __all__ = ["SolveResult", "State"]
 
@@ -231,7 +231,7 @@ class SolveResult:
         }
 
     def summary(self, state: State | None = None) -> str:
-        """A readable multi-line summary at a state: :func:`adgt.report.summary_text`."""
+        """A readable multi-line summary at a state: :func:`adgt.summary.summary_text`."""
         return summary_text(self.to_dict(state), self.model.description)
 
     def to_html(self, path: str | os.PathLike[str], **options: Any) -> Path:

@@ -31,7 +31,7 @@ API = ROOT / "docs" / "api.md"
 
 #: Lowest layer first. A module may import the modules of the layers below its own.
 LAYERS: list[list[str]] = [
-    ["errors", "_values", "report", "_certify_kernels",   # no adgt imports
+    ["errors", "_values", "summary", "_certify_kernels",  # no adgt imports
      "_evaluation_kernels", "_state_space_kernels", "matrix_games._kernels",
      "matrix_games.solution"],
     ["model"],                                            # the validated scenario
@@ -209,6 +209,15 @@ def diagram_layers() -> list[list[str]]:
         pending = ""
         rows.append([n.strip() for n in names.split("·")])
     return rows[::-1]
+
+
+def test_best_responses_below_the_solver_and_its_checks_above():
+    """Chains and linear solves under the best responses, which the solver's polish uses;
+    the evaluation of strategies and the equilibrium check of a solve above the solver."""
+    layer = layer_of()
+    order = ["_markov", "best_response", "polish", "shapley", "evaluation"]
+    assert [layer[m] for m in order] == sorted({layer[m] for m in order}), order
+    assert layer["_brackets"] < layer["polish"] and layer["result"] < layer["polish"]
 
 
 def test_the_docs_diagram_matches_the_layers():

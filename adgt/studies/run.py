@@ -42,7 +42,7 @@ from typing import IO, Any
 
 from .._values import is_int as _is_int
 from ..errors import ConvergenceWarning, ModelWarning, OptionError
-from ..report import to_json
+from ..summary import to_json
 from .cases import Case, Study, load_study
 from .table import (
     FAILED,

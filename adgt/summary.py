@@ -1,4 +1,4 @@
-"""Reports of results: strict JSON (RFC 8259) and the text summaries of the CLI.
+"""Text summaries of results: strict JSON (RFC 8259) and the readable text of the CLI.
 
 The result objects build plain dictionaries (``SolveResult.to_dict``, ``Evaluation.to_dict``,
 ...); this module turns them into text: :func:`to_json` for machines, :func:`summary_text`
@@ -6,7 +6,7 @@ The result objects build plain dictionaries (``SolveResult.to_dict``, ``Evaluati
 nothing else of adgt, so every layer may use it.
 
 JSON has no infinity and no NaN. ``json.dumps`` would write ``Infinity``/``NaN``, which
-``jq``, JavaScript's ``JSON.parse`` and strict parsers reject, so every report goes through
+``jq``, JavaScript's ``JSON.parse`` and strict parsers reject, so every JSON output goes through
 :func:`json_safe`: a non-finite number becomes ``null`` and, inside an object, a sibling key
 ``"<key>_note"`` says what it was (``"infinite"``, ``"-infinite"`` or ``"not a number"``).
 """
