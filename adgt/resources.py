@@ -98,8 +98,7 @@ CHUNK_ACTIONS = 1 << 20
 #: hundred bytes per joint action of one block (checked against the budget by
 #: :func:`polish_fits`), so this limit is about time: measured (``docs/performance.md``) the
 #: polish took 1.6 times the value iteration at 16.5 M choices (10 s) and 2.1 times at 57 M
-#: (31 s). It stays at 20 M, the value it had when the best-response MDPs were built over all
-#: the choices at once: above it the polish would cost ``adgt.solve`` more than twice its value
+#: (31 s): above 20 M the polish would cost ``adgt.solve`` more than twice its value
 #: iteration, while ``adgt solve``'s check computes the same best responses anyway.
 #: Defined here because the estimates depend on it (:func:`game_size`).
 POLISH_MAX_CHOICES = 20_000_000

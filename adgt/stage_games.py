@@ -64,7 +64,7 @@ def undominated_columns(game: JointStateGraph, L: NDArray[np.float64], U: NDArra
     Returns a boolean mask over all actions; the rule runs compiled, with the payoffs
     computed on the fly (:func:`~adgt.matrix_games.exact.undominated_factored`: the same bits
     as :func:`~adgt.stage_games.stage_payoffs`, and no arithmetic beyond the margin, so it is
-    bit-identical to the numpy formula it replaced).
+    bit-identical to the numpy formula of the rule).
     """
     return undominated_factored(game.act_ptr, game.act_next, game.act_cost[:, k],
                                 value_rows(game, L, k, alpha), value_rows(game, U, k, alpha),

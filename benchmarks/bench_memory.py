@@ -42,7 +42,7 @@ paste into ``resources.py`` after a change of the solver's arrays.
 Instances: ``paper N_MAX ROBOTS AMMO SEED`` (``benchmarks/instances.paper_model``), ``er
 N ROBOTS AMMO SEED`` (``adgt.random_model``), ``dense N ROBOTS AMMO SEED`` (the same with
 edge probability 0.65), ``er-p N ROBOTS AMMO SEED PROB`` (any edge probability: ``er-p 20 4 6
-0 0.9`` has 64,556,308 joint actions, the stand-in of issue 12's 64.7 M-action game) and
+0 0.9`` has 64,556,308 joint actions, a stand-in for a 64.7 M-action game) and
 ``grid ROWS COLS ROBOTS AMMO`` (``adgt.generators.grid_model``).
 """
 

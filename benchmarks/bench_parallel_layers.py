@@ -1,4 +1,4 @@
-"""Would solving the K sub-games of an ammo layer in parallel pay? (issue 3)
+"""Would solving the K sub-games of an ammo layer in parallel pay?
 
 Measures, on the paper-size instance, the time spent in each (alpha, k) sub-game of the layered
 method (by timing adgt.shapley._step per block), the best makespan of each layer on W workers

@@ -1,9 +1,9 @@
-"""The block best responses of :mod:`adgt.evaluation` as they were before their compiled
-blocks (numpy/scipy block MDPs, graph fixpoints by sparse products, ``spsolve``): the
+"""The block best responses of :mod:`adgt.evaluation` written in numpy/scipy (block MDPs,
+graph fixpoints by sparse products, ``spsolve``) instead of compiled blocks: the
 reference that tests/test_evaluation_kernels.py compares the compiled code with, bit for bit.
 
-The linear solves of policy iteration are ``spsolve`` (SuperLU), as they were; adgt now
-solves these systems by strongly connected components, which rounds differently.
+The linear solves of policy iteration are ``spsolve`` (SuperLU); adgt solves these systems
+by strongly connected components, which rounds differently.
 :func:`solved_by` swaps the solve, so that the rest can still be compared bit for bit.
 """
 

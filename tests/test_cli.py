@@ -109,7 +109,7 @@ def test_console_script_runs():
 
 
 def test_solver_option_defaults_come_from_the_library():
-    """Issue 13: the CLI reads --method/--solver/--tol/--max-iter defaults from adgt.solve."""
+    """The CLI reads --method/--solver/--tol/--max-iter defaults from adgt.solve."""
     import inspect
 
     import adgt
@@ -140,7 +140,7 @@ def test_solver_option_defaults_come_from_the_library():
 
 
 def test_solve_json_keys_are_to_dict(capsys):
-    """Issue 13: ``adgt solve --json`` prints SolveResult.to_dict() plus the check's two keys."""
+    """``adgt solve --json`` prints SolveResult.to_dict() plus the check's two keys."""
     import adgt
 
     assert main(["solve", TWO, "--json"]) == 0

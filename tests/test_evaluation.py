@@ -420,7 +420,7 @@ def test_property_best_responses_bracket_fixed_strategies(seed, n, robots, ammo)
 
 
 def test_vocabulary_values_and_to_dict(two):
-    """Issue 13: one name for value arrays (``values``) and ``to_dict`` on every result."""
+    """One name for value arrays (``values``) and ``to_dict`` on every result."""
     _, game = two
     sec = security_policy(game)
     ev = evaluate(game, sec, stay_policy(game))

@@ -1,6 +1,6 @@
-"""The compiled blocks of the best responses (adgt._evaluation_kernels) against the numpy and
-scipy code they replace (tests/legacy_best_response.py), bit for bit; the linear solves (by
-strongly connected components, no longer SuperLU's bits) against scipy to a tight
+"""The compiled blocks of the best responses (adgt._evaluation_kernels) against the same
+blocks in numpy and scipy (tests/legacy_best_response.py), bit for bit; the linear solves (by
+strongly connected components, which round unlike SuperLU) against scipy to a tight
 tolerance."""
 
 from __future__ import annotations
@@ -149,13 +149,13 @@ def _compare_best_responses(games, same):
 
 
 def test_best_responses_match_the_numpy_blocks_bit_for_bit(games):
-    # the legacy copy with adgt's linear solve: everything else to the bit
+    # the numpy reference with adgt's linear solve: everything else to the bit
     with solved_by(_linear_solve):
         _compare_best_responses(games, _same_response)
 
 
 def _close_response(x, y, game=None, opponent=None):
-    """The legacy copy as it was (SuperLU): the solve by components rounds differently, so
+    """The numpy reference with SuperLU's solve: the solve by components rounds differently, so
     the values agree to a few ulps, not to the bit. The choices agree too, except at exact
     ties: against an equilibrium strategy the best responder is indifferent between several
     moves in theory, and which one policy iteration keeps may follow the last ulp of the
@@ -181,7 +181,7 @@ def _close_response(x, y, game=None, opponent=None):
         np.testing.assert_allclose(e, y.values, rtol=1e-10, atol=0)
 
 
-def test_best_responses_match_the_superlu_legacy_to_a_few_ulps(games):
+def test_best_responses_match_the_superlu_reference_to_a_few_ulps(games):
     _compare_best_responses(games, _close_response)
 
 

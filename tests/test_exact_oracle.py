@@ -1,4 +1,4 @@
-"""adgt's certified bracket must contain the exact game value, compared exactly (issue 10).
+"""adgt's certified bracket must contain the exact game value, compared exactly.
 
 The reference is ``tests/oracle.py``: strategy iteration in 60-digit ``mpmath`` made rigorous
 by exact rational best responses, built from the model's data only. Every comparison with
@@ -83,7 +83,7 @@ def float_tie() -> adgt.Model:
 def wait_free() -> adgt.Model:
     """``wait_cost: 0`` with gamma < 1 (a warning, not an error): waiting forever is free, V* = 0.
 
-    The stopping rule needs an absolute floor for this to converge (issue 10, item 4).
+    The stopping rule needs an absolute floor for this to converge.
     """
     return _model({
         "name": "wait-free", "goal": 2, "graphs": ["g1", "g2"],
@@ -120,7 +120,7 @@ def ammo_zero_wait() -> adgt.Model:
         "red": {"ammo": 0}, "start": {"positions": [1]}, "discount": GAMMA_12})
 
 
-#: name -> (model factory, exact value as a Fraction): the issue's four examples, then
+#: name -> (model factory, exact value as a Fraction): four small examples, then
 #: three more: a value of 0, a huge dynamic range, an ammo-0 layer that is not a shortest path.
 EXAMPLES = {
     "two-branches": (two_branches, Fraction(5, 2) + 5 * GAMMA_AUTO),
@@ -285,7 +285,7 @@ def _weight(rng: np.random.Generator, kind: str) -> float:
 
 
 def random_game(seed: int) -> adgt.Model:
-    """A small random valid model of the issue's family (K 1..5, ammo 0..4, 1-2 robots, ...)."""
+    """A small random valid model of the tested family (K 1..5, ammo 0..4, 1-2 robots, ...)."""
     rng = np.random.default_rng(seed)
     while True:
         K = int(rng.integers(1, 6))
@@ -457,8 +457,8 @@ def test_random_family_oracle_agrees_with_adgt():
     assert not far, "\n".join(far)
 
 
-def test_random_family_covers_the_issue():
-    """The family has the issue's variety (so the test above cannot pass vacuously)."""
+def test_random_family_has_the_intended_variety():
+    """The family has the intended variety (so the test above cannot pass vacuously)."""
     models = [random_game(s) for s in range(NUM_GAMES)]
     assert {m.num_graphs for m in models} == {1, 2, 3, 4, 5}
     assert {m.ammo for m in models} == {0, 1, 2, 3, 4}

@@ -146,7 +146,7 @@ def test_unknown_kernel_is_an_option_error():
         ExactBlockSolver(kernel="cuda")
 
 
-def test_fast_games_doctests():
+def test_exact_doctests():
     """The examples of solve_game_exact, ExactBlockSolver and undominated_mask still hold."""
     result = doctest.testmod(exact, extraglobs={"np": np})
     assert result.attempted >= 3 and result.failed == 0
@@ -411,7 +411,7 @@ def test_gauss_seidel_is_the_sequential_sweep(upper):
 
 
 def _segment_argmin_numpy(values, ptr, tiebreak=None):
-    """The numpy formula the compiled ``segment_argmin`` replaced (reference)."""
+    """The compiled ``segment_argmin`` as a numpy formula (reference)."""
     G = ptr.size - 1
     mins = np.minimum.reduceat(values, ptr[:-1])
     game_of_col = np.repeat(np.arange(G), np.diff(ptr))

@@ -1,4 +1,4 @@
-"""Model validation: every bad input of the core issue gives a one-line error naming the field."""
+"""Model validation: every bad input gives a one-line error naming the field."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Nearly singular stage games: the refined second simplex (``_kernels.refine_block``) closes
-their certificates without the LP fallback (issue 11).
+their certificates without the LP fallback.
 
 The games come from the discount 1 - 1e-9: rows that agree up to ~1e-9 on the support and
 mirrored column pairs, so the optimal basis is nearly singular and the scaled simplex reads

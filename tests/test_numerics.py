@@ -190,13 +190,13 @@ def test_whole_game_bracket_contains_reference(name):
     assert sol.converged, (name, lo, up)
 
 
-#: Known numerical limit (issue 10): at gamma = 1 with waiting at 1e-9, red's equilibrium makes
+#: Known numerical limit: at gamma = 1 with waiting at 1e-9, red's equilibrium makes
 #: blue indifferent between waiting and moving by switching with probability w / dV ~ 1.7e-10;
 #: a double-precision stage strategy misses that by ~1e-7 relative, and then blue's best
 #: response waits, so the proved lower bound stays ~1e-6 below V* = 6.0000775 (exact oracle):
 #: bracket [6.0000765, 6.0000775], relative width 1.7e-7 > tol = 1e-7. The bracket is valid
 #: (checked above) and reported as not converged. The spread models (1e-6..1e6) and the
-#: gamma ~ 1 near-zero wait, xfail before issue 10, now converge by strategy iteration.
+#: gamma ~ 1 near-zero wait converge (by strategy iteration where needed).
 STALLS = {
     "near-zero wait": "gamma = 1, wait 1e-9: red's indifference probability ~1.7e-10 is "
                       "ill-conditioned in double precision",

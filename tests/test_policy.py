@@ -253,7 +253,7 @@ def test_state_index_labels(game):
 
 
 def test_one_state_index_rule_everywhere(game):
-    """Issue 13: SolveResult.interval and Evaluation.value used to disagree on numpy ints."""
+    """SolveResult.interval and Evaluation.value read a state with numpy ints the same way."""
     sol = adgt.solve(game.model)
     ev = evaluate(game, *equilibrium_policies(sol))
     state = ([1], "g1", np.int64(1))

@@ -275,7 +275,7 @@ def test_polish_threshold_is_the_solvers():
     from adgt import shapley
 
     assert resources.POLISH_MAX_CHOICES == shapley.POLISH_MAX_CHOICES
-    # one definition, in resources, imported by the solver (was a hand-made copy)
+    # one definition, in resources, imported by the solver (no copy of the number elsewhere)
     package = Path(resources.__file__).parent
     for path in package.rglob("*.py"):
         if path.name != "resources.py":

@@ -1,6 +1,6 @@
 """The batched joint state graph construction against the per-position reference.
 
-``_reference_build`` is the construction as it stood before the batched breadth-first search
+``_reference_build`` is the construction without the batched breadth-first search
 (one position at a time, costs from the dense weights ``model.W``); the arrays of
 :meth:`JointStateGraph.from_model` must equal it bit for bit: same positions in the same
 order, same actions, same costs (compared as bytes, so even the sign of a zero counts).

@@ -1,6 +1,6 @@
-"""The compiled state graph builder against the NumPy batches it replaced.
+"""The compiled state graph builder against the same construction in NumPy.
 
-``_numpy_explore`` is :meth:`JointStateGraph._explore` as it stood before the compiled kernel
+``_numpy_explore`` is :meth:`JointStateGraph._explore` without the compiled kernel
 (:func:`adgt._state_space_kernels.expand`): the same batches, with the enumeration, the sorts,
 the merge of duplicate moves (``np.minimum.reduceat``) and the numbering in NumPy. On
 hypothesis-drawn small models (spread starts, float weights that round by order, signed

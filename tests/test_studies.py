@@ -437,7 +437,7 @@ def test_figures_of_a_table_without_usable_rows(tmp_path):
     assert all(c["holds"] is None for c in claims)
 
 
-# ---------------------------------------------------------------------- issue 13: the subpackage
+# ------------------------------------------------------------ the subpackage adgt.studies
 STUDY_TEXT = """\
 name: safe
 models: [{models}]
