@@ -1,17 +1,42 @@
-"""Shared fixtures: the hand-solved reference model and a tiny random-model factory."""
+"""Shared fixtures: the hand-solved reference model and a tiny random-model factory; the
+Hypothesis profiles.
+
+Profiles: ``ci`` runs every property test with its full example count, ``dev`` with a tenth
+of it, for a quick local run. ``HYPOTHESIS_PROFILE`` names the profile; without it, ``ci``
+when ``CI`` is set (to anything but ``false``/``0``), ``dev`` otherwise.
+"""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 from scipy.optimize import linprog
 
 import adgt
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
+
+#: Examples per property test under ``ci``: Hypothesis's default (tests that set their own
+#: count pass it through :func:`examples`).
+CI_EXAMPLES = 100
+settings.register_profile("ci", max_examples=CI_EXAMPLES)
+settings.register_profile("dev", max_examples=CI_EXAMPLES // 10)
+_ci = os.environ.get("CI", "").strip().lower() not in ("", "false", "0")
+PROFILE = os.environ.get("HYPOTHESIS_PROFILE") or ("ci" if _ci else "dev")
+if PROFILE not in ("ci", "dev"):
+    raise pytest.UsageError(f"HYPOTHESIS_PROFILE: expected 'ci' or 'dev', got {PROFILE!r}")
+settings.load_profile(PROFILE)
+
+
+def examples(n: int) -> int:
+    """A property test's example count under the loaded profile: ``n`` under ``ci``, a tenth
+    of it (at least 2) under ``dev``."""
+    return n if PROFILE == "ci" else max(2, n * settings.default.max_examples // CI_EXAMPLES)
 
 
 @pytest.fixture

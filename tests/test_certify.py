@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 import adgt
 from adgt import certify
+from conftest import examples
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 
@@ -22,7 +23,7 @@ def _verify(sol, L=None, U=None):
                                   sol.blue_act, sol.blue_prob)
 
 
-@settings(max_examples=200, deadline=None, derandomize=True)
+@settings(max_examples=examples(200), deadline=None, derandomize=True)
 @given(st.lists(st.floats(1e-300, 1e300), min_size=1, max_size=6),
        st.lists(st.floats(0, 1), min_size=6, max_size=6))
 def test_outward_rounding_brackets_the_exact_sum_of_products(values, weights):

@@ -34,6 +34,7 @@ from adgt.policy import (
     stay_policy,
 )
 from adgt.state_space import JointStateGraph
+from conftest import examples
 
 ROOT = Path(__file__).resolve().parents[1]
 TWO = str(ROOT / "models" / "two-branches.yaml")
@@ -399,7 +400,7 @@ def test_cli_solve_reports_exploitability(capsys):
     assert "exploitability:" in out and "goal reached:    probability 1" in out
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=examples(12), deadline=None)
 @given(seed=st.integers(0, 10_000), n=st.integers(3, 5), robots=st.integers(1, 2),
        ammo=st.integers(0, 2))
 def test_property_best_responses_bracket_fixed_strategies(seed, n, robots, ammo):

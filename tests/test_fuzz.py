@@ -3,7 +3,8 @@
 Every input must end in a valid model (which then round-trips, and solves when small) or a
 :class:`adgt.ModelError` whose lines each name a field; through the CLI, exit status 0 or 2
 with one ``adgt: error: ...`` line per problem and no traceback. The budget is fixed
-(``derandomize=True``, a set number of examples) so CI runs are reproducible.
+(``derandomize=True``, a set number of examples per Hypothesis profile) so runs are
+reproducible.
 
 ``tests/fuzz_corpus/`` keeps minimised inputs that once crashed the loader (huge YAML integers,
 unhashable move targets, absurd robot counts, duplicate keys, ...); each file's first line
@@ -29,12 +30,13 @@ from adgt.cli import main
 from adgt.export import to_prism
 from adgt.resources import game_size
 from adgt.scenario import dumps_model, loads_model
+from conftest import examples
 
 ROOT = Path(__file__).resolve().parents[1]
 CORPUS = ROOT / "tests" / "fuzz_corpus"
 BASE = yaml.safe_load((ROOT / "models" / "two-branches.yaml").read_text())
 
-FUZZ = settings(max_examples=150, deadline=None, derandomize=True, database=None,
+FUZZ = settings(max_examples=examples(150), deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
 pytestmark = pytest.mark.filterwarnings("ignore::adgt.ModelWarning",
@@ -198,7 +200,7 @@ def valid_variants(draw):
     return spec
 
 
-@settings(max_examples=30, deadline=None, derandomize=True, database=None,
+@settings(max_examples=examples(30), deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(valid_variants())
 def test_fuzz_valid_variants_solve(spec):
@@ -261,7 +263,7 @@ GENERATED = st.one_of(
 )
 
 
-@settings(max_examples=100, deadline=2000, derandomize=True, database=None,
+@settings(max_examples=examples(100), deadline=2000, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(GENERATED)
 def test_fuzz_not_yaml_nesting_and_alias_bombs(data):
@@ -279,7 +281,7 @@ def _cli(argv) -> tuple[int, str]:
     return code, err.getvalue()
 
 
-@settings(max_examples=40, deadline=None, derandomize=True, database=None,
+@settings(max_examples=examples(40), deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=hostile_texts(), command=st.sampled_from(["validate", "info", "export", "solve"]))
 def test_fuzz_cli(tmp_path, data, command):
@@ -299,7 +301,7 @@ def test_fuzz_cli(tmp_path, data, command):
 TWO = str(ROOT / "models" / "two-branches.yaml")
 
 
-@settings(max_examples=60, deadline=None, derandomize=True, database=None,
+@settings(max_examples=examples(60), deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(command=st.sampled_from(["validate", "info", "info-json", "export", "solve"]),
        robots=st.sampled_from([None, "0", "1", "2", "3", "50", "10000", "1000000", "-2", "x"]),

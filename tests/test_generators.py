@@ -15,6 +15,7 @@ from adgt import load_model
 from adgt.cli import main
 from adgt.errors import ModelError, OptionError
 from adgt.generators import random_model, random_spec
+from conftest import examples
 
 PAPER = (2, 4, 8)
 
@@ -53,7 +54,7 @@ def _hops(model) -> int:
 
 
 @given(num_nodes=st.integers(2, 9), seed=st.integers(0, 2**32 - 1))
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 def test_every_rule_of_the_paper(num_nodes, seed):
     m = random_model(num_nodes, seed=seed)
     N = m.num_nodes

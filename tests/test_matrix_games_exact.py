@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from adgt.matrix_games import solve_matrix_game
 from adgt.matrix_games.exact import KERNELS, ExactBlockSolver, solve_game_exact
-from conftest import lp_value
+from conftest import examples, lp_value
 
 TOL = 1e-9  # agreement with the LP references
 CERT = 1e-12  # certificate of the exact backend, relative to max |Q|
@@ -149,7 +149,7 @@ def test_exact_agrees_with_cvxpy_backends(solver):
             assert exact.value == pytest.approx(other.value, abs=TOL)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(m=st.integers(2, 4), n=st.integers(1, 12), seed=st.integers(0, 2**31 - 1),
        levels=st.integers(1, 4))
 def test_property_certificate_and_value(m, n, seed, levels):

@@ -22,6 +22,7 @@ from scipy.optimize import linprog
 
 from adgt.matrix_games import BlockSolver
 from adgt.matrix_games.exact import ExactBlockSolver, block_bounds, refine_strategies
+from conftest import examples
 from conftest import lp_value as conftest_lp_value
 
 GATE = 1e-10  # the relative certificate gap above which BlockSolver falls back to the LP
@@ -163,7 +164,7 @@ def test_near_duplicate_family_closes_without_the_lp(m):
     check_block(Q, ptr)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(m=st.integers(2, 5), n=st.integers(1, 60), seed=st.integers(0, 2**32 - 1),
        exponent=st.floats(-12.0, -7.0))
 def test_property_near_duplicate_rows(m, n, seed, exponent):

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 import adgt
 from adgt.bounds import worst_case_distances
 from adgt.matrix_games import SOLVERS, solve_matrix_game
-from conftest import lp_value
+from conftest import examples, lp_value
 
 pytestmark = pytest.mark.filterwarnings("ignore::adgt.ModelWarning")
 
@@ -72,7 +72,7 @@ def test_two_branches_stage_strategy():
     assert np.allclose(sol.col_strategy, [0.5, 0.5], atol=1e-12)
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
+@settings(max_examples=examples(40), deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(m=st.integers(1, 4), n=st.integers(1, 5), data=st.data())
 def test_random_tied_stage_games(m, n, data):

@@ -15,6 +15,7 @@ import adgt
 from adgt.cli import main
 from adgt.errors import ModelError
 from adgt.sensitivity import stage_traversals, with_weight
+from conftest import examples
 
 TOL = 1e-10
 
@@ -143,7 +144,7 @@ def test_stage_sensitivity_matches_cvxpy_backward(name) -> None:
 
 
 @pytest.mark.filterwarnings("ignore::adgt.ModelWarning")
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(15), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000), discount=st.floats(0.3, 1.0), scale=st.floats(0.1, 10.0),
        robots=st.integers(1, 2))
 def test_euler_weighted_gradients_sum_to_the_value(seed, discount, scale, robots) -> None:

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import adgt
 from adgt.bounds import discounted_distances, shortest_distances
 from adgt.stage_games import stage_payoffs
-from conftest import tiny_random_model
+from conftest import examples, tiny_random_model
 
 TOL = 1e-7
 
@@ -122,7 +122,7 @@ def test_start_state_strategies_are_stage_equilibrium():
     assert value - (x @ Qp).min() <= 1e-7 * value
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=examples(8), deadline=None)
 @given(seed=st.integers(0, 10_000), scale=st.sampled_from([0.5, 3.0, 10.0]))
 def test_value_scales_with_weights(seed, scale):
     model = tiny_random_model(4, seed, K=2, ammo=1)

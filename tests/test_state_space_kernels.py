@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from adgt import state_space
 from adgt.model import Model
 from adgt.state_space import JointStateGraph, _Keyer, _Moves, count_joint_game
+from conftest import examples
 
 
 def _patterns(rows, reduce):
@@ -187,7 +188,7 @@ def models(draw):
 
 
 @pytest.mark.filterwarnings("ignore::adgt.errors.ModelWarning")
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(model=models(), reduce=st.booleans(), budget=st.sampled_from([1, 7, 50, 1 << 18]),
        dense=st.booleans())
 def test_kernel_matches_the_numpy_batches(model, reduce, budget, dense):
