@@ -213,8 +213,8 @@ def _add_info(sub) -> None:
                    help="count exactly by one pass over the joint positions, without building "
                    "the game (default: only when it is small)")
     p.add_argument("--memory-budget", metavar="SIZE",
-                   help="budget to compare with, e.g. 8G (default: $ADGT_MEMORY_BUDGET or half "
-                   "the machine's memory)")
+                   help="budget to compare with, e.g. 8G (default: $ADGT_MEMORY_BUDGET or three "
+                   "quarters of the machine's memory)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
