@@ -38,6 +38,7 @@ def test_outward_rounding_brackets_the_exact_sum_of_products(values, weights):
     assert exact <= Fraction(float(certify.round_up(computed, n)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["two-branches", "mixing-with-waiting", "coordination"])
 def test_returned_brackets_are_proved(name):
     sol = adgt.solve(adgt.load_model(MODELS / f"{name}.yaml"))

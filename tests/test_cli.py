@@ -151,6 +151,7 @@ def test_solve_json_keys_are_to_dict(capsys):
     assert set(json.loads(capsys.readouterr().out)) == set(want)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("solver", "pool"), [("exact", None),
                                               ("highs", "ProcessPoolExecutor")])
 def test_workers_use_threads_for_the_exact_backend_and_processes_for_cvxpy(

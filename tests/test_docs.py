@@ -30,6 +30,7 @@ def python_blocks(page: Path) -> list[str]:
     return FENCE.findall(page.read_text())
 
 
+@pytest.mark.slow
 def test_tutorial_blocks_run_in_order(monkeypatch) -> None:
     blocks = python_blocks(DOCS / "tutorial.md")
     assert len(blocks) >= 8
@@ -136,6 +137,7 @@ def test_nav_pages_exist() -> None:
         assert page in pages
 
 
+@pytest.mark.slow
 def test_mkdocs_build_strict(tmp_path) -> None:
     pytest.importorskip("mkdocs")
     pytest.importorskip("mkdocstrings")

@@ -353,6 +353,7 @@ def test_cli_errors(capsys, argv, message):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_cli_broken_pipe_is_quiet():
     import subprocess
     import sys

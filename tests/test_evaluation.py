@@ -446,6 +446,7 @@ def _close_with_infs(x, y):
     np.testing.assert_allclose(x[f], y[f], rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", BLOCK_CASES, ids=lambda c: "seed{}-n{}-M{}-a{}-g{}".format(*c))
 def test_block_best_responses_match_the_full_mdp(case):
     """The block-by-block best responses equal policy iteration on the whole MDP

@@ -99,6 +99,7 @@ def test_red_block_kernel_matches_numpy(games):
                     assert new.num_states == ref.num_states
 
 
+@pytest.mark.slow
 def test_red_block_with_repeated_next_positions_falls_back():
     game = JointStateGraph.from_model(adgt.load_model("models/two-branches.yaml"))
     P = game.num_positions
@@ -148,6 +149,7 @@ def _compare_best_responses(games, same):
                      legacy_blue(game, red, max_iter=1))
 
 
+@pytest.mark.slow
 def test_best_responses_match_the_numpy_blocks_bit_for_bit(games):
     # the numpy reference with adgt's linear solve: everything else to the bit
     with solved_by(_linear_solve):

@@ -29,8 +29,10 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 GAMMA_AUTO = Fraction(adgt.AUTO_DISCOUNT)
 
-pytestmark = pytest.mark.filterwarnings("ignore::adgt.ModelWarning",
-                                        "ignore::adgt.ConvergenceWarning")
+#: the oracle families take minutes: the slow tier
+pytestmark = [pytest.mark.slow,
+              pytest.mark.filterwarnings("ignore::adgt.ModelWarning",
+                                         "ignore::adgt.ConvergenceWarning")]
 
 
 # --------------------------------------------------------------------------- the examples

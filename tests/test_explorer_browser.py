@@ -27,6 +27,8 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
                   "--no-first-run", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--window-size=1400,1000")
 
+pytestmark = pytest.mark.slow  # a real browser: the slow tier
+
 
 def _executable(names: tuple[str, ...], env: str) -> str | None:
     if os.environ.get(env):

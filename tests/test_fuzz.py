@@ -39,8 +39,10 @@ BASE = yaml.safe_load((ROOT / "models" / "two-branches.yaml").read_text())
 FUZZ = settings(max_examples=examples(150), deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 
-pytestmark = pytest.mark.filterwarnings("ignore::adgt.ModelWarning",
-                                        "ignore::adgt.ConvergenceWarning")
+#: fuzzing: the slow tier
+pytestmark = [pytest.mark.slow,
+              pytest.mark.filterwarnings("ignore::adgt.ModelWarning",
+                                         "ignore::adgt.ConvergenceWarning")]
 
 # ---------------------------------------------------------------------- strategies
 HOSTILE = st.sampled_from([

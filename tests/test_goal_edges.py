@@ -76,6 +76,7 @@ def test_same_values_and_strategies_several_robots_gamma_1(robots, positions):
     _same_solution(_solve(with_edges), _solve(without))
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::adgt.ModelWarning")
 @pytest.mark.parametrize(("robots", "positions"), [(2, [1, 4]), (2, [2, 3])])
 def test_leaving_the_goal_really_is_dominated(robots, positions):

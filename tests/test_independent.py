@@ -15,6 +15,8 @@ import pytest
 import adgt
 from conftest import lp_value, tiny_random_model
 
+pytestmark = pytest.mark.slow  # whole games by plain iteration: the slow tier
+
 
 def reference_value(model: adgt.Model, iters: int = 400, W: np.ndarray | None = None) -> float:
     """Plain Shapley iteration on the distinguishable game of ``model``.

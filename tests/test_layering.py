@@ -162,6 +162,7 @@ def test_no_module_imports_a_higher_layer():
     assert not stale, f"LAZY_UPWARD lists imports that no longer exist: {stale}"
 
 
+@pytest.mark.slow
 def test_importing_in_layer_order_loads_nothing_above():
     order = [name for layer in LAYERS for name in layer if name != "__init__"]
     # a stand-in package: importing adgt.x must not run adgt/__init__ (it imports everything);

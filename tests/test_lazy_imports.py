@@ -43,6 +43,7 @@ def test_every_exported_name_is_its_modules_object():
     assert set(adgt._MODULE_OF) <= set(adgt.__all__) <= set(dir(adgt))
 
 
+@pytest.mark.slow
 def test_functions_named_like_their_module_stay_functions():
     code = ("import adgt\nfrom adgt.sensitivity import with_weight\nimport adgt.simulate\n"
             "print(callable(adgt.sensitivity), callable(adgt.simulate), "
@@ -79,6 +80,7 @@ def test_one_command_parser_is_the_full_parsers_part(command):
     assert vars(one.parse_args(argv)) == vars(full.parse_args(argv))
 
 
+@pytest.mark.slow
 def test_solve_imports_no_module_of_other_commands(tmp_path):
     model = ROOT / "models" / "two-branches.yaml"
     loaded = _modules_after("import contextlib, io\nfrom adgt import cli\n"

@@ -61,6 +61,7 @@ SIZES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["continuous", "integer", "ties"])
 @pytest.mark.parametrize("m", [1, 2, 3, 4, 5])
 @pytest.mark.parametrize("size", list(SIZES))
@@ -146,6 +147,7 @@ def test_unknown_kernel_is_an_option_error():
         ExactBlockSolver(kernel="cuda")
 
 
+@pytest.mark.slow
 def test_exact_doctests():
     """The examples of solve_game_exact, ExactBlockSolver and undominated_mask still hold."""
     result = doctest.testmod(exact, extraglobs={"np": np})

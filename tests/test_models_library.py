@@ -109,6 +109,7 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", FILES)
 def test_every_model_loads_solves_and_is_documented(name: str) -> None:
     text = (MODELS / name).read_text()
@@ -125,6 +126,7 @@ def test_every_model_loads_solves_and_is_documented(name: str) -> None:
         f"{name}: add its documented start-state numbers to CASES"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.id)
 def test_documented_numbers(case: Case) -> None:
     sol = solved(case.file, case.overrides)

@@ -150,6 +150,7 @@ def test_paper_games_refine_from_their_own_final_bases():
     assert np.all(upper - lower <= 1e-15 * np.maximum(1.0, res.scale))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("m", [2, 3, 4, 5])
 def test_near_duplicate_family_closes_without_the_lp(m):
     rng = np.random.default_rng([0, m])

@@ -72,6 +72,7 @@ def test_two_branches_stage_strategy():
     assert np.allclose(sol.col_strategy, [0.5, 0.5], atol=1e-12)
 
 
+@pytest.mark.slow
 @settings(max_examples=examples(40), deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(m=st.integers(1, 4), n=st.integers(1, 5), data=st.data())
@@ -168,6 +169,7 @@ def _probability_vectors(sol: adgt.SolveResult) -> None:
     assert np.all(np.abs(sums - 1.0) <= 1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(GAMES))
 def test_whole_game_bracket_contains_reference(name):
     with warnings.catch_warnings():

@@ -84,6 +84,7 @@ def test_layout_with_a_cycle_uses_hops() -> None:
     assert [pos[model.node_index(n)][0] for n in (1, 2, 3)] == [0.0, 1.0, 2.0]
 
 
+@pytest.mark.slow
 def test_draw_model_shows_every_weight_per_graph(mixing) -> None:
     fig = draw_model(mixing)
     K = mixing.num_graphs
@@ -105,6 +106,7 @@ def test_draw_model_shows_every_weight_per_graph(mixing) -> None:
     assert _png(draw_model(mixing)) == _png(draw_model(mixing))  # same model, same picture
 
 
+@pytest.mark.slow
 def test_draw_model_marks_special_waiting_costs() -> None:
     model = adgt.load_model(MODELS / "coordination.yaml")
     fig = draw_model(model)
@@ -191,6 +193,7 @@ def test_draw_trajectory_of_a_simulated_play(mixing_sol) -> None:
         draw("movie", mixing_sol.model, mixing_sol)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("what", "ext", "magic"), [
     ("model", "png", b"\x89PNG"), ("policy", "svg", b"<?xml"), ("trajectory", "png", b"\x89PNG"),
 ])

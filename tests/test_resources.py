@@ -339,6 +339,7 @@ def _phase_peaks(model, polish: bool = True) -> tuple[dict, dict]:
     return peaks, est
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("polish", [True, False])
 @pytest.mark.parametrize(("name", "robots"), [("ten-nodes", 3), ("coordination", 4),
                                               ("bridge-and-road", 3)])

@@ -77,6 +77,7 @@ def test_self_loop_steps_cut_sweeps(monkeypatch):
     assert np.all(without.v_lower <= with_steps.v_upper)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("reach", [1.5, 4.0])
 def test_overshooting_steps_are_rejected(monkeypatch, reach):
     """Predictions past the fixed point fail their certificate: with the step pushed beyond

@@ -48,6 +48,7 @@ def _check_fd(model, sample=None):
     return sens, checked
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["two-branches", "mixing-with-waiting", "coordination",
                                   "bridge-and-road"])
 def test_gradient_matches_finite_differences_on_bundled_models(name) -> None:
@@ -56,6 +57,7 @@ def test_gradient_matches_finite_differences_on_bundled_models(name) -> None:
     assert checked >= sens.gradient.size // 2
 
 
+@pytest.mark.slow
 def test_ten_nodes_largest_gradients_match_finite_differences() -> None:
     model = adgt.load_model("models/ten-nodes.yaml")
     sol = adgt.solve(model, tol=TOL)
@@ -67,6 +69,7 @@ def test_ten_nodes_largest_gradients_match_finite_differences() -> None:
         assert sens.gradient[e, k] == pytest.approx(_fd(model, sens, e, k), rel=1e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_gradient_matches_finite_differences_on_random_instances(seed) -> None:
     model = adgt.random_model(5, seed=seed, ammo=2, num_graphs=2)
@@ -143,6 +146,7 @@ def test_stage_sensitivity_matches_cvxpy_backward(name) -> None:
     assert np.all(stage_traversals(sol)[:, [i for i in range(model.num_graphs) if i != k]] == 0)
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::adgt.ModelWarning")
 @settings(max_examples=examples(15), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000), discount=st.floats(0.3, 1.0), scale=st.floats(0.1, 10.0),
@@ -213,6 +217,7 @@ def test_study_sensitivity_adds_the_top_gradients(tmp_path) -> None:
         Study.from_dict({**spec, "sensitivity": 3}, base_dir="models")
 
 
+@pytest.mark.slow
 def test_sensitivity_pictures(tmp_path) -> None:
     import matplotlib
 

@@ -40,6 +40,7 @@ def test_two_branches_paper_discount(two_branches):
         sol.to_dict()["value_interval"][1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", ["clarabel", "highs"])
 @pytest.mark.parametrize("method", ["layered", "full"])
 def test_methods_and_backends_agree(method, solver):
@@ -247,6 +248,7 @@ def test_workers_must_be_a_positive_integer(bad):
         adgt.solve(tiny_random_model(4, 5, K=2, ammo=1, robots=1), workers=bad)
 
 
+@pytest.mark.slow
 def test_many_indistinguishable_robots_use_count_keys():
     # 3**40 joint positions do not fit an int64 key; the 861 multisets do (counts in base 41)
     spec = {"name": "many", "goal": 3, "graphs": ["a", "b"], "wait_cost": 1,

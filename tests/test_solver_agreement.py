@@ -34,6 +34,7 @@ def test_default_backend_is_exact(two_branches):
     assert sol.stage_stats["lp_solves"] == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", ["clarabel", "highs"])
 def test_exact_matches_cvxpy_backends(small_models, solver):
     for model in small_models:
@@ -43,6 +44,7 @@ def test_exact_matches_cvxpy_backends(small_models, solver):
         _close(fast, ref)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", adgt.METHODS)
 def test_methods_agree_with_exact_backend(small_models, method):
     for model in small_models:
@@ -58,6 +60,7 @@ def test_warm_start_is_used(small_models):
     assert stats["max_stage_gap"] <= 1e-12
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("reduce", [True, False])
 def test_state_space_build_is_consistent(reduce):
     """Every action's cost is the cheapest assignment reaching its next joint position."""
@@ -76,6 +79,7 @@ def test_state_space_build_is_consistent(reduce):
                 assert sum(W[k, u, v] for u, v in moves) == pytest.approx(game.act_cost[a, k])
 
 
+@pytest.mark.slow
 def test_chunked_steps_agree(small_models, monkeypatch):
     """Blocks split into many position chunks (Gauss-Seidel between chunks): same answer."""
     from adgt import shapley
@@ -90,6 +94,7 @@ def test_chunked_steps_agree(small_models, monkeypatch):
         _close(chunked, whole)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("refresh", [0.0, 1e-2, 0.5])
 def test_pruning_is_exact(small_models, monkeypatch, refresh):
     """Dropping bracket-dominated columns changes neither the bracket nor the guarantees."""
@@ -148,6 +153,7 @@ def test_state_space_matches_brute_force(reduce):
             np.testing.assert_array_equal(mine[key], cost)
 
 
+@pytest.mark.slow
 def test_benchmark_naive_method_agrees():
     """The benchmarks' naive reference (fresh cvxpy LP per state, full game) lands in the
     certified bracket of the default solver, on a tiny instance of the paper's generator."""

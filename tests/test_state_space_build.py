@@ -123,6 +123,7 @@ def _float_weights(model: Model, seed: int) -> Model:
     return Model.from_dict(spec)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", MODELS, ids=lambda p: p.stem)
 @pytest.mark.parametrize("reduce", [True, False])
 def test_library_models(path, reduce):
@@ -131,6 +132,7 @@ def test_library_models(path, reduce):
         _assert_same(model.with_(robots=robots), reduce)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robots", [1, 2, 3, 4])
 @pytest.mark.parametrize("reduce", [True, False])
 @pytest.mark.parametrize("seed", range(6))
@@ -143,6 +145,7 @@ def test_random_models(robots, reduce, seed):
     _assert_same(tiny_random_model(5, seed=seed, K=2, ammo=1, robots=robots), reduce)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("reduce", [True, False])
 def test_spread_start_and_grids(reduce):
     """Robots starting apart, a road grid and float weights on it."""

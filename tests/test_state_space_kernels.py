@@ -187,6 +187,7 @@ def models(draw):
     return Model.from_dict(spec)
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::adgt.errors.ModelWarning")
 @settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(model=models(), reduce=st.booleans(), budget=st.sampled_from([1, 7, 50, 1 << 18]),

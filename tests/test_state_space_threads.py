@@ -80,6 +80,7 @@ def test_threads_give_the_serial_bits(threaded, name, reduce):
     assert threaded and max(threaded) > 1  # the threads did expand batches
 
 
+@pytest.mark.slow
 def test_threads_with_small_batches_and_no_dense_table(threaded, monkeypatch):
     """Many batches (a few candidates each), then the dictionary look-up of big key ranges."""
     model = paper_model(8, 3, 4)

@@ -80,6 +80,7 @@ def test_invalid_studies_name_the_key(spec, message):
     assert message in str(err.value)
 
 
+@pytest.mark.slow
 def test_study_files_in_models_load_and_enumerate():
     paper = load_study("paper")
     assert paper.num_cases == 5 * 3 * 100  # N_max 4..8, M = 1..3, 100 graphs each
@@ -189,6 +190,7 @@ def test_progress_bar_and_quiet(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------- executors
+@pytest.mark.slow
 def test_same_table_in_process_on_a_process_pool_and_on_dask(tmp_path):
     distributed = pytest.importorskip("distributed")
     study = _study(SMALL_RANDOM)
@@ -217,6 +219,7 @@ def test_bad_scheduler_and_workers_are_option_errors(tmp_path):
 
 
 # ---------------------------------------------------------------------- kill and resume
+@pytest.mark.slow
 def test_kill_and_resume_for_real(tmp_path):
     spec = {**SMALL_RANDOM, "name": "killme", "seeds": 5, "grid": {"num_nodes": [6],
                                                                    "robots": [1, 2]}}
@@ -265,6 +268,7 @@ def test_kill_and_resume_for_real(tmp_path):
         _csv_without_seconds(ref / "results.csv")
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_finished_cases_and_rerun_completes(tmp_path):
     spec = {**SMALL_RANDOM, "name": "sigint", "seeds": 6, "grid": {"num_nodes": [6],
                                                                    "robots": [1, 2]}}
@@ -327,6 +331,7 @@ def quick_paper(tmp_path_factory):
     return rc, out, time.perf_counter() - t0
 
 
+@pytest.mark.slow
 def test_quick_paper_study_draws_the_figures(quick_paper):
     rc, out, seconds = quick_paper
     assert rc == 0

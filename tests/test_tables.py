@@ -37,6 +37,7 @@ def _hitting_reference(game, blue, red) -> np.ndarray:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["two-branches", "mixing-with-waiting", "tiny"])
 def test_reach_probabilities_match_hitting_iteration(name):
     with warnings.catch_warnings():
@@ -108,6 +109,7 @@ def test_cli_states_csv_and_parquet(tmp_path, capsys):
                                                f"'{tmp_path / 's.txt'}'")
 
 
+@pytest.mark.slow
 def test_notebook_html():
     pytest.importorskip("matplotlib")
     model = adgt.load_model(TWO)
