@@ -59,7 +59,8 @@ def paper_scores(game: JointStateGraph) -> np.ndarray:
 
 
 def test_red_security_exponent_counts_every_node_of_the_graph(four):
-    # regression: policy.red_security_policy used P - 1 = 2, bounds.lower_bound N - 1 = 3
+    # the exponent is N - 1 = 3 (the graph's nodes), not P - 1 = 2 (the joint positions), for
+    # policy.red_security_policy and bounds.lower_bound alike
     assert four.num_positions == 3
     assert red_security_exponent(four) == 3
 
@@ -84,7 +85,7 @@ def test_red_security_scores_are_the_papers_formula(four, seed):
 
 
 def test_red_security_policy_plays_the_bound(four):
-    # regression: with gamma^(P-1) the policy stayed on a at node 1 (5.43 > 4.98); with the
+    # with gamma^(P-1) the policy would stay on a at node 1 (5.43 > 4.98); with the
     # paper's gamma^(N-1) switching to b is worth more (4.686 > 4.401)
     red = red_security_policy(four)
     assert red.strategy(([1], "a", 1)) == [{"graph": "b", "probability": 1.0}]

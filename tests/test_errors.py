@@ -161,7 +161,7 @@ CASES = {
     "unlisted node": Case(spec(nodes=[1, 2, 3, 4], edges=[*E, {"from": 3, "to": 9,
                                                               "weights": [1, 1]}]),
                           "edges[4].to: unknown node 9 (not listed in nodes)"),
-    # regression: with listed nodes an unhashable label raised TypeError, not ModelError
+    # with listed nodes an unhashable label is a ModelError (not a TypeError from the lookup)
     "list label with listed nodes": Case(spec(nodes=[1, 2, 3, 4], edges__0__from=[1]),
                                          "edges[0].from: node labels are integers or strings, "
                                          "got [1]"),
