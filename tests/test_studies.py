@@ -348,6 +348,7 @@ def test_quick_paper_study_draws_the_figures(quick_paper):
         summary["value_within_bounds_of"]
 
 
+@pytest.mark.slow
 def test_quick_paper_claims_that_must_hold(quick_paper):
     _, out, _ = quick_paper
     rows = read_table(out)
@@ -397,6 +398,7 @@ def test_figure_tables_on_a_synthetic_table():
     assert amm[0]["count"] == 3 and amm[0]["trivial_excluded"] == 1  # d excluded at ammo 0 too
 
 
+@pytest.mark.slow
 def test_claims_of_the_paper_are_checked_with_numbers(quick_paper):
     _, out, _ = quick_paper
     claims = {c["claim"]: c for c in json.loads((out / "claims.json").read_text())}
