@@ -162,7 +162,7 @@ CASES = {
     "unlisted node": Case(spec(nodes=[1, 2, 3, 4], edges=[*E, {"from": 3, "to": 9,
                                                               "weights": [1, 1]}]),
                           "edges[4].to: unknown node 9 (not listed in nodes)"),
-    # regression: with listed nodes an unhashable label raised TypeError, not ModelError
+    # with listed nodes an unhashable label is a ModelError (not a TypeError from the lookup)
     "list label with listed nodes": Case(spec(nodes=[1, 2, 3, 4], edges__0__from=[1]),
                                          "edges[0].from: node labels are integers or strings, "
                                          "got [1]"),
@@ -354,6 +354,7 @@ def test_cli_errors(capsys, argv, message):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_cli_broken_pipe_is_quiet():
     import subprocess
     import sys

@@ -28,6 +28,7 @@ from adgt.policy import (
     stay_policy,
 )
 from adgt.state_space import JointStateGraph
+from conftest import examples
 
 ROOT = Path(__file__).resolve().parents[1]
 TWO = str(ROOT / "models" / "two-branches.yaml")
@@ -393,7 +394,7 @@ def test_cli_solve_reports_exploitability(capsys):
     assert "exploitability:" in out and "goal reached:    probability 1" in out
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=examples(12), deadline=None)
 @given(seed=st.integers(0, 10_000), n=st.integers(3, 5), robots=st.integers(1, 2),
        ammo=st.integers(0, 2))
 def test_property_best_responses_bracket_fixed_strategies(seed, n, robots, ammo):
@@ -414,7 +415,7 @@ def test_property_best_responses_bracket_fixed_strategies(seed, n, robots, ammo)
 
 
 def test_vocabulary_values_and_to_dict(two):
-    """Issue 13: one name for value arrays (``values``) and ``to_dict`` on every result."""
+    """One name for value arrays (``values``) and ``to_dict`` on every result."""
     _, game = two
     sec = security_policy(game)
     ev = evaluate(game, sec, stay_policy(game))
@@ -439,6 +440,7 @@ def _close_with_infs(x, y):
     np.testing.assert_allclose(x[f], y[f], rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", BLOCK_CASES, ids=lambda c: "seed{}-n{}-M{}-a{}-g{}".format(*c))
 def test_block_best_responses_match_the_full_mdp(case):
     """The block-by-block best responses equal policy iteration on the whole MDP

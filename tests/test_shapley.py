@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import adgt
 from adgt.bounds import discounted_distances, shortest_distances
 from adgt.stage_games import stage_payoffs
-from conftest import tiny_random_model
+from conftest import examples, tiny_random_model
 
 TOL = 1e-7
 
@@ -40,6 +40,7 @@ def test_two_branches_paper_discount(two_branches):
         sol.to_dict()["value_interval"][1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", ["clarabel", "highs"])
 @pytest.mark.parametrize("method", ["layered", "full"])
 def test_methods_and_backends_agree(method, solver):
@@ -122,7 +123,7 @@ def test_start_state_strategies_are_stage_equilibrium():
     assert value - (x @ Qp).min() <= 1e-7 * value
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=examples(8), deadline=None)
 @given(seed=st.integers(0, 10_000), scale=st.sampled_from([0.5, 3.0, 10.0]))
 def test_value_scales_with_weights(seed, scale):
     model = tiny_random_model(4, seed, K=2, ammo=1)
@@ -247,6 +248,7 @@ def test_workers_must_be_a_positive_integer(bad):
         adgt.solve(tiny_random_model(4, 5, K=2, ammo=1, robots=1), workers=bad)
 
 
+@pytest.mark.slow
 def test_many_indistinguishable_robots_use_count_keys():
     # 3**40 joint positions do not fit an int64 key; the 861 multisets do (counts in base 41)
     spec = {"name": "many", "goal": 3, "graphs": ["a", "b"], "wait_cost": 1,
