@@ -2,9 +2,13 @@ site_name: adgt
 site_description: Certified Nash equilibria of the adversarial graph-traversal game
 docs_dir: docs
 strict: true
+# a link to a missing heading or anchor (theory.md#eq-6) fails the strict build
+validation:
+  anchors: warn
 exclude_docs: |
   make_figures.py
   make_screenshots.py
+  figures/*.md
 nav:
   - Home: index.md
   - Tutorial: tutorial.md
@@ -12,7 +16,6 @@ nav:
       - Reproducing the paper: reproducing-the-paper.md
       - Performance: performance.md
       - State tables and notebooks: results.md
-      - Cross-checking with PRISM-games: export.md
       - Cross-checking with PRISM-games: export.md
   - Explanation:
       - Theory: theory.md
@@ -23,6 +26,8 @@ nav:
       - API reference: api.md
 theme:
   name: material
+  # no web fonts: the theme would load them from outside the site; the system's fonts serve
+  font: false
   features:
     - content.code.copy
     - navigation.sections
@@ -40,9 +45,13 @@ markdown_extensions:
   - pymdownx.snippets:
       base_path: ["."]
       check_paths: true
+# formulas: KaTeX 0.19.1 (the npm package's dist/ files, unmodified, with its MIT licence) typesets
+# what arithmatex marks, in the browser, from the site itself; no request leaves the site
+extra_css:
+  - assets/katex/katex.min.css
 extra_javascript:
-  - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+  - assets/katex/katex.min.js
+  - javascripts/katex.js
 plugins:
   - search
   - mkdocstrings:

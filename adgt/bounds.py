@@ -4,9 +4,9 @@ Notation (paper, Sec. III): :math:`d_G(i, N)` is the weighted distance to the go
 :math:`\\bar W = \\max_k W^k` the worst-case graph. For a joint position p of M robots on
 graph k, distances add over robots: :math:`D_k(p) = \\sum_m d_{G^k}(p_m, N)`.
 
-* Blue security bound (eq. blueSecurityStratAction):
+* Blue security bound (eq. (7)):
   :math:`\\bar J(p, k) = \\min_{p^+} C_k(p, p^+) + D_{\\bar G}(p^+)`.
-* Red security bound (eq. redSecurityStratAction):
+* Red security bound (eq. (10)):
   :math:`\\underline J(p, k, \\alpha) = \\max_{k^+ \\in A_{red}} \\min_{p^+} C_k(p, p^+)
   + \\gamma^{N'-1} D_{k^+}(p^+)`, with N' the number of nodes of the graph it is computed on
   (the joint graph when M > 1).
@@ -156,7 +156,7 @@ def upper_bound(game: JointStateGraph) -> NDArray[np.float64]:
 def red_security_exponent(game: JointStateGraph) -> int:
     """The exponent :math:`N' - 1` of the red security bound's discount :math:`\\gamma^{N'-1}`.
 
-    The paper (eq. redSecurityStratAction) takes N, the number of nodes of the graph the game
+    The paper (eq. (10)) takes N, the number of nodes of the graph the game
     is played on: for M robots the joint graph, whose nodes are all C(N+M-1, M) multisets of
     N nodes for indistinguishable robots and all N**M tuples otherwise. Positions that cannot
     be reached from the start are nodes of that graph too, so they count (a path from the
@@ -175,7 +175,7 @@ def red_security_exponent(game: JointStateGraph) -> int:
 def red_security_scores(game: JointStateGraph) -> NDArray[np.float64]:
     """Red's security scores :math:`\\min_{p^+} C_k(p, p^+) + \\gamma^{N'-1} D_{k^+}(p^+)`.
 
-    The inner minimum of the paper's eq. redSecurityStratAction, for every current graph k,
+    The inner minimum of the paper's eq. (10), for every current graph k,
     next graph :math:`k^+` and joint position p: ``scores[k, k_next, p]``, shape (K, K, P).
     Red's security strategy picks a maximiser over its moves
     (:func:`adgt.policy.red_security_policy`) and the maximum is the bound

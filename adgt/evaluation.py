@@ -1,6 +1,6 @@
 """Exact evaluation of stationary strategies, best responses and exploitability.
 
-Fixed strategies (paper, eq. expectedOutcome). A pair of stationary strategies
+Fixed strategies (paper, eq. (4)). A pair of stationary strategies
 :math:`(\\pi_{blue}, \\pi_{red})` turns the game into a Markov chain on the flat states
 ``s = game.flat_index(alpha, k, p)``: blue's action and red's next graph are drawn independently,
 so :math:`T_{ss'} = \\sum_{p^+, k^+} \\pi_{blue}(p^+|s)\\,\\pi_{red}(k^+|s)` over the pairs that

@@ -730,7 +730,7 @@ _SECURITY: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def security_policy(game: JointStateGraph, *, ties: str = "progress") -> BluePolicy:
-    """Blue's security strategy (paper, eq. blueSecurityStratAction) applied to each robot.
+    """Blue's security strategy (paper, eq. (7)) applied to each robot.
 
     A robot at node i on the current graph k moves to
     :math:`\\arg\\min_j W^k_{ij} + d_{\\bar G}(j, N)`. Since costs and distances add over
@@ -770,7 +770,7 @@ def stay_policy(game: JointStateGraph) -> RedPolicy:
 
 
 def red_security_policy(game: JointStateGraph) -> RedPolicy:
-    """Red's security strategy (paper, eq. redSecurityStratAction).
+    """Red's security strategy (paper, eq. (10)).
 
     At (alpha, k, p) red picks :math:`\\arg\\max_{k^+} \\min_{p^+} C_k(p, p^+) +
     \\gamma^{N'-1} D_{k^+}(p^+)` over its moves (:func:`adgt.bounds.red_security_scores`, with

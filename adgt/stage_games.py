@@ -54,7 +54,7 @@ def undominated_columns(game: JointStateGraph, L: NDArray[np.float64], U: NDArra
 
     With :math:`L \le V^* \le U`, column j of a position's stage game is dropped when
     :math:`\mathcal Q(L)_{rj} > \mathcal Q(U)_{rb}` in every row r, for the column b that
-    minimises :math:`\max_r \mathcal Q(U)_{rb}` (paper, eq. conservativeDominationCondition,
+    minimises :math:`\max_r \mathcal Q(U)_{rb}` (paper, eq. (19),
     with the current bracket in place of the security bounds). Then j is strictly dominated
     by b in :math:`\mathcal Q(V^*)`, so the restricted operator has the same fixed point,
     maps lower bounds to lower bounds and upper to upper, and red's guarantee against the
