@@ -8,6 +8,7 @@ validation:
 exclude_docs: |
   make_figures.py
   make_screenshots.py
+  sphinx_roles.py
   figures/*.md
 nav:
   - Home: index.md
@@ -52,6 +53,9 @@ extra_css:
 extra_javascript:
   - assets/katex/katex.min.js
   - javascripts/katex.js
+# the docstrings' Sphinx roles (:math:`x`, :func:`f`) rendered: formulas typeset, prefixes dropped
+hooks:
+  - docs/sphinx_roles.py
 plugins:
   - search
   - mkdocstrings:

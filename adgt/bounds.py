@@ -7,8 +7,8 @@ graph k, distances add over robots: :math:`D_k(p) = \\sum_m d_{G^k}(p_m, N)`.
 * Blue security bound (eq. (7)):
   :math:`\\bar J(p, k) = \\min_{p^+} C_k(p, p^+) + D_{\\bar G}(p^+)`.
 * Red security bound (eq. (10)):
-  :math:`\\underline J(p, k, \\alpha) = \\max_{k^+ \\in A_{red}} \\min_{p^+} C_k(p, p^+)
-  + \\gamma^{N'-1} D_{k^+}(p^+)`, with N' the number of nodes of the graph it is computed on
+  :math:`\\underline J(p, k, \\alpha) = \\max_{k^+ \\in A_{red}} \\min_{p^+} C_k(p, p^+) +
+  \\gamma^{N'-1} D_{k^+}(p^+)`, with N' the number of nodes of the graph it is computed on
   (the joint graph when M > 1).
 * Ammo-0 values: with no ammo the graph never changes, so
   :math:`V(p, k, 0) = \\sum_m d^\\gamma_k(p_m)`, the robots' *discounted* shortest path costs,

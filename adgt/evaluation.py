@@ -18,10 +18,10 @@ goal-reaching probability h solves :math:`h = T h` on the transient states, h = 
 h = 0 on B.
 
 Best responses. Against a fixed strategy of one player, the other faces a Markov decision
-process (red maximises, blue minimises). It is block-triangular: from block :math:`(\alpha, k)`
-(the P positions at ammo :math:`\alpha` on graph k) a play stays in the block (red stays) or
-enters layer :math:`\alpha - 1` (red switches), so the MDP is solved as
-:math:`(\alpha_{max} + 1) K` independent P-state MDPs from ammo 0 up, each seeing the values of
+process (red maximises, blue minimises). It is block-triangular: from block :math:`(\\alpha, k)`
+(the P positions at ammo :math:`\\alpha` on graph k) a play stays in the block (red stays) or
+enters layer :math:`\\alpha - 1` (red switches), so the MDP is solved as
+:math:`(\\alpha_{max} + 1) K` independent P-state MDPs from ammo 0 up, each seeing the values of
 the layer below as known rewards (the decomposition of the solver). Each block is solved by
 Howard's policy iteration (compiled loops, :mod:`adgt._evaluation_kernels`) with exact
 evaluations: a direct solve for red (by strongly connected components: the systems are

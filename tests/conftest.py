@@ -1,4 +1,4 @@
-"""Shared fixtures: the hand-solved reference model and a tiny random-model factory."""
+"""Shared fixtures: the hand-solved reference model, a tiny random-model factory, a browser."""
 
 from __future__ import annotations
 
@@ -12,6 +12,15 @@ import adgt
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Headless Chromium under Selenium, one per test module (``tests/chromium.py``)."""
+    from chromium import headless_chromium
+
+    with headless_chromium() as driver:
+        yield driver
 
 
 @pytest.fixture

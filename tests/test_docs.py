@@ -1,12 +1,12 @@
-"""The docs: the tutorial's code runs, snippets quote real files, the site builds strictly."""
+"""The docs' sources: the tutorial's code runs, snippets quote real files, nav and references.
+
+The built site is tested in ``tests/test_docs_site.py``.
+"""
 
 from __future__ import annotations
 
-import os
 import re
 import shlex
-import subprocess
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -118,17 +118,26 @@ def test_cli_examples_parse() -> None:
     assert seen >= 15
 
 
-def test_nav_pages_exist() -> None:
-    config = yaml.safe_load((ROOT / "mkdocs.yml").read_text().replace("!!python", "#"))
+def _nav_pages(entries: list) -> list[str]:
+    """The pages mkdocs.yml's ``nav`` names, in order, a page named twice listed twice."""
+    out: list[str] = []
+    for entry in entries:
+        value = next(iter(entry.values())) if isinstance(entry, dict) else entry
+        if isinstance(value, list):
+            out += _nav_pages(value)
+        elif "://" not in value:  # an external link is not a page
+            out.append(value)
+    return out
 
-    def flatten(entries) -> list[str]:
-        out = []
-        for entry in entries:
-            value = next(iter(entry.values())) if isinstance(entry, dict) else entry
-            out += flatten(value) if isinstance(value, list) else [value]
-        return out
 
-    pages = flatten(config["nav"])
+@pytest.fixture(scope="module")
+def mkdocs_config():
+    config = pytest.importorskip("mkdocs.config")
+    return config.load_config(str(ROOT / "mkdocs.yml"))
+
+
+def test_nav_pages_exist(mkdocs_config) -> None:
+    pages = _nav_pages(mkdocs_config["nav"])
     for page in pages:
         assert (DOCS / page).is_file(), f"mkdocs.yml nav: {page} missing"
     for page in ("models.md", "performance.md", "reproducing-the-paper.md", "theory.md",
@@ -136,15 +145,35 @@ def test_nav_pages_exist() -> None:
         assert page in pages
 
 
-def test_mkdocs_build_strict(tmp_path) -> None:
-    pytest.importorskip("mkdocs")
-    pytest.importorskip("mkdocstrings")
-    pytest.importorskip("material")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],
-        cwd=ROOT, capture_output=True, text=True, env=env, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert (tmp_path / "site" / "tutorial" / "index.html").is_file()
-    api = (tmp_path / "site" / "api" / "index.html").read_text()
-    assert "adgt.shapley.solve" in api
+def test_nav_names_every_page_once(mkdocs_config) -> None:
+    from mkdocs.structure.files import get_files
+
+    named = _nav_pages(mkdocs_config["nav"])
+    twice = sorted({page for page in named if named.count(page) > 1})
+    assert twice == [], f"mkdocs.yml nav names {twice} more than once"
+    # the pages mkdocs builds: docs/'s Markdown files less those exclude_docs leaves out
+    built = {f.src_uri for f in get_files(mkdocs_config).documentation_pages()}
+    missing = sorted(built - set(named))
+    assert missing == [], (f"mkdocs.yml nav misses {missing}: add them to nav, or to "
+                           "exclude_docs if they are not pages")
+
+
+#: A formula cited by the paper's LaTeX label ("eq. expectedOutcome") instead of its number.
+LABEL_CITATION = re.compile(r"\beqs?\.\s+[A-Za-z]")
+
+
+def test_equations_are_cited_by_the_paper_numbers() -> None:
+    for path in sorted([*DOCS.rglob("*.md"), *(ROOT / "adgt").rglob("*.py")]):
+        for i, line in enumerate(path.read_text().splitlines(), 1):
+            assert not LABEL_CITATION.search(line), (
+                f"{path.relative_to(ROOT)}:{i}: cite the paper's equation by number, "
+                f"eq. (N), as theory.md does: {line.strip()}")
+
+
+def test_theory_anchors_every_equation_it_cites() -> None:
+    text = (DOCS / "theory.md").read_text()
+    cited = set(re.findall(r"eq\. \((\d+)\)", text))
+    assert cited >= {"1", "3", "4", "5", "6", "7", "10"}
+    for n in sorted(cited, key=int):
+        assert f'<a id="eq-{n}"></a>' in text, f"theory.md cites eq. ({n}) with no anchor eq-{n}"
+        assert f"\\tag{{{n}}}" in text, f"theory.md does not number its eq. ({n})"

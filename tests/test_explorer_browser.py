@@ -1,78 +1,27 @@
 """The explorer page in a real browser: headless Chromium driven by Selenium.
 
-Needs Debian's ``chromium`` and ``chromium-driver`` (``apt-get install -y chromium
-chromium-driver``) and the ``selenium`` package (in the ``test`` extra); without them the tests
-are skipped with that message, or fail when ``ADGT_REQUIRE_BROWSER=1`` (``.ci/run`` sets it once
-the browser is installed). Chromium runs offline: no network, a fresh profile.
+The ``browser`` fixture (``tests/conftest.py``, ``tests/chromium.py``) needs Debian's ``chromium``
+and ``chromium-driver`` and the ``selenium`` package; without them the tests are skipped, or fail
+when ``ADGT_REQUIRE_BROWSER=1`` (``.ci/run`` sets it once the browser is installed).
 """
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import pytest
+from chromium import console_errors
 
 import adgt
 from adgt.policy import equilibrium_policies, state_labels
 from adgt.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-INSTALL = ("install headless Chromium with: apt-get install -y chromium chromium-driver, and "
-           "pip install selenium (or pip install -e '.[test]')")
-#: Flags of an offline, throw-away browser (the profile directory is added per run).
-CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                  "--no-first-run", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--window-size=1400,1000")
-
-
-def _executable(names: tuple[str, ...], env: str) -> str | None:
-    if os.environ.get(env):
-        return os.environ[env] if os.access(os.environ[env], os.X_OK) else None
-    return next((p for p in map(shutil.which, names) if p), None)
-
-
-def _missing(why: str) -> None:
-    """Skip, or fail where the browser is required (``ADGT_REQUIRE_BROWSER=1``, set by CI)."""
-    if os.environ.get("ADGT_REQUIRE_BROWSER") == "1":
-        pytest.fail(f"{why}; {INSTALL}")
-    pytest.skip(f"{why}; {INSTALL}")
-
-
-@pytest.fixture(scope="module")
-def browser():
-    try:
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
-    except ImportError:
-        _missing("selenium is not installed")
-    binary = _executable(("chromium", "chromium-browser"), "ADGT_CHROMIUM")
-    driver_path = _executable(("chromedriver",), "ADGT_CHROMEDRIVER")
-    if binary is None or driver_path is None:
-        _missing("chromium or chromedriver not found")
-    profile = tempfile.mkdtemp(prefix="adgt-chromium-")
-    options = webdriver.ChromeOptions()
-    options.binary_location = binary
-    for flag in (*CHROMIUM_FLAGS, f"--user-data-dir={profile}"):
-        options.add_argument(flag)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(options=options, service=Service(driver_path))
-    try:
-        yield driver
-    finally:
-        driver.quit()
-        shutil.rmtree(profile, ignore_errors=True)
 
 
 @pytest.fixture(scope="module")
 def ten_nodes() -> adgt.SolveResult:
     return adgt.solve(adgt.load_model(ROOT / "models" / "ten-nodes.yaml"))
-
-
-def _console_errors(driver) -> list[str]:
-    return [e["message"] for e in driver.get_log("browser") if e["level"] == "SEVERE"]
 
 
 def _open(driver, path: Path) -> None:
@@ -117,7 +66,7 @@ def test_start_state_is_shown_as_adgt_solve_prints_it(browser, ten_nodes, tmp_pa
     assert [" ".join(s.split()) for s in red_lines] == red_text
     assert browser.find_element("id", "value").text.split()[1] == f"{sol.value():.10g}"
     assert "(the start state)" in _status(browser)
-    assert _console_errors(browser) == []
+    assert console_errors(browser) == []
 
 
 def test_pick_a_state_step_a_play_and_click(browser, ten_nodes, tmp_path) -> None:
@@ -188,4 +137,4 @@ def test_pick_a_state_step_a_play_and_click(browser, ten_nodes, tmp_path) -> Non
         shown = status.split("]")[0].split("[")[1].split(", ")
         assert sorted(shown) == sorted(str(x) for x in row["positions"])
         assert f"graph {row['graph']}, ammo {row['ammo']}" in status
-    assert _console_errors(browser) == []
+    assert console_errors(browser) == []
