@@ -147,6 +147,18 @@ def test_theory_formulas_are_typeset_with_the_paper_numbers(browser, served: str
     assert console_errors(browser) == []
 
 
+def test_theory_typesets_when_opened_from_disk(browser, site: Path) -> None:
+    """A reader who opens the built files with no server and no network sees the formulas."""
+    _open(browser, (site / "theory" / "index.html").as_uri())
+    marked, typeset = browser.execute_script(FORMULAS_JS)
+    assert marked == typeset > 250
+    assert browser.execute_script(RAW_TEX_JS) == []
+    loaded = browser.execute_script("""return Array.from(document.fonts)
+        .filter(f => f.status === "loaded").map(f => f.family);""")
+    assert {"KaTeX_Main", "KaTeX_Math"} <= set(loaded)
+    assert console_errors(browser) == []
+
+
 def test_search_finds_ammo(browser, served: str) -> None:
     from selenium.webdriver.support.ui import WebDriverWait
 
