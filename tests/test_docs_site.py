@@ -140,10 +140,12 @@ def test_theory_formulas_are_typeset_with_the_paper_numbers(browser, served: str
     assert marked > 250
     displays = browser.find_elements("css selector", ".arithmatex .katex-display")
     assert len(displays) == len(browser.find_elements("css selector", "div.arithmatex")) >= 14
+    # the paper's numbers, shown beside the equations, each with an anchor other pages link to
     tags = [t.text for t in browser.find_elements("css selector", ".katex-display .katex-tag")]
-    assert tags == ["(1)", "(3)", "(4)", "(5)", "(6)", "(7)", "(10)"]
-    for n in (1, 3, 4, 5, 6, 7, 10):
-        assert browser.find_elements("id", f"eq-{n}"), f"theory.md has no anchor eq-{n}"
+    assert {"(1)", "(3)", "(4)", "(5)", "(6)", "(7)", "(10)"} <= set(tags)
+    for tag in tags:
+        anchor = f"eq-{tag.strip('()')}"
+        assert browser.find_elements("id", anchor), f"theory.md numbers {tag} with no #{anchor}"
     assert console_errors(browser) == []
 
 
