@@ -36,15 +36,17 @@ BROKEN_IMAGES_JS = """return Array.from(document.images)
 FORMULAS_JS = """const marked = document.querySelectorAll(".arithmatex");
 return [marked.length, Array.from(marked).filter(el => el.querySelector(".katex")).length];"""
 #: TeX left in the visible text (outside code, and outside KaTeX's hidden MathML copy): the
-#: delimiters \\( \\) \\[ \\] and commands such as \\sum, which markdown's escapes would otherwise
-#: leave bare, as in "[ C(s, a) = \\sum ... ]".
+#: delimiters \( \) \[ \] and commands such as \sum, which markdown's escapes would otherwise
+#: leave bare, as in "[ C(s, a) = \sum ... ]"; and the docstrings' Sphinx roles (":func:"), which
+#: the build's hook (docs/sphinx_roles.py) renders.
 RAW_TEX_JS = r"""const skip = "pre, code, script, style, .katex-mathml";
 const walker = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
 const raw = [];
 while (walker.nextNode()) {
   const node = walker.currentNode;
   if (node.parentElement.closest(skip) || !node.parentElement.getClientRects().length) continue;
-  raw.push(...(node.data.match(/\\(?:[A-Za-z]+|[()[\]])/g) || []));
+  raw.push(...(node.data.match(/\\(?:[A-Za-z]+|[()[\]])|:(?:math|func|class|meth|mod|data|attr):/g)
+              || []));
 }
 return raw;"""
 
