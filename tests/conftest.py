@@ -1,5 +1,5 @@
-"""Shared fixtures: the hand-solved reference model and a tiny random-model factory; the
-Hypothesis profiles.
+"""Shared fixtures: the hand-solved reference model, a tiny random-model factory, a browser;
+the Hypothesis profiles.
 
 Profiles: ``ci`` runs every property test with its full example count, ``dev`` with a tenth
 of it, for a quick local run. ``HYPOTHESIS_PROFILE`` names the profile; without it, ``ci``
@@ -37,6 +37,15 @@ def examples(n: int) -> int:
     """A property test's example count under the loaded profile: ``n`` under ``ci``, a tenth
     of it (at least 2) under ``dev``."""
     return n if PROFILE == "ci" else max(2, n * settings.default.max_examples // CI_EXAMPLES)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Headless Chromium under Selenium, one per test module (``tests/chromium.py``)."""
+    from chromium import headless_chromium
+
+    with headless_chromium() as driver:
+        yield driver
 
 
 @pytest.fixture
