@@ -87,9 +87,14 @@ def _add_solver_options(p: argparse.ArgumentParser) -> None:
                    help="parallel workers: threads build the joint state graph, and the K "
                         "sub-games of each ammo layer run on threads with the exact backend, "
                         "on processes with the cvxpy ones (default 1: serial; same result)")
-    p.add_argument("--no-polish", action="store_true",
-                   help="skip the best-response polish and strategy iteration (value "
-                        "iteration only)")
+    polish = p.add_mutually_exclusive_group()
+    polish.add_argument("--no-polish", action="store_true",
+                        help="skip the best-response polish and strategy iteration (value "
+                             "iteration only)")
+    polish.add_argument("--tight", action="store_true",
+                        help="polish the bracket to about 1e-12 relative (solve's "
+                             "polish='full'; about twice the value iteration's time) instead "
+                             "of stopping at --tol")
 
 
 def load_with_overrides(args: argparse.Namespace):
@@ -120,7 +125,8 @@ def solve_from_args(args: argparse.Namespace):
         return solve(model, method=args.method, solver=args.solver, tol=args.tol,
                      max_iter=args.max_iter, reduce=not args.distinguishable, executor=executor,
                      workers=workers,
-                     polish=False if getattr(args, "no_polish", False) else None)
+                     polish=(False if getattr(args, "no_polish", False)
+                             else "full" if getattr(args, "tight", False) else None))
 
 
 # ---------------------------------------------------------------------- validate
@@ -134,7 +140,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     model.check_discount()
     print(f"{args.model}: valid model '{model.name}': {model.num_nodes} nodes, "
           f"{len(model.edges)} edges (loops included), {model.num_graphs} graphs, "
-          f"{model.robots} robot(s), ammo {model.ammo}, discount {model.discount:.10g}")
+          f"{model.robots} robot(s), ammo {model.ammo}, discount {model.discount!r}")
     for note in model.load_notes():
         print(f"  {note}")
     return EXIT_OK

@@ -30,8 +30,16 @@ from .result import SolveResult, relative_gap, strategy_arrays, value_floor
 from .stage_games import kept_csr, value_rows
 from .state_space import JointStateGraph
 
-__all__ = ["polish_bracket", "POLISH_ROUNDS", "POLISH_PROGRESS", "POLISH_TARGET",
+__all__ = ["polish_bracket", "POLISH_MODES", "POLISH_ROUNDS", "POLISH_PROGRESS", "POLISH_TARGET",
            "STRATEGY_ITERATION_ROUNDS", "BEST_RESPONSE_TOL"]
+
+#: What ``solve(polish=...)`` may ask of the polish besides True/False/None. ``"tol"`` (what
+#: True and the default mean): only the work the tolerance asks, i.e. the returned strategies'
+#: own best responses (their exploitability, one pair of MDP solves) and, where value iteration
+#: stalled, strategy iteration until the bracket meets ``tol``. ``"full"``: the rounds below
+#: after a converged value iteration and strategy iteration to round-off after a stalled one,
+#: which take the bracket to about 1e-12 relative (``adgt solve --tight``).
+POLISH_MODES = ("tol", "full")
 
 #: The rounds of :func:`polish_bracket` after value iteration closed (round 0 skipped): at
 #: most ``POLISH_ROUNDS``; the next runs only while the last shrank the summed relative widths
@@ -259,6 +267,7 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
     mid_lo, mid_up = L, U
     cur = _current(res)
     raw, warm, proof = None, None, None
+    own = None  # round 0's best-response values: those of ``res``'s own strategies
     accepted = 0  # rounds whose candidate entered the bracket
     stage_warm: dict = {}  # the stage games' bases, round to round
     for r in range(0 if from_strategies else 1, rounds + 1):
@@ -274,6 +283,8 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
         if out_br is None:
             break
         values, warm = out_br
+        if r == 0:
+            own = values
         mid_lo = np.where(np.isfinite(values[0]), values[0], L)
         mid_up = np.where(np.isfinite(values[1]), values[1], U)
         out = _try_candidate(res, L, U, cur, cand, values)
@@ -289,8 +300,8 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
         raw = values if (r == 0 or whole) else None
         if r > 0 and float(relative_gap(L, U, floor).sum()) > progress * total:
             break  # no longer closing fast enough (summed over the states)
-    if not accepted:
-        return res
+    if not accepted:  # the bracket is unchanged; round 0's values are still its strategies'
+        return res if own is None else replace(res, best_response_values=own)
     gap = float(relative_gap(L, U, floor).max())
     out = replace(res, v_lower=L, v_upper=U, **cur, gap=gap, polished=True,
                   best_response_values=raw,

@@ -94,7 +94,7 @@ def summary_text(d: dict, description: str | None = None) -> str:
         f"start:           positions {d['start']['positions']}, graph "
         f"{d['start']['graph']}, ammo {d['start']['ammo']}",
         f"robots:          {d['robots']}",
-        f"discount:        {_num(d['discount'])}",
+        f"discount:        {d['discount']!r}",  # exactly: 1 - 1e-12 is not 1
     ]
     if d["value"] is not None:
         lines.append(f"value:           {_num(d['value'])}")

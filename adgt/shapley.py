@@ -60,6 +60,7 @@ from .matrix_games import SOLVERS, BlockSolution, BlockSolver, WarmStart
 from .matrix_games.exact import segment_argmin_factored, undominated_factored
 from .model import Model
 from .polish import (
+    POLISH_MODES,
     POLISH_PROGRESS,
     POLISH_ROUNDS,
     POLISH_TARGET,
@@ -479,7 +480,7 @@ def _subgame_task(game: JointStateGraph, blk: _Block, L, U, target: float, max_i
 def solve(model: Model, *, method: str = "layered", solver: str = "exact",
           tol: float = 1e-7, max_iter: int = 10_000, reduce: bool = True,
           game: JointStateGraph | None = None, prune: bool = True,
-          polish: bool | None = None, executor: Executor | None = None,
+          polish: bool | str | None = None, executor: Executor | None = None,
           workers: int = 1) -> SolveResult:
     """Solve the game: certified value bracket and equilibrium strategies at every state.
 
@@ -527,11 +528,18 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         are built by that many threads (:meth:`JointStateGraph.from_model`), and with the
         exact backend and no ``executor`` the K sub-games of each layer run on a pool of that
         many threads. The result is that of ``workers=1`` (serial) bit for bit. Default 1.
-    polish : bool, optional
+    polish : bool, {"tol", "full"} or None, optional
         Tighten the bracket with exact best responses and strategy iteration
         (:func:`polish_bracket`); every candidate enters only through the rigorous check.
-        Default: on when the game has at most :data:`POLISH_MAX_CHOICES` (state, blue action)
-        pairs.
+        ``"tol"`` (also what True means) does only the work ``tol`` asks: one pair of best
+        responses to the returned strategies (their exploitability, reused by
+        :func:`~adgt.evaluation.check_equilibrium`; the bracket takes them where they are
+        tighter) and, where value iteration stalled, strategy iteration until the bracket
+        meets ``tol``. ``"full"`` goes on to about 1e-12 relative: up to
+        :data:`~adgt.polish.POLISH_ROUNDS` strategy-iteration rounds after a converged value
+        iteration (on the paper-size game about twice the value iteration's time). False:
+        value iteration only. Default (None): ``"tol"`` when the game has at most
+        :data:`POLISH_MAX_CHOICES` (state, blue action) pairs, else False.
 
     Returns
     -------
@@ -544,11 +552,12 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     Raises
     ------
     OptionError
-        For an unknown method or solver, or a tolerance outside (0, 1).
+        For an unknown method, solver or polish mode, or a tolerance outside (0, 1).
     SolverError
         When a stage game cannot be solved, or the bounds cross (a defect, never clamped).
     """
     _check_options(method, solver, tol, max_iter, workers)
+    mode = _polish_mode(polish)
     # refuse before building (issue 7)
     check_resources(model, reduce=reduce, game=game, workers=workers)
     model.check_discount()
@@ -559,6 +568,7 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     start = _start(game, method, solver)
     if polish is None:
         polish = game.num_actions * game.num_graphs * game.num_ammo <= POLISH_MAX_CHOICES
+    polish = bool(polish)
     skip = polish_fits(model, game) if polish else None
     if skip is not None:  # its best-response MDPs would not fit: say so, solve without it
         warnings.warn(skip, UserWarning, stacklevel=2)
@@ -574,13 +584,19 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     res = _assemble(game, start, run, method, solver, tol, max_iter, t_build)
     if skip is not None:
         res = replace(res, stage_stats={**res.stage_stats, "polish_skipped": skip})
-    if polish:
+    if polish and mode == "full":
         # closed: tighten with a few rounds while each shrinks the bracket by a tenth and it
         # is not yet narrow everywhere; stalled: strategy iteration while it makes progress
         res = (polish_bracket(res, rounds=POLISH_ROUNDS, progress=POLISH_PROGRESS,
                               target=POLISH_TARGET, from_strategies=False)
                if run.converged else
                polish_bracket(res, rounds=STRATEGY_ITERATION_ROUNDS, progress=1 - 1e-3))
+    elif polish:
+        # closed: the tolerance is met, so only the returned strategies' own best responses
+        # (their exploitability); stalled: strategy iteration until the bracket meets tol
+        res = (polish_bracket(res, rounds=0) if run.converged else
+               polish_bracket(res, rounds=STRATEGY_ITERATION_ROUNDS, progress=1 - 1e-3,
+                              target=tol))
     t1 = time.perf_counter()
     res = _final_verification(res, start.L0, start.U0, start.strategies)
     stats = {**res.stage_stats, "verification_seconds": run.verify_seconds
@@ -593,6 +609,17 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
             f"{'' if stats['verified'] else ', verification failed'}): start-state value in "
             f"[{lo!r}, {up!r}]", ConvergenceWarning, stacklevel=2)
     return res
+
+
+def _polish_mode(polish: bool | str | None) -> str:
+    """The polish mode of ``solve(polish=...)``: ``"full"`` or ``"tol"`` (also for True,
+    False and None, whose on/off is decided by the caller); OptionError otherwise."""
+    if polish is None or isinstance(polish, bool):
+        return "tol"
+    if isinstance(polish, str) and polish in POLISH_MODES:
+        return polish
+    raise OptionError(f"polish: expected True, False, None or one of "
+                      f"{', '.join(map(repr, POLISH_MODES))}, got {polish!r}")
 
 
 def _check_options(method: str, solver: str, tol: float, max_iter: int,

@@ -68,7 +68,7 @@ def test_re_pruning_the_kept_columns_gives_the_fresh_mask(raw):
     warm: dict = {}
     polish._stage_strategies(raw, 0.5 * (L + U), L, U, warm)
     first = {key: val[0].copy() for key, val in warm.items()}
-    pol = adgt.solve(raw.model)  # a narrower certified bracket of the same game
+    pol = adgt.solve(raw.model, polish="full")  # a narrower certified bracket, same game
     L2, U2 = np.maximum(L, pol.v_lower), np.minimum(U, pol.v_upper)
     polish._stage_strategies(raw, 0.5 * (L2 + U2), L2, U2, warm)
     assert len(warm) == game.num_ammo * game.num_graphs
@@ -127,6 +127,6 @@ def test_the_stop_rule_counts_rounds_and_running_longer_only_narrows(raw, br_cal
     # a bracket inside the other at every state, never a different one
     assert np.all(default.v_lower >= halving.v_lower)
     assert np.all(default.v_upper <= halving.v_upper)
-    sol = adgt.solve(raw.model)
+    sol = adgt.solve(raw.model, polish="full")
     assert sol.stage_stats["polish_rounds"] == default.stage_stats["polish_rounds"]
     assert "polish_rounds" not in raw.stage_stats  # polish=False: no rounds
