@@ -680,10 +680,17 @@ def _start(game: JointStateGraph, method: str, solver: str) -> _Start:
     sec = np.stack([segment_argmin_factored(game.act_cost[:, k], Dbar, game.act_next, 1.0,
                                             game.act_ptr) for k in range(K)])
     bs = BlockSolver(solver)
-    blocks = {(a, k): _Block(game, k, a, sec[k]) for a in range(A1) for k in range(K)}
+    free, free_act = _zero_cost_states(game)
+    blocks = {}
+    for a in range(A1):
+        for k in range(K):
+            blue0 = np.where(free[a, k], free_act[a, k], sec[k]) if free[a, k].any() else sec[k]
+            blocks[(a, k)] = _Block(game, k, a, blue0)
     strat = block_strategy_arrays(game, blocks)
-    # a verified super-solution for the security strategy: U0 with T_y0 U0 <= U0
+    # a verified super-solution for the security strategy: U0 with T_y0 U0 <= U0 (0 where
+    # blue's free action keeps every cost at 0 whatever red does)
     U0 = np.broadcast_to(J_up if method == "layered" else Dbar, (A1, K, P)).copy()
+    U0[free] = 0.0
     U0[:, :, game.terminal] = 0.0
     U0, ok = inflate_upper(game, U0, strat["blue_ptr"], strat["blue_act"], strat["blue_prob"])
     if not ok.all():
@@ -691,6 +698,55 @@ def _start(game: JointStateGraph, method: str, solver: str) -> _Start:
                           + _state_name(game, np.argwhere(~ok)[0]))
     L0 = np.zeros((A1, K, P))  # T_x 0 >= 0 for red's "never switch": costs are >= 0
     return _Start(blocks, bs, L0, U0, strat, J_lo, J_up)
+
+
+def _zero_cost_states(game: JointStateGraph) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
+    r"""The states where blue can keep every future cost at exactly 0, and an action that does.
+
+    The greatest set Z of states such that at each state of Z some blue action costs exactly
+    0 on the current graph and leads, after every red move, to a state of Z (the goal is in
+    Z). Playing that action in Z costs nothing forever against every red strategy, so
+    :math:`V^* = 0` on Z and ``U = 0`` is a super-solution there (e.g. ``wait_cost: 0``: blue
+    waits forever). Value iteration alone approaches it only as :math:`(1-\gamma)^{-1}`
+    sweeps allow. Only for :math:`\gamma < 1` (models refuse zero weights at
+    :math:`\gamma = 1`, where a bound that waits forever would not prove that blue reaches
+    the goal, the certificate's promise there).
+
+    Returns ``(Z, action)``, both of shape (ammo + 1, K, P); ``action`` is the lowest such
+    global action index at a state of Z off the goal, -1 elsewhere.
+    """
+    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
+    Z = np.zeros((A1, K, P), dtype=bool)
+    act = np.full((A1, K, P), -1, dtype=np.int64)
+    ptr, nxt = game.act_ptr, game.act_next
+    pos = np.repeat(np.arange(P), np.diff(ptr))
+    zero = (game.act_cost == 0.0) & (pos != game.terminal)[:, None]  # (A, K)
+    if game.model.discount >= 1.0 or not zero.any():
+        return Z, act
+    cand = [np.flatnonzero(zero[:, k]) for k in range(K)]
+    for k in range(K):
+        Z[:, k, np.unique(pos[cand[k]])] = True
+    Z[:, :, game.terminal] = True
+    while True:  # remove the states whose free actions may leave Z (finitely many steps)
+        new = np.zeros_like(Z)
+        for a in range(A1):
+            for k in range(K):
+                j = cand[k]
+                ok = Z[game.red_row_index(k, a)][:, nxt[j]].all(axis=0)
+                new[a, k, np.unique(pos[j[ok]])] = True
+        new[:, :, game.terminal] = True
+        if np.array_equal(new, Z):
+            break
+        Z = new
+    for a in range(A1):
+        for k in range(K):
+            j = cand[k]
+            ok = Z[game.red_row_index(k, a)][:, nxt[j]].all(axis=0) & Z[a, k, pos[j]]
+            first = np.full(P, game.num_actions, dtype=np.int64)
+            np.minimum.at(first, pos[j[ok]], j[ok])
+            act[a, k] = np.where(first < game.num_actions, first, -1)
+    Z[:, :, game.terminal] = False  # the goal's [0, 0] is set by the callers
+    return Z & (act >= 0), act
 
 
 def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, prune: bool,
