@@ -25,7 +25,10 @@ action by action only when one does not.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit_for
+
+njit = njit_for(__name__)  # numba's, or the identity in the Python copy (adgt._jit)
 
 __all__ = ["lower", "upper", "CHUNK"]
 

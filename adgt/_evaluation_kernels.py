@@ -13,7 +13,10 @@ differently.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit_for
+
+njit = njit_for(__name__)  # numba's, or the identity in the Python copy (adgt._jit)
 
 __all__ = ["blue_block", "improve", "system", "scc_solve", "functional_solve",
            "functional_iteration", "red_block", "blue_iteration"]

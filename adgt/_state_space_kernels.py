@@ -14,7 +14,10 @@ output and scratch arrays passed in: numba's compile time grows quickly with all
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit_for
+
+njit = njit_for(__name__)  # numba's, or the identity in the Python copy (adgt._jit)
 
 __all__ = ["expand", "number"]
 

@@ -120,10 +120,11 @@ def _one_minus_gamma(gamma: float) -> tuple[float, int]:
 
 
 def _kernels():
-    """The compiled residual loops (numba is imported on the first check, not with adgt)."""
-    from . import _certify_kernels
+    """The residual loops: compiled (numba is imported on the first check, not with adgt), or
+    run as Python for a small game (:func:`adgt._jit.kernels`, the same bits)."""
+    from ._jit import kernels
 
-    return _certify_kernels
+    return kernels("adgt._certify_kernels")
 
 
 def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArray[np.float64],

@@ -18,11 +18,25 @@ from typing import Any
 
 from . import __version__
 from .errors import AdgtError, ConvergenceWarning, OptionError
-from .report import evaluation_text, to_json
 
 __all__ = ["build_parser", "library_default", "main"]
 
 EXIT_OK, EXIT_UNCERTIFIED, EXIT_USAGE = 0, 1, 2
+
+
+# adgt.report imports numpy: loaded when a command prints, not before main() handles Ctrl-C
+def to_json(obj: Any) -> str:
+    """:func:`adgt.report.to_json`."""
+    from .report import to_json
+
+    return to_json(obj)
+
+
+def evaluation_text(d: dict, cost: float, robots: int) -> str:
+    """:func:`adgt.report.evaluation_text`."""
+    from .report import evaluation_text
+
+    return evaluation_text(d, cost, robots)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -186,7 +200,11 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         if skip is not None:  # it would run out of memory: say so and skip it
             print(f"adgt: warning: {skip}", file=sys.stderr)
         else:
-            check = check_equilibrium(sol)
+            from ._jit import interpreted
+            from .shapley import kernel_work
+
+            with interpreted(kernel_work(sol.game)):  # as the solve: Python for a small game
+                check = check_equilibrium(sol)
     if args.json:
         d = sol.to_dict()
         if check is not None:
@@ -785,15 +803,15 @@ def _showwarning(message, category, filename, lineno, file=None, line=None) -> N
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``adgt`` console script; returns the exit status."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    # `adgt COMMAND ...`: build only that command's parser (the others' options import the
-    # modules of their defaults and choices: plots, export, explorer, ...); the same parse
-    command = _COMMANDS.get(argv[0]) if argv else None
-    parser = build_parser() if command is None else _build_parser({argv[0]: command})
-    args = parser.parse_args(argv)
     old = warnings.showwarning
-    warnings.showwarning = _showwarning
-    try:
+    try:  # first thing: Ctrl-C while the parser's imports load is an interruption as later
+        argv = sys.argv[1:] if argv is None else list(argv)
+        # `adgt COMMAND ...`: build only that command's parser (the others' options import the
+        # modules of their defaults and choices: plots, export, explorer, ...); the same parse
+        command = _COMMANDS.get(argv[0]) if argv else None
+        parser = build_parser() if command is None else _build_parser({argv[0]: command})
+        args = parser.parse_args(argv)
+        warnings.showwarning = _showwarning
         return _COMMANDS[args.command][1](args)
     except AdgtError as exc:
         for line in str(exc).splitlines():

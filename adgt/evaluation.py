@@ -761,9 +761,9 @@ def _proper_start(mdp: _MDP, policy: NDArray[np.int64], fallback: NDArray[np.int
 
 
 def _kernels():
-    from . import _evaluation_kernels  # numba: compiled (or loaded from its cache) on first use
+    from ._jit import kernels  # compiled (numba's cache) on first use, or Python: small games
 
-    return _evaluation_kernels
+    return kernels("adgt._evaluation_kernels")
 
 
 def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64],

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ._jit import interpreted
 from .bounds import ammo_zero_values, lower_bound, upper_bound, worst_case_distances
 from .certify import (
     cost_roundings,
@@ -559,8 +560,26 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     _check_options(method, solver, tol, max_iter, workers)
     mode = _polish_mode(polish)
     # refuse before building (issue 7)
-    check_resources(model, reduce=reduce, game=game, workers=workers)
+    size = check_resources(model, reduce=reduce, game=game, workers=workers)
     model.check_discount()
+    # a small game runs the kernels as Python: no numba to load (the same bits, adgt._jit)
+    with interpreted(kernel_work(size)):
+        return _solve(model, method, solver, tol, max_iter, reduce, game, prune, polish, mode,
+                      executor, workers)
+
+
+def kernel_work(size) -> int:
+    """The size that decides whether a solve's kernels run as Python (:mod:`adgt._jit`):
+    the stage-game entries of one sweep, ``(ammo + 1) K`` blocks of A columns times at most
+    K red moves, from a :class:`~adgt.resources.GameSize` or a built game."""
+    K = size.num_graphs
+    return int(size.num_ammo) * K * int(size.num_actions) * K
+
+
+def _solve(model: Model, method: str, solver: str, tol: float, max_iter: int, reduce: bool,
+           game: JointStateGraph | None, prune: bool, polish: bool | None, mode: str,
+           executor: Executor | None, workers: int) -> SolveResult:
+    """The body of :func:`solve` after its checks."""
     t0 = time.perf_counter()
     if game is None:
         game = JointStateGraph.from_model(model, reduce=reduce, workers=workers)
@@ -571,7 +590,7 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     polish = bool(polish)
     skip = polish_fits(model, game) if polish else None
     if skip is not None:  # its best-response MDPs would not fit: say so, solve without it
-        warnings.warn(skip, UserWarning, stacklevel=2)
+        warnings.warn(skip, UserWarning, stacklevel=3)
         polish = False
     if method == "layered":
         with contextlib.ExitStack() as stack:
@@ -607,7 +626,7 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         warnings.warn(
             f"the certified bracket did not close (method {method}, {run.sweeps} sweeps"
             f"{'' if stats['verified'] else ', verification failed'}): start-state value in "
-            f"[{lo!r}, {up!r}]", ConvergenceWarning, stacklevel=2)
+            f"[{lo!r}, {up!r}]", ConvergenceWarning, stacklevel=3)
     return res
 
 

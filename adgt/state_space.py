@@ -245,6 +245,14 @@ DENSE_TABLE_MAX = 1 << 25
 BATCH_CANDIDATES = 1 << 18
 
 
+def _kernels():
+    """The builder's loops: compiled (numba, loaded on the first build), or run as Python
+    for a small game (:func:`adgt._jit.kernels`, the same bits)."""
+    from ._jit import kernels
+
+    return kernels("adgt._state_space_kernels")
+
+
 def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: bool,
                  with_cost: bool, budget: int, table: NDArray[np.int32] | None, num_pos: int,
                  work: dict, pool: ThreadPoolExecutor | None = None, workers: int = 1
@@ -268,7 +276,7 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     candidates is expanded by :func:`_threaded_moves` instead: the same batch, the same
     arrays to the bit.
     """
-    from . import _state_space_kernels  # numba: imported (the kernel loaded) on the first build
+    _state_space_kernels = _kernels()
 
     M = rows.shape[1]
     if reduce and M > 1:  # the robots on one node: runs of a sorted row
@@ -332,7 +340,7 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
     Memory: each thread's workspace holds its run's candidates, the batch's in all, plus
     this thread's ``fresh`` rows (as the serial dense loop).
     """
-    from . import _state_space_kernels
+    _state_space_kernels = _kernels()
 
     b, M = rows.shape
     K = cost.shape[1]

@@ -18,7 +18,10 @@ every pivot (no product-form drift), x from the simplex multipliers and y from t
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from .._jit import njit_for
+
+njit = njit_for(__name__)  # numba's, or the identity in the Python copy (adgt._jit)
 
 #: Reduced-cost optimality tolerance in the scaled problem (same as ``exact._EPS_D``).
 EPS_D = 1e-12

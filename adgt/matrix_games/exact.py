@@ -282,13 +282,21 @@ class ExactBlockSolver:
         return ExactBlockResult(x, y, out_basis, ok, pivots, warm, scale)
 
 
+def _compiled():
+    """The stage-game kernels: compiled (numba, loaded on the first solve), or run as Python
+    for a small game (:func:`adgt._jit.kernels`, the same bits)."""
+    from .._jit import kernels
+
+    return kernels("adgt.matrix_games._kernels")
+
+
 def _solve_numba(V: NDArray[np.float64], nxt: NDArray[np.int64], cost: NDArray[np.float64],
                  gamma: float, ptr: NDArray[np.int64], basis: NDArray[np.int64] | None,
                  max_pivots: int, gauss_seidel: tuple[int, int, bool, int] | None
                  ) -> ExactBlockResult:
     """:meth:`ExactBlockSolver.solve_factored` by the compiled kernel (C-ordered float64 V,
     int64 nxt and ptr; nxt within V's columns)."""
-    from . import _kernels  # numba is imported (and the kernel loaded) on the first solve
+    _kernels = _compiled()
 
     m, A = V.shape[0], nxt.size
     G = ptr.size - 1
@@ -359,7 +367,7 @@ def refine_strategies(Q: NDArray[np.float64], ptr: NDArray[np.int64], res: Exact
     >>> res.x.tolist(), res.y.tolist()
     ([[0.75, 0.25]], [0.5, 0.5])
     """
-    from . import _kernels
+    _kernels = _compiled()
 
     Q = np.ascontiguousarray(Q, dtype=np.float64)
     ptr = np.ascontiguousarray(ptr, dtype=np.int64)
@@ -401,7 +409,7 @@ def undominated_mask(QL: NDArray[np.float64], QU: NDArray[np.float64],
     >>> undominated_mask(QU - 0.1, QU, np.array([0, 3])).tolist()
     [True, False, True]
     """
-    from . import _kernels
+    _kernels = _compiled()
 
     QL = np.ascontiguousarray(QL, dtype=np.float64)
     QU = np.ascontiguousarray(QU, dtype=np.float64)
@@ -444,7 +452,7 @@ def undominated_factored(ptr: NDArray[np.int64], nxt: NDArray[np.int64],
     >>> undominated_factored(np.array([0, 2]), np.array([0, 1]), np.zeros(2), V, V, 1.0).tolist()
     [True, False]
     """
-    from . import _kernels
+    _kernels = _compiled()
 
     ptr = np.ascontiguousarray(ptr, dtype=np.int64)
     nxt = np.ascontiguousarray(nxt, dtype=np.int64)
@@ -485,7 +493,7 @@ def block_bounds(Q: NDArray[np.float64], ptr: NDArray[np.int64], x: NDArray[np.f
     >>> block_bounds(Q, np.array([0, 2]), np.array([[0.75, 0.25]]), np.array([0.5, 0.5]))
     (array([7.5]), array([7.5]))
     """
-    from . import _kernels
+    _kernels = _compiled()
 
     Q = np.ascontiguousarray(Q, dtype=np.float64)
     ptr = np.ascontiguousarray(ptr, dtype=np.int64)
@@ -561,7 +569,7 @@ def solve_game_exact(Q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArr
 # ---------------------------------------------------------------------- internals
 def _segment_argmin(values: NDArray[np.float64], ptr: NDArray[np.int64]) -> NDArray[np.int64]:
     """Global index of the minimum of each (non-empty) CSR segment, the first on ties."""
-    from . import _kernels
+    _kernels = _compiled()
 
     values = np.ascontiguousarray(values, dtype=np.float64)
     ptr = np.ascontiguousarray(ptr, dtype=np.int64)
@@ -581,7 +589,7 @@ def segment_argmin_factored(cost: NDArray[np.float64], V: NDArray[np.float64],
     the first one. The values are rounded as ``cost + scale * V[nxt]`` in numpy, and no
     (A,) array is built.
     """
-    from . import _kernels
+    _kernels = _compiled()
 
     out = np.empty(ptr.size - 1, dtype=np.int64)
     _kernels.segment_argmin(np.ascontiguousarray(cost, dtype=np.float64),

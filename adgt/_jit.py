@@ -1,0 +1,120 @@
+"""The compiled kernels, or the same source run as Python for small games.
+
+Loading numba and its cached kernels costs a process about 0.8 s before the first compiled
+call (numba's import and the initialisation of its target context, then about 30 ms per
+kernel), which is far more than a game of a few dozen states needs. Every kernel module
+(``adgt._certify_kernels``, ``adgt._evaluation_kernels``, ``adgt._state_space_kernels``,
+``adgt.matrix_games._kernels``) is written in the subset of Python that numba compiles, with
+no fast-math, so run as Python it computes the same IEEE-754 doubles operation for operation.
+:func:`kernels` hands out either the compiled module (the ordinary import, numba's disk
+cache) or a second copy of the same file executed without numba (:func:`njit_for` makes
+``@njit`` the identity there); which one depends only on :func:`interpreted`, and both give
+the same bits (the tests compare them), so the choice is about time alone.
+
+The choice (:func:`interpreted`): Python while the process has not loaded numba and the
+work of the region (``work``, a size such as states times joint actions) is at most
+:data:`PYTHON_WORK`, and only until the regions run as Python have spent
+:data:`PYTHON_BUDGET_S` seconds in all; from then on numba (a process that solves many small
+games pays the compiled kernels' load once, and never more than about twice what it would
+have paid with numba from the start).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import importlib.util
+import sys
+import threading
+import time
+import types
+from collections.abc import Callable, Iterator
+from typing import Any
+
+__all__ = ["PYTHON_WORK", "PYTHON_BUDGET_S", "njit_for", "kernels", "interpreted",
+           "interpreting", "python_kernels"]
+
+#: Largest region (states times joint actions of the game) run as Python (see the module
+#: notes; the 336-state, 135-action bridge-and-road game is about 4.5e4).
+PYTHON_WORK = 60_000
+#: Seconds the regions run as Python may spend in a process before numba takes over.
+PYTHON_BUDGET_S = 0.8
+
+_SUFFIX = "__python"  # the module name of a kernel file's Python copy
+_lock = threading.Lock()
+_depth = 0  # regions run as Python, entered and not left (threads of one solve included)
+_spent = 0.0
+
+
+def njit_for(module: str) -> Callable[..., Any]:
+    """``numba.njit`` for a kernel module, or the identity decorator for its Python copy."""
+    if module.endswith(_SUFFIX):
+        def identity(*args: Any, **_options: Any) -> Any:
+            if len(args) == 1 and callable(args[0]):  # @njit
+                return args[0]
+            return lambda func: func  # @njit(...)
+
+        return identity
+    from numba import njit
+
+    return njit
+
+
+def _python_copy(name: str) -> types.ModuleType:
+    """The kernel module ``name`` executed again as Python, under ``name + __python``."""
+    copy = name + _SUFFIX
+    mod = sys.modules.get(copy)
+    if mod is None:
+        with _lock:
+            mod = sys.modules.get(copy)
+            if mod is None:
+                origin = importlib.util.find_spec(name).origin
+                spec = importlib.util.spec_from_file_location(copy, origin)
+                mod = importlib.util.module_from_spec(spec)
+                spec.loader.exec_module(mod)
+                sys.modules[copy] = mod
+    return mod
+
+
+def interpreting() -> bool:
+    """Whether kernels now run as Python (inside an :func:`interpreted` region)."""
+    return _depth > 0
+
+
+def kernels(name: str) -> types.ModuleType:
+    """The kernel module ``name`` (e.g. ``"adgt._certify_kernels"``): its Python copy inside
+    an :func:`interpreted` region, else the compiled one."""
+    return _python_copy(name) if _depth > 0 else importlib.import_module(name)
+
+
+@contextlib.contextmanager
+def interpreted(work: int) -> Iterator[bool]:
+    """Run the kernels of this region as Python when it is small (see the module notes).
+
+    Yields whether it does. Nested regions follow the outermost one.
+    """
+    with _lock:
+        python = _depth > 0 or ("numba" not in sys.modules and work <= PYTHON_WORK
+                                and _spent < PYTHON_BUDGET_S)
+    if not python:
+        yield False
+        return
+    with python_kernels():
+        yield True
+
+
+@contextlib.contextmanager
+def python_kernels() -> Iterator[None]:
+    """Run every kernel as Python inside this region, whatever its size (the tests compare
+    the two paths with it); its time counts towards :data:`PYTHON_BUDGET_S`."""
+    global _depth, _spent
+    with _lock:
+        _depth += 1
+    t0 = time.perf_counter()
+    try:
+        yield
+    finally:
+        with _lock:
+            _depth -= 1
+            if _depth == 0:
+                _spent += time.perf_counter() - t0
