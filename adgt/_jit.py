@@ -34,9 +34,13 @@ from typing import Any
 __all__ = ["PYTHON_WORK", "PYTHON_BUDGET_S", "njit_for", "kernels", "interpreted",
            "interpreting", "python_kernels"]
 
-#: Largest region (states times joint actions of the game) run as Python (see the module
-#: notes; the 336-state, 135-action bridge-and-road game is about 4.5e4).
-PYTHON_WORK = 60_000
+#: Largest region run as Python, in stage-game entries of one sweep
+#: (:func:`adgt.shapley.kernel_work`). As Python a solve costs about 10-20 times the compiled
+#: one's warm time: measured on a loaded 2-core machine, 0.11 s for the 336-state
+#: bridge-and-road game (6480 entries; compiled 0.011 s warm, but about 0.9 s for the first
+#: solve of a process), 0.10 s for a 189-state paper game (3078), 0.12 s for coordination
+#: (840 entries, 112 states); ten-nodes (1.2e6) takes 24 s as Python.
+PYTHON_WORK = 10_000
 #: Seconds the regions run as Python may spend in a process before numba takes over.
 PYTHON_BUDGET_S = 0.8
 

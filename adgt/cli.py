@@ -220,7 +220,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     if not sol.converged:
         lo, up = sol.interval()
         why = ("the bracket could not be proved" if not sol.stage_stats.get("verified", True)
-               else f"the value bracket did not close within --max-iter {args.max_iter}")
+               else sol.stage_stats.get("open_reason")
+               or f"the value bracket did not close within --max-iter {args.max_iter}")
         print(f"adgt: error: {why}: value in [{lo!r}, {up!r}]", file=sys.stderr)
         return EXIT_UNCERTIFIED
     return EXIT_OK
@@ -367,7 +368,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
     if not sol.converged:
         lo, up = sol.interval()
         why = ("the bracket could not be proved" if not sol.stage_stats.get("verified", True)
-               else f"the value bracket did not close within --max-iter {args.max_iter}")
+               else sol.stage_stats.get("open_reason")
+               or f"the value bracket did not close within --max-iter {args.max_iter}")
         print(f"adgt: error: {why}: value in [{lo!r}, {up!r}]", file=sys.stderr)
         return EXIT_UNCERTIFIED
     return EXIT_OK

@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 from ._jit import interpreted
 from .bounds import ammo_zero_values, lower_bound, upper_bound, worst_case_distances
 from .certify import (
+    UNIT_ROUNDOFF,
     cost_roundings,
     inflate_lower,
     inflate_upper,
@@ -623,11 +624,39 @@ def _solve(model: Model, method: str, solver: str, tol: float, max_iter: int, re
     res = replace(res, wall_time_s=time.perf_counter() - t0, stage_stats=stats)
     if not res.converged:
         lo, up = res.interval()
+        why = ill_conditioning(res) if stats["verified"] else None
+        if why is not None:
+            res = replace(res, stage_stats={**res.stage_stats, "open_reason": why})
         warnings.warn(
             f"the certified bracket did not close (method {method}, {run.sweeps} sweeps"
             f"{'' if stats['verified'] else ', verification failed'}): start-state value in "
-            f"[{lo!r}, {up!r}]", ConvergenceWarning, stacklevel=3)
+            f"[{lo!r}, {up!r}]" + (f"; {why}" if why else ""), ConvergenceWarning,
+            stacklevel=3)
     return res
+
+
+def ill_conditioning(res: SolveResult) -> str | None:
+    """Why a proved bracket cannot be expected to close in double precision, or None.
+
+    A stage cost c next to a continuation value V is resolved only to about :math:`u V`
+    (:data:`~adgt.certify.UNIT_ROUNDOFF`), so where the smallest positive weight is below
+    ``u * max(U) / tol`` the bracket's last digits are round-off: weights of 1e-9 next to
+    values of 1e9, or a wait of 1e-9 at gamma = 1 next to values of 6 (where red's
+    equilibrium switches with a probability of about 1e-10). The text says what to do.
+    """
+    w = res.model.weights[res.model.weights > 0]
+    U = res.v_upper[np.isfinite(res.v_upper)]
+    if not (w.size and U.size):
+        return None
+    w_min, v_max = float(w.min()), float(U.max())
+    ratio = v_max / w_min
+    if ratio * UNIT_ROUNDOFF <= res.tol:
+        return None
+    return (f"the game is ill-conditioned for double precision: weights as small as "
+            f"{w_min!r} next to values up to {v_max:.6g} (ratio {ratio:.1e} > tol / u = "
+            f"{res.tol / UNIT_ROUNDOFF:.1e}); rescale or merge the smallest weights (e.g. into one "
+            f"larger common value), or accept this proved bracket with a tol of at "
+            f"least {res.gap:.1e}")
 
 
 def _polish_mode(polish: bool | str | None) -> str:
