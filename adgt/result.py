@@ -54,8 +54,9 @@ class SolveResult:
         returned strategies (``v_lower`` = blue's best response to red's strategy,
         ``v_upper`` = red's best response to blue's strategy, where those are tighter).
     best_response_values : tuple of ndarray or None
-        With ``polished``: the exact values ``(J^min_x, J^max_y)`` of blue's best response to
-        the returned red strategy and of red's best response to the returned blue strategy, at
+        Where the polish computed them (``adgt.solve``'s default does after a converged value
+        iteration): the exact values ``(J^min_x, J^max_y)`` of blue's best response to the
+        returned red strategy and of red's best response to the returned blue strategy, at
         every state (reused by :func:`adgt.evaluation.check_equilibrium`).
     num_iter : int
         Sweeps performed (summed over sub-games for the layered method).
