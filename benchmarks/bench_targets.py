@@ -89,7 +89,11 @@ def main() -> None:
     rows.append(("336-state game, solver.seconds from a fresh CLI",
                  _median(lambda: _fresh(CLI_SECONDS), n), 0.05))
     bridge = adgt.load_model(BRIDGE)
-    rows.append(("336-state game, in-process, warm", _in_process(bridge, n), 0.02))
+    rows.append(("336-state game, in-process, kernels as Python (a fresh process's first "
+                 "0.8 s)", _in_process(bridge, n), None))
+    import numba  # noqa: F401  (a warm process: the compiled kernels, as after the switch)
+
+    rows.append(("336-state game, in-process, warm, compiled", _in_process(bridge, n), 0.02))
     paper = paper_model(10, 4, 5)
     rows.append(("paper (10, 4, 5), in-process, warm, default tol", _in_process(paper, n), 0.3))
     rows.append(("paper (10, 4, 5), in-process, warm, polish='full' (no target: the cost "
@@ -104,7 +108,7 @@ def main() -> None:
     width = max(len(r[0]) for r in rows)
     for name, got, target in rows:
         if target is None:
-            print(f"{name:<{width}} | {got:8.3f} |")
+            print(f"{name:<{width}} | {got:8.3f}   |")
         else:
             print(f"{name:<{width}} | {got:8.3f} s | <= {target} s | "
                   f"{'met' if got <= target else 'NOT met'}")
