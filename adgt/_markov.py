@@ -259,6 +259,6 @@ def _superlu_solve(data: NDArray[np.float64], indices: NDArray, indptr: NDArray,
 
 
 def _kernels():
-    from . import _evaluation_kernels  # numba: compiled (or loaded from its cache) on first use
+    from ._jit import kernels  # compiled (numba's cache) on first use, or Python: small games
 
-    return _evaluation_kernels
+    return kernels("adgt._evaluation_kernels")

@@ -18,13 +18,27 @@ from typing import Any
 
 from . import __version__
 from .errors import AdgtError, ConvergenceWarning, OptionError
-from .summary import evaluation_text, to_json
 
 __all__ = ["build_parser", "library_default", "main"]
 
 EXIT_OK, EXIT_UNCERTIFIED, EXIT_USAGE = 0, 1, 2
 #: Cap on the length of the play that ``adgt draw --what trajectory`` samples.
 DRAW_MAX_STEPS = 200
+
+
+# adgt.summary imports numpy: loaded when a command prints, not before main() handles Ctrl-C
+def to_json(obj: Any) -> str:
+    """:func:`adgt.summary.to_json`."""
+    from .summary import to_json
+
+    return to_json(obj)
+
+
+def evaluation_text(d: dict, cost: float, robots: int) -> str:
+    """:func:`adgt.summary.evaluation_text`."""
+    from .summary import evaluation_text
+
+    return evaluation_text(d, cost, robots)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -39,6 +53,8 @@ def _uncertified(sol: Any, max_iter: int | None) -> str:
     lo, up = sol.interval()
     if not sol.stage_stats.get("verified", True):
         why = "the bracket could not be proved"
+    elif sol.stage_stats.get("open_reason"):
+        why = sol.stage_stats["open_reason"]
     else:
         why = "the value bracket did not close"
         if max_iter is not None:
@@ -116,9 +132,14 @@ def _add_solver_options(p: argparse.ArgumentParser) -> None:
                    help="parallel workers: threads build the joint state graph, and the K "
                         "sub-games of each ammo layer run on threads with the exact backend, "
                         "on processes with the cvxpy ones (default 1: serial; same result)")
-    p.add_argument("--no-polish", action="store_true",
-                   help="skip the best-response polish and strategy iteration (value "
-                        "iteration only)")
+    polish = p.add_mutually_exclusive_group()
+    polish.add_argument("--no-polish", action="store_true",
+                        help="skip the best-response polish and strategy iteration (value "
+                             "iteration only)")
+    polish.add_argument("--tight", action="store_true",
+                        help="polish the bracket to about 1e-12 relative (solve's "
+                             "polish='full'; about twice the value iteration's time) instead "
+                             "of stopping at --tol")
 
 
 def load_with_overrides(args: argparse.Namespace):
@@ -149,7 +170,8 @@ def solve_from_args(args: argparse.Namespace):
         return solve(model, method=args.method, solver=args.solver, tol=args.tol,
                      max_iter=args.max_iter, reduce=not args.distinguishable, executor=executor,
                      workers=workers,
-                     polish=False if getattr(args, "no_polish", False) else None)
+                     polish=(False if getattr(args, "no_polish", False)
+                             else "full" if getattr(args, "tight", False) else None))
 
 
 # ---------------------------------------------------------------------- validate
@@ -165,7 +187,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     check_discount(model)
     print(f"{args.model}: valid model '{model.name}': {model.num_nodes} nodes, "
           f"{len(model.edges)} edges (loops included), {model.num_graphs} graphs, "
-          f"{model.robots} robot(s), ammo {model.ammo}, discount {model.discount:.10g}")
+          f"{model.robots} robot(s), ammo {model.ammo}, discount {model.discount!r}")
     for note in model.load_notes():
         print(f"  {note}")
     return EXIT_OK
@@ -212,7 +234,11 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         if skip is not None:  # it would run out of memory: say so and skip it
             print(f"adgt: warning: {skip}", file=sys.stderr)
         else:
-            check = check_equilibrium(sol)
+            from ._jit import interpreted
+            from .shapley import kernel_work
+
+            with interpreted(kernel_work(sol.game)):  # as the solve: Python for a small game
+                check = check_equilibrium(sol)
     if args.json:
         d = sol.to_dict()
         if check is not None:
@@ -816,15 +842,15 @@ def _showwarning(message, category, filename, lineno, file=None, line=None) -> N
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``adgt`` console script; returns the exit status."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    # `adgt COMMAND ...`: build only that command's parser (the others' options import the
-    # modules of their defaults and choices: plots, export, explorer, ...); the same parse
-    command = _COMMANDS.get(argv[0]) if argv else None
-    parser = build_parser() if command is None else _build_parser({argv[0]: command})
-    args = parser.parse_args(argv)
     old = warnings.showwarning
-    warnings.showwarning = _showwarning
-    try:
+    try:  # first thing: Ctrl-C while the parser's imports load is an interruption as later
+        argv = sys.argv[1:] if argv is None else list(argv)
+        # `adgt COMMAND ...`: build only that command's parser (the others' options import the
+        # modules of their defaults and choices: plots, export, explorer, ...); the same parse
+        command = _COMMANDS.get(argv[0]) if argv else None
+        parser = build_parser() if command is None else _build_parser({argv[0]: command})
+        args = parser.parse_args(argv)
+        warnings.showwarning = _showwarning
         return _COMMANDS[args.command][1](args)
     except AdgtError as exc:
         for line in str(exc).splitlines():

@@ -52,6 +52,7 @@ from ._brackets import (
     strategy_policies,
     value_floor,
 )
+from ._jit import interpreted
 from .bounds import (
     ammo_zero_values,
     check_discount,
@@ -60,6 +61,7 @@ from .bounds import (
     worst_case_distances,
 )
 from .certify import (
+    UNIT_ROUNDOFF,
     cost_roundings,
     inflate_lower,
     inflate_upper,
@@ -72,6 +74,7 @@ from .matrix_games import SOLVERS, BlockSolution, BlockSolver, WarmStart
 from .matrix_games.exact import segment_argmin_factored, undominated_factored
 from .model import Model
 from .polish import (
+    POLISH_MODES,
     POLISH_PROGRESS,
     POLISH_ROUNDS,
     POLISH_TARGET,
@@ -491,7 +494,7 @@ def _subgame_task(game: JointStateGraph, blk: _Block, L, U, target: float, max_i
 def solve(model: Model, *, method: str = "layered", solver: str = "exact",
           tol: float = 1e-7, max_iter: int = 10_000, reduce: bool = True,
           game: JointStateGraph | None = None, prune: bool = True,
-          polish: bool | None = None, executor: Executor | None = None,
+          polish: bool | str | None = None, executor: Executor | None = None,
           workers: int = 1) -> SolveResult:
     """Solve the game: certified value bracket and equilibrium strategies at every state.
 
@@ -539,11 +542,18 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         are built by that many threads (:meth:`JointStateGraph.from_model`), and with the
         exact backend and no ``executor`` the K sub-games of each layer run on a pool of that
         many threads. The result is that of ``workers=1`` (serial) bit for bit. Default 1.
-    polish : bool, optional
+    polish : bool, {"tol", "full"} or None, optional
         Tighten the bracket with exact best responses and strategy iteration
         (:func:`polish_bracket`); every candidate enters only through the rigorous check.
-        Default: on when the game has at most :data:`POLISH_MAX_CHOICES` (state, blue action)
-        pairs.
+        ``"tol"`` (also what True means) does only the work ``tol`` asks: one pair of best
+        responses to the returned strategies (their exploitability, reused by
+        :func:`~adgt.evaluation.check_equilibrium`; the bracket takes them where they are
+        tighter) and, where value iteration stalled, strategy iteration until the bracket
+        meets ``tol``. ``"full"`` goes on to about 1e-12 relative: up to
+        :data:`~adgt.polish.POLISH_ROUNDS` strategy-iteration rounds after a converged value
+        iteration (on the paper-size game about twice the value iteration's time). False:
+        value iteration only. Default (None): ``"tol"`` when the game has at most
+        :data:`POLISH_MAX_CHOICES` (state, blue action) pairs, else False.
 
     Returns
     -------
@@ -556,14 +566,33 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     Raises
     ------
     OptionError
-        For an unknown method or solver, or a tolerance outside (0, 1).
+        For an unknown method, solver or polish mode, or a tolerance outside (0, 1).
     SolverError
         When a stage game cannot be solved, or the bounds cross (a defect, never clamped).
     """
     _check_options(method, solver, tol, max_iter, workers)
+    mode = _polish_mode(polish)
     # refuse before building (issue 7)
-    check_resources(model, reduce=reduce, game=game, workers=workers)
+    size = check_resources(model, reduce=reduce, game=game, workers=workers)
     check_discount(model)
+    # a small game runs the kernels as Python: no numba to load (the same bits, adgt._jit)
+    with interpreted(kernel_work(size)):
+        return _solve(model, method, solver, tol, max_iter, reduce, game, prune, polish, mode,
+                      executor, workers)
+
+
+def kernel_work(size) -> int:
+    """The size that decides whether a solve's kernels run as Python (:mod:`adgt._jit`):
+    the stage-game entries of one sweep, ``(ammo + 1) K`` blocks of A columns times at most
+    K red moves, from a :class:`~adgt.resources.GameSize` or a built game."""
+    K = size.num_graphs
+    return int(size.num_ammo) * K * int(size.num_actions) * K
+
+
+def _solve(model: Model, method: str, solver: str, tol: float, max_iter: int, reduce: bool,
+           game: JointStateGraph | None, prune: bool, polish: bool | None, mode: str,
+           executor: Executor | None, workers: int) -> SolveResult:
+    """The body of :func:`solve` after its checks."""
     t0 = time.perf_counter()
     if game is None:
         game = JointStateGraph.from_model(model, reduce=reduce, workers=workers)
@@ -571,9 +600,10 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     start = _start(game, method, solver)
     if polish is None:
         polish = game.num_actions * game.num_graphs * game.num_ammo <= POLISH_MAX_CHOICES
+    polish = bool(polish)
     skip = polish_fits(model, game) if polish else None
     if skip is not None:  # its best-response MDPs would not fit: say so, solve without it
-        warnings.warn(skip, UserWarning, stacklevel=2)
+        warnings.warn(skip, UserWarning, stacklevel=3)
         polish = False
     if method == "layered":
         with contextlib.ExitStack() as stack:
@@ -586,13 +616,19 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     res = _assemble(game, start, run, method, solver, tol, max_iter, t_build)
     if skip is not None:
         res = replace(res, stage_stats={**res.stage_stats, "polish_skipped": skip})
-    if polish:
+    if polish and mode == "full":
         # closed: tighten with a few rounds while each shrinks the bracket by a tenth and it
         # is not yet narrow everywhere; stalled: strategy iteration while it makes progress
         res = (polish_bracket(res, rounds=POLISH_ROUNDS, progress=POLISH_PROGRESS,
                               target=POLISH_TARGET, from_strategies=False)
                if run.converged else
                polish_bracket(res, rounds=STRATEGY_ITERATION_ROUNDS, progress=1 - 1e-3))
+    elif polish:
+        # closed: the tolerance is met, so only the returned strategies' own best responses
+        # (their exploitability); stalled: strategy iteration until the bracket meets tol
+        res = (polish_bracket(res, rounds=0) if run.converged else
+               polish_bracket(res, rounds=STRATEGY_ITERATION_ROUNDS, progress=1 - 1e-3,
+                              target=tol))
     t1 = time.perf_counter()
     res = _final_verification(res, start.L0, start.U0, start.strategies)
     stats = {**res.stage_stats, "verification_seconds": run.verify_seconds
@@ -600,11 +636,50 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     res = replace(res, wall_time_s=time.perf_counter() - t0, stage_stats=stats)
     if not res.converged:
         lo, up = res.interval()
+        why = ill_conditioning(res) if stats["verified"] else None
+        if why is not None:
+            res = replace(res, stage_stats={**res.stage_stats, "open_reason": why})
         warnings.warn(
             f"the certified bracket did not close (method {method}, {run.sweeps} sweeps"
             f"{'' if stats['verified'] else ', verification failed'}): start-state value in "
-            f"[{lo!r}, {up!r}]", ConvergenceWarning, stacklevel=2)
+            f"[{lo!r}, {up!r}]" + (f"; {why}" if why else ""), ConvergenceWarning,
+            stacklevel=3)
     return res
+
+
+def ill_conditioning(res: SolveResult) -> str | None:
+    """Why a proved bracket cannot be expected to close in double precision, or None.
+
+    A stage cost c next to a continuation value V is resolved only to about :math:`u V`
+    (:data:`~adgt.certify.UNIT_ROUNDOFF`), so where the smallest positive weight is below
+    ``u * max(U) / tol`` the bracket's last digits are round-off: weights of 1e-9 next to
+    values of 1e9, or a wait of 1e-9 at gamma = 1 next to values of 6 (where red's
+    equilibrium switches with a probability of about 1e-10). The text says what to do.
+    """
+    w = res.model.weights[res.model.weights > 0]
+    U = res.v_upper[np.isfinite(res.v_upper)]
+    if not (w.size and U.size):
+        return None
+    w_min, v_max = float(w.min()), float(U.max())
+    ratio = v_max / w_min
+    if ratio * UNIT_ROUNDOFF <= res.tol:
+        return None
+    return (f"the game is ill-conditioned for double precision: weights as small as "
+            f"{w_min!r} next to values up to {v_max:.6g} (ratio {ratio:.1e} > tol / u = "
+            f"{res.tol / UNIT_ROUNDOFF:.1e}); rescale or merge the smallest weights (e.g. into one "
+            f"larger common value), or accept this proved bracket with a tol of at "
+            f"least {res.gap:.1e}")
+
+
+def _polish_mode(polish: bool | str | None) -> str:
+    """The polish mode of ``solve(polish=...)``: ``"full"`` or ``"tol"`` (also for True,
+    False and None, whose on/off is decided by the caller); OptionError otherwise."""
+    if polish is None or isinstance(polish, bool):
+        return "tol"
+    if isinstance(polish, str) and polish in POLISH_MODES:
+        return polish
+    raise OptionError(f"polish: expected True, False, None or one of "
+                      f"{', '.join(map(repr, POLISH_MODES))}, got {polish!r}")
 
 
 def _check_options(method: str, solver: str, tol: float, max_iter: int,
@@ -665,10 +740,17 @@ def _start(game: JointStateGraph, method: str, solver: str) -> _Start:
     sec = np.stack([segment_argmin_factored(game.act_cost[:, k], Dbar, game.act_next, 1.0,
                                             game.act_ptr) for k in range(K)])
     bs = BlockSolver(solver)
-    blocks = {(a, k): _Block(game, k, a, sec[k]) for a in range(A1) for k in range(K)}
+    free, free_act = _zero_cost_states(game)
+    blocks = {}
+    for a in range(A1):
+        for k in range(K):
+            blue0 = np.where(free[a, k], free_act[a, k], sec[k]) if free[a, k].any() else sec[k]
+            blocks[(a, k)] = _Block(game, k, a, blue0)
     strat = block_strategy_arrays(game, blocks)
-    # a verified super-solution for the security strategy: U0 with T_y0 U0 <= U0
+    # a verified super-solution for the security strategy: U0 with T_y0 U0 <= U0 (0 where
+    # blue's free action keeps every cost at 0 whatever red does)
     U0 = np.broadcast_to(J_up if method == "layered" else Dbar, (A1, K, P)).copy()
+    U0[free] = 0.0
     U0[:, :, game.terminal] = 0.0
     U0, ok = inflate_upper(game, U0, strat["blue_ptr"], strat["blue_act"], strat["blue_prob"])
     if not ok.all():
@@ -676,6 +758,55 @@ def _start(game: JointStateGraph, method: str, solver: str) -> _Start:
                           + _state_name(game, np.argwhere(~ok)[0]))
     L0 = np.zeros((A1, K, P))  # T_x 0 >= 0 for red's "never switch": costs are >= 0
     return _Start(blocks, bs, L0, U0, strat, J_lo, J_up)
+
+
+def _zero_cost_states(game: JointStateGraph) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
+    r"""The states where blue can keep every future cost at exactly 0, and an action that does.
+
+    The greatest set Z of states such that at each state of Z some blue action costs exactly
+    0 on the current graph and leads, after every red move, to a state of Z (the goal is in
+    Z). Playing that action in Z costs nothing forever against every red strategy, so
+    :math:`V^* = 0` on Z and ``U = 0`` is a super-solution there (e.g. ``wait_cost: 0``: blue
+    waits forever). Value iteration alone approaches it only as :math:`(1-\gamma)^{-1}`
+    sweeps allow. Only for :math:`\gamma < 1` (models refuse zero weights at
+    :math:`\gamma = 1`, where a bound that waits forever would not prove that blue reaches
+    the goal, the certificate's promise there).
+
+    Returns ``(Z, action)``, both of shape (ammo + 1, K, P); ``action`` is the lowest such
+    global action index at a state of Z off the goal, -1 elsewhere.
+    """
+    A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
+    Z = np.zeros((A1, K, P), dtype=bool)
+    act = np.full((A1, K, P), -1, dtype=np.int64)
+    ptr, nxt = game.act_ptr, game.act_next
+    pos = np.repeat(np.arange(P), np.diff(ptr))
+    zero = (game.act_cost == 0.0) & (pos != game.terminal)[:, None]  # (A, K)
+    if game.model.discount >= 1.0 or not zero.any():
+        return Z, act
+    cand = [np.flatnonzero(zero[:, k]) for k in range(K)]
+    for k in range(K):
+        Z[:, k, np.unique(pos[cand[k]])] = True
+    Z[:, :, game.terminal] = True
+    while True:  # remove the states whose free actions may leave Z (finitely many steps)
+        new = np.zeros_like(Z)
+        for a in range(A1):
+            for k in range(K):
+                j = cand[k]
+                ok = Z[game.red_row_index(k, a)][:, nxt[j]].all(axis=0)
+                new[a, k, np.unique(pos[j[ok]])] = True
+        new[:, :, game.terminal] = True
+        if np.array_equal(new, Z):
+            break
+        Z = new
+    for a in range(A1):
+        for k in range(K):
+            j = cand[k]
+            ok = Z[game.red_row_index(k, a)][:, nxt[j]].all(axis=0) & Z[a, k, pos[j]]
+            first = np.full(P, game.num_actions, dtype=np.int64)
+            np.minimum.at(first, pos[j[ok]], j[ok])
+            act[a, k] = np.where(first < game.num_actions, first, -1)
+    Z[:, :, game.terminal] = False  # the goal's [0, 0] is set by the callers
+    return Z & (act >= 0), act
 
 
 def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, prune: bool,
