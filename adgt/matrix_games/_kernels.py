@@ -8,11 +8,20 @@ this file, or ``NUMBA_CACHE_DIR`` when set). They release the GIL (``nogil=True`
 over independent blocks run in parallel. Helpers only called from compiled code have no
 CPython wrapper (``no_cpython_wrapper=True``: less to compile on a cold cache).
 
-The simplex is the same method as the NumPy reference ``exact._solve_numpy`` (see the
-:mod:`adgt.matrix_games.exact` docstring for the LP): Karlin's scaling to entries in [1, 2], warm
-start from the previous basis where it is still primal feasible, Dantzig's rule while pivots make
-progress and Bland's rule on a degenerate run, a fresh Gauss-Jordan inverse of the m x m basis
-every pivot (no product-form drift), x from the simplex multipliers and y from the basic solution.
+The simplex is the same method as the tests' NumPy reference
+(``tests/reference/numpy_simplex.py``; see the :mod:`adgt.matrix_games.exact` docstring for the
+LP): Karlin's scaling to entries in [1, 2], warm start from the previous basis where it is still
+primal feasible, Dantzig's rule while pivots make progress and Bland's rule on a degenerate run,
+a fresh Gauss-Jordan inverse of the m x m basis every pivot (no product-form drift), x from the
+simplex multipliers and y from the basic solution.
+
+The two simplex methods, :func:`solve_block` (scaled payoffs) and :func:`refine_block` (the
+original payoffs, refined solves), are built from shared pivoting steps: the pivot-row search
+and row swap of both factorisations, a variable's column, the basis encoding, the primal ratio
+test, the basis exchange and the read-off of the strategies. The helpers are inlined into
+their callers (``inline="always"``: calls that pass a dozen work arrays per pivot cost run
+time), except the factorisation, the multipliers and the pricing of the scaled simplex and the
+refined solves, which are compiled once and called.
 """
 
 from __future__ import annotations
@@ -20,13 +29,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-#: Reduced-cost optimality tolerance in the scaled problem (same as ``exact._EPS_D``).
+#: Reduced-cost optimality tolerance in the scaled problem (entries of Q' lie in [1, 2]).
 EPS_D = 1e-12
 #: Smallest pivot element accepted in the ratio test.
 EPS_PIV = 1e-11
 #: Relative tolerance of ties in the ratio test.
 EPS_TIE = 1e-12
-#: Basis matrices with ``|det| <= DET_MIN`` count as singular (as ``exact._factor``).
+#: Basis matrices with ``|det| <= DET_MIN`` count as singular.
 DET_MIN = 1e-13
 #: Iterative-refinement steps of ``_refined_solve`` at most (each gains -log10(cond * 2^-53)
 #: digits; it stops when the correction no longer changes the solution).
@@ -42,7 +51,152 @@ EPS_FEAS = 1e-14
 EPS_GOOD = 1e-12
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)
+#: Options of the compiled helpers that only compiled code calls: no CPython wrapper (less to
+#: compile on a cold cache); ``_inline``: inlined into each caller.
+_helper = njit(cache=True, nogil=True, no_cpython_wrapper=True)
+_inline = njit(cache=True, nogil=True, no_cpython_wrapper=True, inline="always")
+
+
+@_inline
+def _pivot_row(A, c, k):  # pragma: no cover - compiled
+    """Partial pivoting: the row p in ``[c, k)`` of the largest ``|A[p, c]|`` (the first on
+    ties), and that magnitude."""
+    p = c
+    best = abs(A[c, c])
+    for i in range(c + 1, k):
+        if abs(A[i, c]) > best:
+            best = abs(A[i, c])
+            p = i
+    return p, best
+
+
+@_inline
+def _swap_rows(A, c, p, k):  # pragma: no cover - compiled
+    """Exchange rows c and p of ``A[:, :k]``."""
+    for j in range(k):
+        t = A[c, j]
+        A[c, j] = A[p, j]
+        A[p, j] = t
+
+
+@_inline
+def _identity(A, m):  # pragma: no cover - compiled
+    """``A[:m, :m] = I``."""
+    for i in range(m):
+        for j in range(m):
+            A[i, j] = 0.0
+        A[i, i] = 1.0
+
+
+@_inline
+def _variable_column(A, c0, v, n, m, k, out, c):  # pragma: no cover - compiled
+    """Column of variable v of ``[A_g | I]`` into column c of ``out`` (k rows): game column v
+    (``A[:, c0 + v]``, then a 1 in row m when ``k > m``: the convexity row of
+    :func:`_basis_system`) or, for ``v >= n``, the unit vector of slack ``v - n``. (Column c
+    of a matrix, not a column view: the view's strided layout costs time in the pivots.)"""
+    if v < n:
+        for i in range(m):
+            out[i, c] = A[i, c0 + v]
+        if k > m:
+            out[m, c] = 1.0
+    else:
+        for i in range(k):
+            out[i, c] = 0.0
+        out[v - n, c] = 1.0
+
+
+@_inline
+def _decode_basis(basis, g, n, m, bv):  # pragma: no cover - compiled
+    """Variables of ``basis[g]`` (local encoding: ``j >= 0`` column j, ``-(i + 1)`` slack i)
+    into bv (columns ``0..n-1``, slacks ``n..n+m-1``); False where an entry is out of range
+    or repeated."""
+    valid = True
+    for r in range(m):
+        v = basis[g, r]
+        if v >= n or v < -m:
+            valid = False
+        bv[r] = v if v >= 0 else n - v - 1
+        for s in range(r):
+            if bv[s] == bv[r]:
+                valid = False
+    return valid
+
+
+@_inline
+def _encode_basis(bv, n, m, basis, g):  # pragma: no cover - compiled
+    """The inverse of :func:`_decode_basis`: bv into ``basis[g]``."""
+    for r in range(m):
+        basis[g, r] = bv[r] if bv[r] < n else n - bv[r] - 1
+
+
+@_inline
+def _mark(bv, m, inb, value):  # pragma: no cover - compiled
+    """``inb[bv[r]] = value`` for the m basic variables."""
+    for r in range(m):
+        inb[bv[r]] = value
+
+
+@_inline
+def _exchange(bv, inb, r, q):  # pragma: no cover - compiled
+    """The pivot's basis change: variable q enters in row r, ``bv[r]`` leaves."""
+    inb[bv[r]] = False
+    bv[r] = q
+    inb[q] = True
+
+
+@_inline
+def _ratio_test(val, dirn, bv, m, bland, slack):  # pragma: no cover - compiled
+    """Primal ratio test: the leaving row and the step ``min max(val_r, 0) / dirn_r`` over
+    the pivot elements ``dirn_r > EPS_PIV``.
+
+    Ties (ratios up to the minimum times ``1 + EPS_TIE``, plus ``slack``) go to the largest
+    pivot element, or under Bland's rule to the smallest basic variable. Returns
+    ``(-1, inf)`` when no pivot element qualifies (unbounded).
+    """
+    rmin = np.inf
+    for r in range(m):
+        if dirn[r] > EPS_PIV:
+            rmin = min(rmin, max(val[r], 0.0) / dirn[r])
+    if not rmin < np.inf:
+        return -1, rmin
+    lim = rmin * (1.0 + EPS_TIE) + slack
+    p = -1
+    for r in range(m):
+        if dirn[r] > EPS_PIV and max(val[r], 0.0) / dirn[r] <= lim:
+            if p < 0:
+                p = r
+            elif bland:
+                if bv[r] < bv[p]:
+                    p = r
+            elif dirn[r] > dirn[p]:
+                p = r
+    return p, rmin
+
+
+@_inline
+def _read_strategies(u, xB, bv, n, m, x, g, y, a):  # pragma: no cover - compiled
+    """Red's strategy ``max(u, 0)`` and blue's (the basic columns' ``max(xB, 0)``), each
+    normalised, into ``x[g]`` and ``y[a:a + n]`` (zero off blue's basic columns); False,
+    writing nothing, when either total is not positive and finite."""
+    sx = 0.0
+    sy = 0.0
+    for i in range(m):
+        sx += max(u[i], 0.0)
+        if bv[i] < n:
+            sy += max(xB[i], 0.0)
+    if not (sx > 0.0 and sy > 0.0 and sx < np.inf and sy < np.inf):
+        return False
+    for i in range(m):
+        x[g, i] = max(u[i], 0.0) / sx
+    for j in range(n):
+        y[a + j] = 0.0
+    for r in range(m):
+        if bv[r] < n:
+            y[a + bv[r]] = max(xB[r], 0.0) / sy
+    return True
+
+
+@_helper
 def _factor(S, n, bv, m, M, Binv, xB):  # pragma: no cover - compiled
     """Gauss-Jordan inverse of the basis ``[S | I][:, bv]`` into Binv; ``xB = Binv 1``.
 
@@ -50,36 +204,16 @@ def _factor(S, n, bv, m, M, Binv, xB):  # pragma: no cover - compiled
     basis is numerically singular.
     """
     for r in range(m):
-        v = bv[r]
-        if v < n:
-            for i in range(m):
-                M[i, r] = S[i, v]
-        else:
-            for i in range(m):
-                M[i, r] = 0.0
-            M[v - n, r] = 1.0
-    for i in range(m):
-        for j in range(m):
-            Binv[i, j] = 0.0
-        Binv[i, i] = 1.0
+        _variable_column(S, 0, bv[r], n, m, m, M, r)
+    _identity(Binv, m)
     det = 1.0
     for c in range(m):
-        p = c
-        best = abs(M[c, c])
-        for i in range(c + 1, m):
-            if abs(M[i, c]) > best:
-                best = abs(M[i, c])
-                p = i
+        p, best = _pivot_row(M, c, m)
         if not best > 0.0:  # also catches nan
             return False
         if p != c:
-            for j in range(m):
-                t = M[c, j]
-                M[c, j] = M[p, j]
-                M[p, j] = t
-                t = Binv[c, j]
-                Binv[c, j] = Binv[p, j]
-                Binv[p, j] = t
+            _swap_rows(M, c, p, m)
+            _swap_rows(Binv, c, p, m)
         piv = M[c, c]
         det *= piv
         inv = 1.0 / piv
@@ -103,7 +237,7 @@ def _factor(S, n, bv, m, M, Binv, xB):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)
+@_helper
 def _multipliers(Binv, bv, n, m, u):  # pragma: no cover - compiled
     """Simplex multipliers u = c_B^T B^{-1} (c_B = 1 on blue columns, 0 on slacks), into u."""
     for i in range(m):
@@ -114,7 +248,7 @@ def _multipliers(Binv, bv, n, m, u):  # pragma: no cover - compiled
         u[i] = s
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)
+@_helper
 def _price(S, n, m, u, inb, bland, d):  # pragma: no cover - compiled
     """Entering variable: Dantzig (largest reduced cost) or Bland (first positive); -1: optimal.
 
@@ -146,6 +280,99 @@ def _price(S, n, m, u, inb, bland, d):  # pragma: no cover - compiled
             best = dd
             q = n + i
     return q
+
+
+@_inline
+def _game_payoffs(V, nxt, cost, gamma, a, n, m, Q):  # pragma: no cover - compiled
+    r"""The game's payoffs :math:`\gamma V_{i, n_j} + c_j` (columns ``a..a+n-1``) into
+    ``Q[:, :n]``; returns their minimum and maximum."""
+    lo = np.inf
+    hi = -np.inf
+    for i in range(m):
+        for j in range(n):
+            q = gamma * V[i, nxt[a + j]] + cost[a + j]
+            Q[i, j] = q
+            if q < lo:
+                lo = q
+            if q > hi:
+                hi = q
+    return lo, hi
+
+
+@_inline
+def _scaled(Q, n, m, lo, hi, S):  # pragma: no cover - compiled
+    """Karlin's scaling of ``Q[:, :n]`` (entries from lo to hi) to [1, 2], into S."""
+    inv_span = 1.0 / (hi - lo) if hi > lo else 1.0
+    for i in range(m):
+        for j in range(n):
+            S[i, j] = (Q[i, j] - lo) * inv_span + 1.0
+
+
+@_inline
+def _start_basis(S, n, m, basis, g, has_basis, bv, M, Binv, xB):  # pragma: no cover - compiled
+    """Initial basis of the scaled simplex into bv, Binv, xB: ``basis[g]`` where it is regular
+    and primal feasible (``xB >= -1e-12``), else the slack basis. Returns whether warm."""
+    if has_basis and _decode_basis(basis, g, n, m, bv) and _factor(S, n, bv, m, M, Binv, xB):
+        warm = True
+        for r in range(m):
+            if xB[r] < -1e-12:
+                warm = False
+        if warm:
+            return True
+    for r in range(m):
+        bv[r] = n + r
+        xB[r] = 1.0
+    _identity(Binv, m)
+    return False
+
+
+@_inline
+def _simplex(S, n, m, bv, inb, max_pivots, M, Binv, xB, u, d, col, dirn
+             ):  # pragma: no cover - compiled
+    """The scaled simplex from the basis bv (Binv and xB belong to it), at most max_pivots
+    pivots: each round refactorises the basis, prices (:func:`_price`) and pivots. Dantzig's
+    rule, Bland's after a degenerate pivot (step <= 1e-14). Returns ``(optimal, pivots)``;
+    on optimality u holds the multipliers and xB the basic solution (clipped at 0)."""
+    fresh = True  # Binv, xB belong to the current basis
+    bland = max_pivots < 0  # False, typed as a run-time bool: _price compiles once
+    count = 0
+    while True:
+        if not fresh and not _factor(S, n, bv, m, M, Binv, xB):
+            return False, count  # numerically singular after a pivot: give up on this game
+        fresh = False
+        for r in range(m):
+            xB[r] = max(xB[r], 0.0)
+        _multipliers(Binv, bv, n, m, u)
+        q = _price(S, n, m, u, inb, bland, d)
+        if q < 0:
+            return True, count
+        if count >= max_pivots:
+            return False, count
+        _variable_column(S, 0, q, n, m, m, col, 0)
+        for i in range(m):
+            s = 0.0
+            for k in range(m):
+                s += Binv[i, k] * col[k, 0]
+            dirn[i] = s
+        r, _ = _ratio_test(xB, dirn, bv, m, bland, 1e-15)
+        if r < 0:  # unbounded: impossible for S > 0 except by round-off
+            return False, count
+        bland = xB[r] / dirn[r] <= 1e-14
+        _exchange(bv, inb, r, q)
+        count += 1
+
+
+@_inline
+def _one_row_game(Q, n, g, a, x, y, out_basis):  # pragma: no cover - compiled
+    """A game with one red row: blue's best column (the first on ties); returns its payoff."""
+    jb = 0
+    for j in range(1, n):
+        if Q[0, j] < Q[0, jb]:
+            jb = j
+    x[g, 0] = 1.0
+    y[a + jb] = 1.0
+    out_basis[g, 0] = jb
+    return Q[0, jb]
 
 
 @njit(cache=True, nogil=True)
@@ -192,11 +419,10 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
 
     Notes
     -----
-    Longer than 80 lines on purpose: the per-game loop (scaling, warm-basis check, pivots,
-    read-off) is one compilation unit over work arrays allocated once per call, and it mirrors
-    the NumPy reference ``exact._solve_chunk`` step by step, which is how the two are reviewed.
-    It is kept whole so that numba compiles one frame that keeps its work arrays and scalars in
-    registers, instead of calls that pass a dozen arrays per pivot.
+    Per game: the payoffs and their scaling (:func:`_game_payoffs`, :func:`_scaled`), the
+    start basis (:func:`_start_basis`), the simplex (:func:`_simplex`) and the read-off of
+    both strategies from the final basis (:func:`_read_strategies`), over work arrays
+    allocated once per call.
     """
     m = V.shape[0]
     G = ptr.size - 1
@@ -218,7 +444,7 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
     xB = np.empty(m)
     u = np.empty(m)
     dirn = np.empty(m)
-    col = np.empty(m)
+    col = np.empty((m, 1))  # the entering column
     bv = np.empty(m, dtype=np.int64)
     total = 0
     warm_hits = 0
@@ -226,144 +452,33 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
         g = G - 1 - gi if gs_row >= 0 else gi
         a = ptr[g]
         n = ptr[g + 1] - a
-        lo = np.inf
-        hi = -np.inf
-        for i in range(m):
-            for j in range(n):
-                q = gamma * V[i, nxt[a + j]] + cost[a + j]
-                Q[i, j] = q
-                if q < lo:
-                    lo = q
-                if q > hi:
-                    hi = q
+        lo, hi = _game_payoffs(V, nxt, cost, gamma, a, n, m, Q)
         scale[g] = max(abs(lo), abs(hi))
-        if m == 1:  # blue's best column, first on ties
-            jb = 0
-            for j in range(1, n):
-                if Q[0, j] < Q[0, jb]:
-                    jb = j
-            x[g, 0] = 1.0
-            y[a + jb] = 1.0
-            out_basis[g, 0] = jb
+        if m == 1:
+            lower[g] = upper[g] = _one_row_game(Q, n, g, a, x, y, out_basis)  # exact bounds
             ok[g] = True
             warm_hits += 1
-            lower[g] = Q[0, jb]  # what _game_bounds gives for x = 1, y = e_jb (exact)
-            upper[g] = Q[0, jb]
             closes = True
         else:
-            inv_span = 1.0 / (hi - lo) if hi > lo else 1.0
-            for i in range(m):
-                for j in range(n):
-                    S[i, j] = (Q[i, j] - lo) * inv_span + 1.0
-
-            # ---- initial basis: the warm one where it is regular and primal feasible
-            warm = False
-            if has_basis:
-                valid = True
-                for r in range(m):
-                    b = basis[g, r]
-                    if b >= n or b < -m:
-                        valid = False
-                    bv[r] = b if b >= 0 else n - b - 1
-                    for s in range(r):
-                        if bv[s] == bv[r]:
-                            valid = False
-                if valid and _factor(S, n, bv, m, M, Binv, xB):
-                    warm = True
-                    for r in range(m):
-                        if xB[r] < -1e-12:
-                            warm = False
-            if not warm:
-                for r in range(m):
-                    bv[r] = n + r
-                    for s in range(m):
-                        Binv[r, s] = 0.0
-                    Binv[r, r] = 1.0
-                    xB[r] = 1.0
-            for r in range(m):
-                inb[bv[r]] = True
-
-            # ---- simplex
-            done = False
-            fresh = True  # Binv, xB belong to the current basis
-            bland = max_pivots < 0  # False, typed as a run-time bool: _price compiles once
-            count = 0
-            while True:
-                if not fresh and not _factor(S, n, bv, m, M, Binv, xB):
-                    break  # numerically singular after a pivot: give up on this game
-                fresh = False
-                for r in range(m):
-                    xB[r] = max(xB[r], 0.0)
-                _multipliers(Binv, bv, n, m, u)
-                q = _price(S, n, m, u, inb, bland, d)
-                if q < 0:
-                    done = True
-                    break
-                if count >= max_pivots:
-                    break
-                if q < n:
-                    for i in range(m):
-                        col[i] = S[i, q]
-                else:
-                    for i in range(m):
-                        col[i] = 0.0
-                    col[q - n] = 1.0
-                rmin = np.inf
-                for i in range(m):
-                    s = 0.0
-                    for k in range(m):
-                        s += Binv[i, k] * col[k]
-                    dirn[i] = s
-                    if s > EPS_PIV:
-                        rmin = min(rmin, xB[i] / s)
-                if not rmin < np.inf:  # unbounded: impossible for S > 0 except by round-off
-                    break
-                lim = rmin * (1.0 + EPS_TIE) + 1e-15
-                r = -1
-                for i in range(m):
-                    if dirn[i] > EPS_PIV and xB[i] / dirn[i] <= lim:
-                        if r < 0:
-                            r = i
-                        elif bland:
-                            if bv[i] < bv[r]:
-                                r = i
-                        elif dirn[i] > dirn[r]:
-                            r = i
-                theta = xB[r] / dirn[r]
-                inb[bv[r]] = False
-                bv[r] = q
-                inb[q] = True
-                bland = theta <= 1e-14
-                count += 1
+            _scaled(Q, n, m, lo, hi, S)
+            warm = _start_basis(S, n, m, basis, g, has_basis, bv, M, Binv, xB)
+            _mark(bv, m, inb, True)
+            done, count = _simplex(S, n, m, bv, inb, max_pivots, M, Binv, xB, u, d, col, dirn)
             total += count
-
-            # ---- strategies from the final basis
             good = True
-            if not done:
+            if not done:  # strategies from the final basis all the same
                 good = _factor(S, n, bv, m, M, Binv, xB)
                 if good:
                     _multipliers(Binv, bv, n, m, u)
-            sx = 0.0
-            sy = 0.0
-            for i in range(m):
-                sx += max(u[i], 0.0)
-                if bv[i] < n:
-                    sy += max(xB[i], 0.0)
-            if good and sx > 0.0 and sy > 0.0 and sx < np.inf and sy < np.inf:
+            if good and _read_strategies(u, xB, bv, n, m, x, g, y, a):
                 ok[g] = done
-                for i in range(m):
-                    x[g, i] = max(u[i], 0.0) / sx
-                for r in range(m):
-                    if bv[r] < n:
-                        y[a + bv[r]] = max(xB[r], 0.0) / sy
             else:  # still probability vectors, flagged for the caller's fallback
                 ok[g] = False
                 for i in range(m):
                     x[g, i] = 1.0 / m
                 y[a] = 1.0
-            for r in range(m):
-                out_basis[g, r] = bv[r] if bv[r] < n else n - bv[r] - 1
-                inb[bv[r]] = False
+            _encode_basis(bv, n, m, out_basis, g)
+            _mark(bv, m, inb, False)
             if warm and count == 0 and ok[g]:
                 warm_hits += 1
             lower[g], upper[g] = _game_bounds(Q, 0, n, x, g, y, a, vals, offs, rows, lane, stk,
@@ -441,19 +556,11 @@ def _lu(A, k, perm):  # pragma: no cover - compiled
     for c in range(k):
         perm[c] = c
     for c in range(k):
-        p = c
-        best = abs(A[c, c])
-        for i in range(c + 1, k):
-            if abs(A[i, c]) > best:
-                best = abs(A[i, c])
-                p = i
+        p, best = _pivot_row(A, c, k)
         if not best > 0.0:  # also catches nan
             return False
         if p != c:
-            for j in range(k):
-                t = A[c, j]
-                A[c, j] = A[p, j]
-                A[p, j] = t
+            _swap_rows(A, c, p, k)
             t = perm[c]
             perm[c] = perm[p]
             perm[p] = t
@@ -523,22 +630,25 @@ def _basis_system(Q, a, n, m, bv, K, KT):  # pragma: no cover - compiled
     \end{pmatrix}` with B the basic columns of ``[Q_g | I]`` and c = 1 on blue columns.
     """
     for r in range(m):
-        v = bv[r]
-        if v < n:
-            for i in range(m):
-                K[i, r] = Q[i, a + v]
-            K[m, r] = 1.0
-        else:
-            for i in range(m):
-                K[i, r] = 0.0
-            K[v - n, r] = 1.0
-            K[m, r] = 0.0
+        _variable_column(Q, a, bv[r], n, m, m + 1, K, r)
     for i in range(m):
         K[i, m] = -1.0
     K[m, m] = 0.0
     for i in range(m + 1):
         for j in range(m + 1):
             KT[i, j] = K[j, i]
+
+
+@_inline
+def _basic_values(Q, a, n, m, bv, K, KT, b, LU, perm, z, res, dz):  # pragma: no cover - compiled
+    """Blue's weights, slacks and value of the basis bv, ``K z = e_{m+1}`` (:func:`_refined_solve`),
+    with K and KT rebuilt for it (:func:`_basis_system`); b is a work vector. False if K is
+    singular."""
+    _basis_system(Q, a, n, m, bv, K, KT)
+    for i in range(m + 1):
+        b[i] = 0.0
+    b[m] = 1.0
+    return _refined_solve(K, m + 1, b, LU, perm, z, res, dz)
 
 
 @njit(cache=True, nogil=True)
@@ -563,6 +673,173 @@ def _pure_start(Q, a, n, m, bv):  # pragma: no cover - compiled
     bv[ib] = jb
 
 
+@_inline
+def _row_combination(Q, a, n, m, w, out):  # pragma: no cover - compiled
+    """``out_j = w_m + sum_i w_i Q[i, a + j]`` for the game's n columns (row by row)."""
+    for j in range(n):
+        out[j] = w[m]
+    for i in range(m):
+        wi = w[i]
+        for j in range(n):
+            out[j] += wi * Q[i, a + j]
+
+
+@_inline
+def _refine_price(d, t, inb, n, m, sc, bland):  # pragma: no cover - compiled
+    """Entering variable of :func:`refine_block` and the most negative reduced cost.
+
+    Reduced costs: ``d_j / sc`` for the columns, ``t_i`` (red's weight) for the slacks;
+    Dantzig's rule takes the most negative below ``-EPS_OPT``, Bland's the first one; basic
+    variables are skipped. Returns ``(q, dmin)``, q = -1 where none qualifies.
+    """
+    best = -EPS_OPT
+    dmin = 0.0
+    q = -1
+    for j in range(n):
+        if inb[j]:
+            continue
+        dj = d[j] / sc
+        dmin = min(dmin, dj)
+        if dj < best and not (bland and q >= 0):
+            best = dj
+            q = j
+    for i in range(m):
+        if inb[n + i]:
+            continue
+        dmin = min(dmin, t[i])
+        if t[i] < best and not (bland and q >= 0):
+            best = t[i]
+            q = n + i
+    return q, dmin
+
+
+@_inline
+def _worst_basic(z, bv, n, m, sc):  # pragma: no cover - compiled
+    """The row of the most negative basic value (weights; slacks over sc), -1 if none, and
+    the sum of the negative parts."""
+    p = -1
+    worst = 0.0
+    infeas = 0.0
+    for r in range(m):
+        zr = z[r] if bv[r] < n else z[r] / sc
+        if zr < worst:
+            worst = zr
+            p = r
+        infeas -= min(zr, 0.0)
+    return p, infeas
+
+
+@_inline
+def _dual_ratio_test(Q, a, n, m, p, inb, d, t, KT, LU, perm, b, dirn, res, dz, alpha
+                     ):  # pragma: no cover - compiled
+    """Entering variable of the dual pivot on row p: row p of ``K^{-1}`` (into dirn) gives
+    the pivot row alpha; among the non-basic variables with ``alpha_j < -EPS_TIE max(-alpha)``
+    the first to bring its reduced cost (d, t; clipped at 0) to zero, ties to the most
+    negative alpha. -1 where none can (infeasible, impossible) or K is singular."""
+    k = m + 1
+    for i in range(k):
+        b[i] = 0.0
+    b[p] = 1.0
+    if not _refined_solve(KT, k, b, LU, perm, dirn, res, dz):
+        return -1
+    _row_combination(Q, a, n, m, dirn, alpha)
+    amax = 0.0
+    for j in range(n):
+        if not inb[j]:
+            amax = max(amax, -alpha[j])
+    for i in range(m):
+        if not inb[n + i]:
+            amax = max(amax, -dirn[i])
+    rmin = np.inf
+    q = -1
+    for j in range(n + m):
+        if inb[j]:
+            continue
+        aj = alpha[j] if j < n else dirn[j - n]
+        if aj < -EPS_TIE * amax:
+            dj = max(d[j] if j < n else t[j - n], 0.0) / -aj
+            if dj < rmin or (dj == rmin and aj < (alpha[q] if q < n else dirn[q - n])):
+                rmin = dj
+                q = j
+    return q
+
+
+@_inline
+def _refine_start(Q, a, n, m, basis, g, sc, bv, K, KT, b, LU, perm, z, res, dz
+                  ):  # pragma: no cover - compiled
+    """Start basis of :func:`refine_block` into bv, with its basic values z: ``basis[g]``
+    where regular and primal feasible (basic values >= ``-EPS_FEAS``, slacks in the units
+    of Q), else :func:`_pure_start`. Returns ``(given, solved)``: whether the given basis was
+    taken, and False for solved where K is singular."""
+    given = _decode_basis(basis, g, n, m, bv)
+    if given:
+        given = _basic_values(Q, a, n, m, bv, K, KT, b, LU, perm, z, res, dz)
+        for r in range(m):  # weights, or slacks in the units of Q
+            if not z[r] >= -EPS_FEAS * (1.0 if bv[r] < n else sc):
+                given = False
+    if given:
+        return True, True
+    _pure_start(Q, a, n, m, bv)
+    return False, _basic_values(Q, a, n, m, bv, K, KT, b, LU, perm, z, res, dz)
+
+
+@_inline
+def _refine_simplex(Q, a, n, m, sc, start, bv, inb, max_pivots, K, KT, LU, perm, b, z, t,
+                    col, dirn, res, dz, d, alpha):  # pragma: no cover - compiled
+    """The pivots of :func:`refine_block` on one game from the basis bv (z its basic values;
+    ``start``: it is the given one). Returns ``(optimal, pivots)``; on optimality z and t
+    hold blue's and red's solutions of the final basis."""
+    k = m + 1
+    bland = False
+    count = 0
+    while True:
+        for i in range(k):
+            b[i] = 0.0
+        b[m] = -1.0
+        if not _refined_solve(KT, k, b, LU, perm, t, res, dz):
+            return False, count
+        _row_combination(Q, a, n, m, t, d)
+        q, dmin = _refine_price(d, t, inb, n, m, sc, bland)
+        p, infeas = _worst_basic(z, bv, n, m, sc)
+        if infeas - dmin <= EPS_GOOD:  # what is left costs the certificate less than
+            return True, count         # EPS_GOOD (relative): done
+        if q >= 0 and -dmin < infeas:  # repair the larger defect first
+            q = -1
+        if start and q >= 0:  # pivot only from a basis with no negative basic value
+            start = False
+            for r in range(m):
+                start |= z[r] < 0.0
+            if start:
+                start = False
+                _mark(bv, m, inb, False)
+                _pure_start(Q, a, n, m, bv)
+                _mark(bv, m, inb, True)
+                if not _basic_values(Q, a, n, m, bv, K, KT, b, LU, perm, z, res, dz):
+                    return False, count
+                continue
+        start = False
+        if count >= max_pivots:
+            return False, count
+        if q >= 0:  # primal pivot: q enters, the first basic value to reach 0 leaves
+            _variable_column(Q, a, q, n, m, k, col.reshape((k, 1)), 0)
+            if not _refined_solve(K, k, col, LU, perm, dirn, res, dz):
+                return False, count
+            p, rmin = _ratio_test(z, dirn, bv, m, bland, 0.0)
+            if p < 0:  # unbounded: impossible (v >= min Q)
+                return False, count
+            bland = rmin <= 1e-14
+        else:  # dual pivot: negative basic p leaves, the first reduced cost to reach 0 enters
+            q = _dual_ratio_test(Q, a, n, m, p, inb, d, t, KT, LU, perm, b, dirn, res, dz,
+                                 alpha)
+            if q < 0:
+                return False, count
+            bland = False
+        _exchange(bv, inb, p, q)
+        count += 1
+        if not _basic_values(Q, a, n, m, bv, K, KT, b, LU, perm, z, res, dz):
+            return False, count
+
+
 @njit(cache=True, nogil=True)
 def refine_block(Q, ptr, games, basis, max_pivots, x, y, fixed):  # pragma: no cover - compiled
     r"""Re-solve the listed games in their own payoffs ``Q``, from their bases, to working accuracy.
@@ -583,17 +860,18 @@ def refine_block(Q, ptr, games, basis, max_pivots, x, y, fixed):  # pragma: no c
     and primal feasible (basic values >= ``-EPS_FEAS``): a final basis of the scaled simplex
     usually is, and is then usually optimal already. Otherwise, and also where that basis is
     not optimal and has a negative basic value (which a degenerate pivot on a small element
-    would divide by), it starts from :func:`_pure_start`.
+    would divide by), it starts from :func:`_pure_start` (:func:`_refine_start`).
 
-    Pivoting. A primal pivot while a reduced cost is below ``-EPS_OPT``: Dantzig's rule
-    (reduced costs of columns over ``max(1, max |Q_g|)``, of slacks x_i), Bland's rule on a run
-    of degenerate pivots; ratio-test ties go to the largest pivot element (Bland: the smallest
-    variable), which keeps ``det K`` (it changes by the pivot element) as far from 0 as the
-    ties allow. The ratio test skips pivot elements below ``EPS_PIV``, so a basic value can
-    end slightly negative; where that is the larger defect, a dual pivot (the most negative
-    basic value leaves, the dual ratio test picks the column) repairs it. It stops when the
-    negative reduced costs and basic values together cost the certificate less than
-    ``EPS_GOOD`` (relative), or at ``max_pivots``.
+    Pivoting (:func:`_refine_simplex`). A primal pivot while a reduced cost is below
+    ``-EPS_OPT``: Dantzig's rule (reduced costs of columns over ``max(1, max |Q_g|)``, of
+    slacks x_i), Bland's rule on a run of degenerate pivots; ratio-test ties go to the largest
+    pivot element (Bland: the smallest variable), which keeps ``det K`` (it changes by the
+    pivot element) as far from 0 as the ties allow (:func:`_ratio_test`, shared with the
+    scaled simplex). The ratio test skips pivot elements below ``EPS_PIV``, so a basic value
+    can end slightly negative; where that is the larger defect, a dual pivot (the most
+    negative basic value leaves, :func:`_dual_ratio_test` picks the column) repairs it. It
+    stops when the negative reduced costs and basic values together cost the certificate
+    less than ``EPS_GOOD`` (relative), or at ``max_pivots``.
 
     ``games`` int64 (k,): the games to redo; ``basis`` int64 (G, m); ``max_pivots`` per game.
     Where the method ends optimal, ``x[g]``, ``y`` over the game's columns (clipped to >= 0,
@@ -632,195 +910,18 @@ def refine_block(Q, ptr, games, basis, max_pivots, x, y, fixed):  # pragma: no c
         for i in range(m):
             for j in range(n):
                 sc = max(sc, abs(Q[i, a + j]))
-        # ---- start: the given basis where regular and primal feasible
-        start = True
-        for r in range(m):
-            v = basis[g, r]
-            if v >= n or v < -m:
-                start = False
-            bv[r] = v if v >= 0 else n - v - 1
-            for s in range(r):
-                if bv[s] == bv[r]:
-                    start = False
-        for i in range(k):
-            b[i] = 0.0
-        b[m] = 1.0
-        if start:
-            _basis_system(Q, a, n, m, bv, K, KT)
-            start = _refined_solve(K, k, b, LU, perm, z, res, dz)
-            for r in range(m):  # weights, or slacks in the units of Q
-                if not z[r] >= -EPS_FEAS * (1.0 if bv[r] < n else sc):
-                    start = False
-        if not start:
-            _pure_start(Q, a, n, m, bv)
-            _basis_system(Q, a, n, m, bv, K, KT)
-            if not _refined_solve(K, k, b, LU, perm, z, res, dz):
-                continue  # cannot happen: det K = -1
-        for r in range(m):
-            inb[bv[r]] = True
-
-        # ---- simplex (z: basic values of the current basis)
-        optimal = False
-        bland = False
-        count = 0
-        while True:
-            for i in range(k):
-                b[i] = 0.0
-            b[m] = -1.0
-            if not _refined_solve(KT, k, b, LU, perm, t, res, dz):
-                break
-            for j in range(n):
-                d[j] = t[m]
-            for i in range(m):
-                ti = t[i]
-                for j in range(n):
-                    d[j] += ti * Q[i, a + j]
-            best = -EPS_OPT  # the entering reduced cost (over sc; slacks: x_i)
-            dmin = 0.0  # the most negative one
-            q = -1
-            for j in range(n):  # Dantzig: the most negative; Bland: the first below -EPS_OPT
-                if inb[j]:
-                    continue
-                dj = d[j] / sc
-                dmin = min(dmin, dj)
-                if dj < best and not (bland and q >= 0):
-                    best = dj
-                    q = j
-            for i in range(m):
-                if inb[n + i]:
-                    continue
-                dmin = min(dmin, t[i])
-                if t[i] < best and not (bland and q >= 0):
-                    best = t[i]
-                    q = n + i
-            p = -1  # the most negative basic value (weights; slacks over sc)
-            worst = 0.0
-            infeas = 0.0
-            for r in range(m):
-                zr = z[r] if bv[r] < n else z[r] / sc
-                if zr < worst:
-                    worst = zr
-                    p = r
-                infeas -= min(zr, 0.0)
-            if infeas - dmin <= EPS_GOOD:  # what is left costs the certificate less than
-                optimal = True             # EPS_GOOD (relative): done
-                break
-            if q >= 0 and -dmin < infeas:  # repair the larger defect first
-                q = -1
-            if start and q >= 0:  # pivot only from a basis with no negative basic value
-                start = False
-                for r in range(m):
-                    start |= z[r] < 0.0
-                if start:
-                    start = False
-                    for r in range(m):
-                        inb[bv[r]] = False
-                    _pure_start(Q, a, n, m, bv)
-                    for r in range(m):
-                        inb[bv[r]] = True
-                    _basis_system(Q, a, n, m, bv, K, KT)
-                    b[m] = 1.0
-                    if not _refined_solve(K, k, b, LU, perm, z, res, dz):
-                        break
-                    continue
-            start = False
-            if count >= max_pivots:
-                break
-            if q >= 0:  # primal pivot: q enters, the first basic value to reach 0 leaves
-                if q < n:
-                    for i in range(m):
-                        col[i] = Q[i, a + q]
-                    col[m] = 1.0
-                else:
-                    for i in range(k):
-                        col[i] = 0.0
-                    col[q - n] = 1.0
-                if not _refined_solve(K, k, col, LU, perm, dirn, res, dz):
-                    break
-                rmin = np.inf
-                for r in range(m):
-                    if dirn[r] > EPS_PIV:
-                        rmin = min(rmin, max(z[r], 0.0) / dirn[r])
-                if not rmin < np.inf:  # unbounded: impossible (v >= min Q)
-                    break
-                lim = rmin * (1.0 + EPS_TIE)
-                p = -1
-                for r in range(m):
-                    if dirn[r] > EPS_PIV and max(z[r], 0.0) / dirn[r] <= lim:
-                        if p < 0:
-                            p = r
-                        elif bland:
-                            if bv[r] < bv[p]:
-                                p = r
-                        elif dirn[r] > dirn[p]:
-                            p = r
-                bland = rmin <= 1e-14
-            else:  # dual pivot: negative basic p leaves, the first reduced cost to reach 0 enters
-                for i in range(k):
-                    b[i] = 0.0
-                b[p] = 1.0
-                if not _refined_solve(KT, k, b, LU, perm, dirn, res, dz):  # row p of K^-1
-                    break
-                for j in range(n):
-                    alpha[j] = dirn[m]
-                for i in range(m):
-                    di = dirn[i]
-                    for j in range(n):
-                        alpha[j] += di * Q[i, a + j]
-                amax = 0.0
-                for j in range(n):
-                    if not inb[j]:
-                        amax = max(amax, -alpha[j])
-                for i in range(m):
-                    if not inb[n + i]:
-                        amax = max(amax, -dirn[i])
-                rmin = np.inf
-                q = -1
-                for j in range(n + m):
-                    if inb[j]:
-                        continue
-                    aj = alpha[j] if j < n else dirn[j - n]
-                    if aj < -EPS_TIE * amax:
-                        dj = max(d[j] if j < n else t[j - n], 0.0) / -aj
-                        if dj < rmin or (dj == rmin and aj < (alpha[q] if q < n else
-                                                              dirn[q - n])):
-                            rmin = dj
-                            q = j
-                if q < 0:  # no column can repair row p: infeasible, impossible
-                    break
-                bland = False
-            inb[bv[p]] = False
-            bv[p] = q
-            inb[q] = True
-            count += 1
-            _basis_system(Q, a, n, m, bv, K, KT)
-            for i in range(k):
-                b[i] = 0.0
-            b[m] = 1.0
-            if not _refined_solve(K, k, b, LU, perm, z, res, dz):
-                break
+        start, solved = _refine_start(Q, a, n, m, basis, g, sc, bv, K, KT, b, LU, perm, z, res,
+                                      dz)
+        if not solved:
+            continue  # cannot happen: det K = -1
+        _mark(bv, m, inb, True)
+        optimal, count = _refine_simplex(Q, a, n, m, sc, start, bv, inb, max_pivots, K, KT, LU,
+                                         perm, b, z, t, col, dirn, res, dz, d, alpha)
         total += count
-
-        # ---- strategies of an optimal basis
-        if optimal:
-            sx = 0.0
-            sy = 0.0
-            for i in range(m):
-                sx += max(t[i], 0.0)
-                if bv[i] < n:
-                    sy += max(z[i], 0.0)
-            if sx > 0.0 and sy > 0.0 and sx < np.inf and sy < np.inf:
-                for i in range(m):
-                    x[g, i] = max(t[i], 0.0) / sx
-                for j in range(n):
-                    y[a + j] = 0.0
-                for r in range(m):
-                    if bv[r] < n:
-                        y[a + bv[r]] = max(z[r], 0.0) / sy
-                    basis[g, r] = bv[r] if bv[r] < n else n - bv[r] - 1
-                fixed[g] = True
-        for r in range(m):
-            inb[bv[r]] = False
+        if optimal and _read_strategies(t, z, bv, n, m, x, g, y, a):
+            _encode_basis(bv, n, m, basis, g)
+            fixed[g] = True
+        _mark(bv, m, inb, False)
     return total
 
 
