@@ -5,11 +5,12 @@ Three measurements, both kernels in the same run (medians of ``--repeat`` interl
 1. **Blocks.** The stage-game blocks that ``adgt.solve`` hands to ``ExactBlockSolver.solve``
    on the paper-size instance (``benchmarks/instances.py``, N_max = 10, M = 4, alpha = 5, seed
    0) are recorded (payoffs, CSR pointer, warm bases; up to ``--max-mb`` of payoffs), then
-   replayed with ``kernel="numpy"`` and ``kernel="numba"``: cold (no basis) and warm-started
+   replayed with the NumPy reference (``tests/reference/numpy_simplex.py``) and the compiled
+   kernel: cold (no basis) and warm-started
    (the bases the solver really passed). Reported in microseconds per stage game.
 2. **adgt.solve** on ``bench_scaling.py --one 10 4 5`` (tol 1e-6), in-process, once per kernel
-   per repeat (the numpy kernel is selected by replacing ``ExactBlockSolver`` in
-   ``adgt.matrix_games.block`` for the run: there is no option for it, by design).
+   per repeat (the NumPy reference is selected by replacing ``ExactBlockSolver`` in
+   ``adgt.matrix_games.block`` for the run: it is not part of the package).
 3. **First call** of the compiled kernels in a fresh interpreter (numba import, compile or
    cache load, one small solve, pruning and certificate call), with an empty
    ``NUMBA_CACHE_DIR`` (cold) and again with the cache that run wrote (warm).
@@ -23,7 +24,6 @@ Run from the repository root::
 from __future__ import annotations
 
 import argparse
-import functools
 import os
 import platform
 import statistics
@@ -37,15 +37,18 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the NumPy reference
 
 from bench_scaling import run_one  # noqa: E402
 from instances import paper_model  # noqa: E402
+from reference.numpy_simplex import NumpyBlockSolver  # noqa: E402
 
 import adgt  # noqa: E402
 from adgt.matrix_games import block, exact  # noqa: E402
 from adgt.matrix_games.exact import ExactBlockSolver  # noqa: E402
 
-KERNELS = ("numpy", "numba")  # baseline first
+#: The block solver of each kernel, baseline first.
+KERNELS = {"numpy": NumpyBlockSolver, "numba": ExactBlockSolver}
 FIRST_CALL = """
 import time
 t0, c0 = time.perf_counter(), time.process_time()
@@ -98,7 +101,7 @@ def record_blocks(n_max: int, robots: int, ammo: int, max_mb: float) -> list[tup
 
 def time_blocks(calls: list[tuple], kernel: str, warm: bool) -> tuple[float, float]:
     """Wall and CPU seconds to solve every recorded block with one kernel, cold or warm."""
-    solver = ExactBlockSolver(kernel=kernel)
+    solver = KERNELS[kernel]()
     t0, c0 = time.perf_counter(), time.process_time()
     for Q, ptr, basis in calls:
         solver.solve(Q, ptr, basis if warm else None)
@@ -108,7 +111,7 @@ def time_blocks(calls: list[tuple], kernel: str, warm: bool) -> tuple[float, flo
 def time_solve(kernel: str) -> dict:
     """``run_one(10, 4, 5)`` of bench_scaling with one kernel."""
     original = block.ExactBlockSolver
-    block.ExactBlockSolver = functools.partial(original, kernel=kernel)
+    block.ExactBlockSolver = KERNELS[kernel]
     try:
         c0 = time.process_time()
         row = run_one(10, 4, 5, 0, 1e-6, "exact")

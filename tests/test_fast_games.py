@@ -1,4 +1,5 @@
-"""The vectorised exact backend (adgt.matrix_games.exact) against scipy LP and the cvxpy LPs."""
+"""The exact backend (adgt.matrix_games.exact) and its NumPy reference against scipy LP and the
+cvxpy LPs."""
 
 from __future__ import annotations
 
@@ -8,17 +9,18 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from reference.numpy_simplex import NumpyBlockSolver
 
 from adgt.matrix_games import solve_matrix_game
-from adgt.matrix_games.exact import KERNELS, ExactBlockSolver, solve_game_exact
+from adgt.matrix_games.exact import ExactBlockSolver, solve_game_exact
 from conftest import lp_value
 
 TOL = 1e-9  # agreement with the LP references
 CERT = 1e-12  # certificate of the exact backend, relative to max |Q|
 
 
-@pytest.fixture(params=KERNELS)
-def kernel(request) -> str:
+@pytest.fixture(params=[ExactBlockSolver, NumpyBlockSolver], ids=["numba", "numpy"])
+def kernel(request) -> type:
     """Every block test runs on the compiled kernel and on the numpy reference."""
     return request.param
 
@@ -81,7 +83,7 @@ def random_block(rng, m, G, integer, max_n=60):
 def test_block_agrees_with_scipy(m, integer, kernel):
     rng = np.random.default_rng(100 * m + integer)
     Q, ptr = random_block(rng, m, 25, integer)
-    res = ExactBlockSolver(kernel=kernel).solve(Q, ptr)
+    res = kernel().solve(Q, ptr)
     assert res.ok.all()
     values = check_block(Q, ptr, res)
     for g, v in enumerate(values):
@@ -91,7 +93,7 @@ def test_block_agrees_with_scipy(m, integer, kernel):
 def test_warm_start_same_payoffs_needs_no_pivot(kernel):
     rng = np.random.default_rng(7)
     Q, ptr = random_block(rng, 3, 40, integer=True)
-    solver = ExactBlockSolver(kernel=kernel)
+    solver = kernel()
     cold = solver.solve(Q, ptr)
     warm = solver.solve(Q, ptr, cold.basis)
     assert warm.pivots == 0 and warm.warm_hits == ptr.size - 1
@@ -101,7 +103,7 @@ def test_warm_start_same_payoffs_needs_no_pivot(kernel):
 def test_warm_start_after_perturbation_and_from_garbage_bases(kernel):
     rng = np.random.default_rng(8)
     Q, ptr = random_block(rng, 3, 40, integer=False)
-    solver = ExactBlockSolver(kernel=kernel)
+    solver = kernel()
     cold = solver.solve(Q, ptr)
     Q2 = Q + rng.normal(size=Q.shape) * 0.5
     warm = solver.solve(Q2, ptr, cold.basis)
@@ -118,7 +120,7 @@ def test_warm_start_after_perturbation_and_from_garbage_bases(kernel):
 def test_single_row_block_is_the_column_minimum(kernel):
     Q = np.array([[3.0, 1.0, 2.0, 5.0, 4.0]])
     ptr = np.array([0, 3, 5])
-    res = ExactBlockSolver(kernel=kernel).solve(Q, ptr)
+    res = kernel().solve(Q, ptr)
     assert res.y.tolist() == [0, 1, 0, 0, 1]
     assert res.x.tolist() == [[1.0], [1.0]]
 
@@ -129,7 +131,7 @@ def test_large_degenerate_games_mixed_sizes(kernel):
     sizes = np.array([1, 2, 5, 40, 300, 1024, 700, 3])
     ptr = np.r_[0, np.cumsum(sizes)]
     Q = rng.integers(10, 14, size=(3, ptr[-1])).astype(float)
-    res = ExactBlockSolver(chunk_columns=2048, kernel=kernel).solve(Q, ptr)
+    res = (kernel(chunk_columns=2048) if kernel is NumpyBlockSolver else kernel()).solve(Q, ptr)
     assert res.ok.all()
     for g, v in enumerate(check_block(Q, ptr, res)):
         assert v == pytest.approx(lp_value(Q[:, ptr[g]:ptr[g + 1]]), abs=TOL)
@@ -172,6 +174,6 @@ def test_near_ties_from_the_discount(kernel):
     C = rng.integers(1, 9, size=(1, ptr[-1])).astype(float)
     V = rng.integers(15, 30, size=(3, ptr[-1])).astype(float)
     Q = C + gamma * V
-    res = ExactBlockSolver(kernel=kernel).solve(Q, ptr)
+    res = kernel().solve(Q, ptr)
     assert res.ok.all()
     check_block(Q, ptr, res)

@@ -6,6 +6,7 @@ import doctest
 
 import numpy as np
 import pytest
+from reference.numpy_simplex import NumpyBlockSolver
 
 from adgt.errors import OptionError
 from adgt.matrix_games import exact
@@ -84,7 +85,7 @@ def test_kernel_equals_numpy_reference(m, kind):
     rng = np.random.default_rng(10 * m + len(kind))
     Q, ptr = block(rng, m, rng.integers(1, 300, size=40), kind)
     fast = ExactBlockSolver().solve(Q, ptr)
-    ref = ExactBlockSolver(kernel="numpy").solve(Q, ptr)
+    ref = NumpyBlockSolver().solve(Q, ptr)
     assert fast.ok.all() and ref.ok.all()
     np.testing.assert_allclose(certified_values(Q, ptr, fast), certified_values(Q, ptr, ref),
                                rtol=0, atol=1e-12 * max(1.0, np.abs(Q).max()))
@@ -96,10 +97,10 @@ def test_kernel_equals_numpy_reference(m, kind):
         np.testing.assert_allclose(fast.y, ref.y, atol=1e-10)
 
 
-@pytest.mark.parametrize("kernel", exact.KERNELS)
+@pytest.mark.parametrize("kernel", [ExactBlockSolver, NumpyBlockSolver], ids=["numba", "numpy"])
 def test_warm_start_round_trips(kernel):
     rng = np.random.default_rng(5)
-    solver = ExactBlockSolver(kernel=kernel)
+    solver = kernel()
     Q, ptr = block(rng, 3, rng.integers(1, 200, size=50), "integer")
     cold = solver.solve(Q, ptr)
     again = solver.solve(Q, ptr, cold.basis)  # same payoffs: every warm basis is optimal
@@ -144,6 +145,8 @@ def test_kernel_pivot_limit_is_reported():
 def test_unknown_kernel_is_an_option_error():
     with pytest.raises(OptionError, match="kernel"):
         ExactBlockSolver(kernel="cuda")
+    with pytest.raises(OptionError, match="kernel: 'numpy' is no longer"):
+        ExactBlockSolver(kernel="numpy")
 
 
 def test_fast_games_doctests():
@@ -323,7 +326,7 @@ def test_solve_returns_the_certificate_sums_of_its_strategies(m):
         np.testing.assert_array_equal(res.upper, upper)
 
 
-@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+@pytest.mark.parametrize("kernel", [ExactBlockSolver, NumpyBlockSolver], ids=["numba", "numpy"])
 def test_solve_factored_is_solve_of_the_materialised_payoffs(kernel):
     """solve_factored(V, nxt, cost, gamma) == solve(gamma * V[:, nxt] + cost), bit for bit,
     certificate sums included, for both kernels; bad indices are refused."""
@@ -338,7 +341,7 @@ def test_solve_factored_is_solve_of_the_materialised_payoffs(kernel):
         gamma = float(rng.choice([1.0, 0.9]))
         Q = gamma * np.take(V, nxt, axis=1)
         Q += cost
-        es = ExactBlockSolver(kernel=kernel)
+        es = kernel()
         got = es.solve_factored(V, nxt, cost, gamma, ptr)
         want = es.solve(Q, ptr)
         for name in ("x", "y", "basis", "ok"):
@@ -347,7 +350,7 @@ def test_solve_factored_is_solve_of_the_materialised_payoffs(kernel):
         np.testing.assert_array_equal(got.lower, lower)
         np.testing.assert_array_equal(got.upper, upper)
     with pytest.raises(ValueError, match="nxt"):
-        ExactBlockSolver(kernel=kernel).solve_factored(V, np.full(A, P), cost, 1.0, ptr)
+        kernel().solve_factored(V, np.full(A, P), cost, 1.0, ptr)
 
 
 @pytest.mark.parametrize("upper", [False, True])

@@ -1,0 +1,1 @@
+"""NumPy reference implementations of compiled kernels, for the tests to compare against."""
