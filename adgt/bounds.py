@@ -24,6 +24,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
+from ._segments import segment_min
 from .model import Model
 from .state_space import JointStateGraph, count_joint_positions
 
@@ -85,7 +86,7 @@ def discounted_distances(model: Model, k: int, gamma: float | None = None) -> ND
     t0, h0 = edges[by_tail, 0], edges[by_tail, 1]
     q0 = w[by_tail] + d0[h0]
     moving = np.where(h0 != t0, q0, np.inf)
-    can_move = np.isfinite(np.minimum.reduceat(moving, ptr[:-1]))
+    can_move = np.isfinite(segment_min(moving, ptr))
     init = by_tail[_first_min(np.where(can_move[t0], moving, q0), t0, n)[1]]
     order = np.lexsort((edges[:, 1], edges[:, 0]))
     where = np.empty_like(order)
@@ -133,10 +134,6 @@ def worst_case_distances(model: Model) -> NDArray[np.float64]:
     return shortest_distances(model, model.weights.max(axis=1))
 
 
-def _segment_min(values: NDArray[np.float64], ptr: NDArray[np.int64]) -> NDArray[np.float64]:
-    return np.minimum.reduceat(values, ptr[:-1], axis=-1)
-
-
 def upper_bound(game: JointStateGraph) -> NDArray[np.float64]:
     """Blue security bound :math:`\\bar J(p, k)` for every graph k and joint position p.
 
@@ -147,7 +144,7 @@ def upper_bound(game: JointStateGraph) -> NDArray[np.float64]:
     Dbar = worst_case_distances(model)[game.positions].sum(axis=1)  # (P,)
     cont = Dbar[game.act_next]  # (A,)
     # graph by graph: one (A,) temporary instead of (K, A)
-    out = np.stack([_segment_min(game.act_cost[:, k] + cont, game.act_ptr)
+    out = np.stack([segment_min(game.act_cost[:, k] + cont, game.act_ptr)
                     for k in range(model.num_graphs)])
     out[:, game.terminal] = 0.0
     return out
@@ -190,7 +187,7 @@ def red_security_scores(game: JointStateGraph) -> NDArray[np.float64]:
     for kp in range(K):
         cont = factor * D[kp][game.act_next]
         for k in range(K):  # one (A,) temporary at a time
-            scores[k, kp, :] = _segment_min(game.act_cost[:, k] + cont, game.act_ptr)
+            scores[k, kp, :] = segment_min(game.act_cost[:, k] + cont, game.act_ptr)
     return scores
 
 

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ._segments import segment_sum
 from .state_space import JointStateGraph
 
 __all__ = [
@@ -225,7 +226,7 @@ def _structure(game: JointStateGraph, L, U, red_prob, blue_ptr, blue_act, blue_p
     if blue_ptr.size != A1 * K * P + 1 or np.any(np.diff(blue_ptr) < 1):
         problems.append("blue's strategy is empty at some state")
         return problems
-    if not np.all(blue_prob >= 0) or np.any(np.add.reduceat(blue_prob, blue_ptr[:-1]) <= 0):
+    if not np.all(blue_prob >= 0) or np.any(segment_sum(blue_prob, blue_ptr) <= 0):
         problems.append("blue's strategy is not a distribution at some state")
     pos = game.split_index(np.repeat(np.arange(A1 * K * P), np.diff(blue_ptr)))[2]
     if np.any((blue_act < game.act_ptr[pos]) | (blue_act >= game.act_ptr[pos + 1])):
@@ -340,19 +341,19 @@ def steps_to_goal(game: JointStateGraph, blue_ptr, blue_act, blue_prob, *,
     """
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
     H = np.zeros((A1, K, P))
-    norm = np.add.reduceat(blue_prob, blue_ptr[:-1]).reshape(A1, K, P)
+    norm = segment_sum(blue_prob, blue_ptr).reshape(A1, K, P)
     for _ in range(max_sweeps):
         new = np.empty_like(H)
         for a in range(A1):
             for k in range(K):
                 s0 = game.flat_index(a, k, 0)
                 lo, hi = int(blue_ptr[s0]), int(blue_ptr[s0 + P])
-                seg = blue_ptr[s0:s0 + P] - lo
+                seg = blue_ptr[s0:s0 + P + 1] - lo
                 act, q = blue_act[lo:hi], blue_prob[lo:hi]
                 best = np.full(P, -np.inf)
                 for r in game.red_rows(k, a):
                     Hn = H[a if r == k else a - 1, r, game.act_next[act]]
-                    best = np.maximum(best, np.add.reduceat(q * Hn, seg))
+                    best = np.maximum(best, segment_sum(q * Hn, seg))
                 new[a, k] = 1.0 + best / norm[a, k]
         new[:, :, game.terminal] = 0.0
         if np.allclose(new, H, rtol=1e-12, atol=0.0):

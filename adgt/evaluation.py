@@ -77,6 +77,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
+from ._segments import first_in_segment as _first_in_segment
+from ._segments import segment_any as _segment_any
 from .errors import ConvergenceWarning, ModelWarning, OptionError, PolicyError, SolverError
 from .policy import (
     BluePolicy,
@@ -302,19 +304,6 @@ def markov_chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy
     """
     _check_game(game, blue, red)
     return _chain(game, blue, red)
-
-
-def _segment_any(x: NDArray[np.bool_], cptr: NDArray[np.int64]) -> NDArray[np.bool_]:
-    return np.logical_or.reduceat(x, cptr[:-1])
-
-
-def _first_in_segment(x: NDArray[np.bool_], cptr: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Global index of the first True of each segment (-1 where none)."""
-    n = cptr.size - 1
-    big = np.iinfo(np.int64).max
-    idx = np.where(x, np.arange(x.size), big)
-    first = np.minimum.reduceat(idx, cptr[:-1])
-    return np.where(first == big, -1, first).astype(np.int64)[:n]
 
 
 def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.bool_]):

@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._segments import segment_sum
 from .bounds import red_security_scores, shortest_distances, worst_case_distances
 from .errors import ModelError, OptionError, PolicyError, StateError
 from .state_space import JointStateGraph, State
@@ -197,7 +198,7 @@ class BluePolicy:
                               f"state {game.describe(*game.split_index(int(s_of[i])))}")
         if not np.all(np.isfinite(prob)) or np.any(prob < -_SUM_TOL):
             raise PolicyError("blue policy.prob: probabilities must be finite and >= 0")
-        sums = np.add.reduceat(np.maximum(prob, 0.0), ptr[:-1])
+        sums = segment_sum(np.maximum(prob, 0.0), ptr)
         off = np.abs(sums - 1.0) > _SUM_TOL
         if np.any(off):
             s = int(np.flatnonzero(off)[0])
@@ -232,7 +233,7 @@ class BluePolicy:
 
     def stage_cost(self) -> NDArray[np.float64]:
         """Expected stage cost at every flat state, shape (S,)."""
-        return np.add.reduceat(self.prob * self.entry_cost, self.ptr[:-1])
+        return segment_sum(self.prob * self.entry_cost, self.ptr)
 
     def is_deterministic(self) -> bool:
         """Whether every state puts all its mass on one action."""
@@ -265,7 +266,7 @@ def blue_policy(game: JointStateGraph, ptr: Any, act: Any, prob: Any, cost: Any 
     cost = None if cost is None else np.array(cost, dtype=np.float64)
     BluePolicy(game, ptr, act, prob, cost, name=name)  # validate the data as given
     prob = np.maximum(prob, 0.0)
-    sums = np.add.reduceat(prob, ptr[:-1])
+    sums = segment_sum(prob, ptr)
     prob = prob / sums[np.repeat(np.arange(ptr.size - 1), np.diff(ptr))]
     if cost is None:
         _, k_of, _ = game.split_index(np.repeat(np.arange(ptr.size - 1), np.diff(ptr)))

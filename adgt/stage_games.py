@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from ._segments import segment_sum
 from .matrix_games.exact import undominated_factored
 from .state_space import JointStateGraph
 
@@ -76,7 +77,7 @@ def kept_csr(keep: NDArray[np.bool_], ptr: NDArray[np.int64]
     """The kept columns of a CSR block and their CSR pointer: ``(np.flatnonzero(keep),
     new_ptr)``, where game g keeps the columns ``new_ptr[g]:new_ptr[g + 1]`` of the first
     array (``ptr``: the block's pointer; every game non-empty, as the pruning keeps one)."""
-    counts = np.add.reduceat(keep, ptr[:-1], dtype=np.int64)
+    counts = segment_sum(keep, ptr, dtype=np.int64)
     out = np.zeros(ptr.size, dtype=np.int64)
     np.cumsum(counts, out=out[1:])
     return np.flatnonzero(keep), out

@@ -31,7 +31,7 @@ API = ROOT / "docs" / "api.md"
 
 #: Lowest layer first. A module may import the modules of the layers below its own.
 LAYERS: list[list[str]] = [
-    ["errors", "_values", "report", "_certify_kernels",   # no adgt imports
+    ["errors", "_values", "report", "_certify_kernels", "_segments",  # no adgt imports
      "_evaluation_kernels", "_state_space_kernels", "matrix_games._kernels",
      "matrix_games.solution"],
     ["model"],                                            # the validated scenario

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from .._segments import segment_max
 from ..errors import OptionError
 from .exact import (
     ExactBlockResult,
@@ -308,7 +309,7 @@ class BlockSolver:
             self.stats.support_hits += G
             return BlockSolution(val, val, x, y, WarmStart(supports=[
                 ((0,), (int(jj - ptr[g]),)) for g, jj in enumerate(j)]))
-        colscale = np.maximum.reduceat(np.maximum(1.0, np.abs(Q).max(axis=0)), ptr[:-1])
+        colscale = segment_max(np.maximum(1.0, np.abs(Q).max(axis=0)), ptr)
         good = np.zeros(G, dtype=bool)
         # the previous square supports first, then those of the sibling iterate (the lower
         # and upper stage games of a state share their supports as the bracket closes)
