@@ -5,13 +5,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import networkx as nx
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import adgt
+from adgt import generators
 from adgt.bounds import ammo_zero_values, lower_bound, upper_bound
 from adgt.cli import main
 from adgt.errors import ModelWarning, OptionError, PolicyError
@@ -42,37 +42,11 @@ ATOL = 1e-8
 
 
 # ---------------------------------------------------------------------- random instances
-def random_spec(seed: int, n_max: int = 5, *, robots: int = 1, ammo: int = 1,
-                discount: float | str = "auto") -> dict:
-    """The paper's generator: Erdos-Renyi digraph (p = 0.5) on n_max nodes, start and goal the
-    farthest (unweighted) pair, nodes that cannot reach the goal pruned, K = 3 graphs whose
-    weights on each edge are a random permutation of (2, 4, 8), waiting costs 1."""
-    rng = np.random.default_rng(seed)
-    while True:
-        adj = rng.random((n_max, n_max)) < 0.5
-        np.fill_diagonal(adj, False)
-        G = nx.DiGraph()
-        G.add_nodes_from(range(n_max))
-        G.add_edges_from(zip(*np.nonzero(adj), strict=True))
-        dist = dict(nx.all_pairs_shortest_path_length(G))
-        pairs = [(d, i, j) for i in dist for j, d in dist[i].items() if i != j]
-        if not pairs:
-            continue
-        d, s, goal = max(pairs, key=lambda t: (t[0], -t[1], -t[2]))
-        if d < 2:
-            continue
-        keep = nx.ancestors(G, goal) | {goal}
-        edges = [{"from": int(i) + 1, "to": int(j) + 1,
-                  "weights": rng.permutation([2, 4, 8]).tolist()}
-                 for i, j in G.edges if i in keep and j in keep and i != goal]
-        return {"name": f"random-{seed}", "goal": int(goal) + 1, "graphs": ["g1", "g2", "g3"],
-                "edges": edges, "wait_cost": 1, "red": {"ammo": ammo, "moves": "complete"},
-                "robots": robots, "start": {"positions": [int(s) + 1], "graph": "g1"},
-                "discount": discount}
-
-
-def random_model(seed: int, n_max: int = 5, **kw) -> adgt.Model:
-    return adgt.Model.from_dict(random_spec(seed, n_max, **kw))
+def random_model(seed: int, n_max: int = 5, *, robots: int = 1, ammo: int = 1,
+                 discount: float | str = "auto") -> adgt.Model:
+    """The paper's generator (:func:`adgt.generators.random_model`), with small defaults."""
+    return generators.random_model(n_max, seed=seed, robots=robots, ammo=ammo,
+                                   discount=discount)
 
 
 RANDOM_CASES = [(0, 4, 1, 1), (3, 5, 1, 2), (7, 5, 2, 1), (12, 6, 1, 1), (19, 5, 2, 2)]
@@ -311,8 +285,8 @@ def test_two_robots_together_cost_twice_one_robot():
 
 
 def test_naive_can_exceed_the_upper_bound():
-    # kept case of the generator (seed 11, 4 nodes): naive pays 8 + 8 = 16 > J_upper = 10
-    game = JointStateGraph.from_model(random_model(11, 4, ammo=1))
+    # a case of the generator (seed 2, 4 nodes): naive pays 8 + 8 = 16 > J_upper = 10
+    game = JointStateGraph.from_model(random_model(2, 4, ammo=1))
     J_up = upper_bound(game)[game.model.start_graph, game.start]
     naive = red_best_response(game, naive_policy(game))
     sec = red_best_response(game, security_policy(game))
