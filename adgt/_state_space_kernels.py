@@ -6,7 +6,8 @@ successors, sorts the next rows (reduced games), keys them, merges the moves to 
 position (the cheapest cost per graph kept) and numbers the new positions. Costs are summed
 group after group in the order of the NumPy construction it replaced, so every stage cost is
 the same to the bit. One function of plain loops, no allocations or slice assignments, the
-output and scratch arrays passed in: numba's compile time grows quickly with all of these.
+output and scratch arrays passed in (the radix sort an inlined helper): numba's compile time
+grows quickly with all of these.
 :func:`number` is the dense numbering of :func:`expand` on its own, for the threaded build
 (positions expanded in parallel without a table, then numbered in order).
 """
@@ -17,6 +18,39 @@ import numpy as np
 from numba import njit
 
 __all__ = ["expand", "number"]
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True, inline="always")
+def _radix_sort(ckey, order, s, skey, tkey, torder, bucket):  # pragma: no cover
+    """Stable LSD radix sort of ``order[:s]`` by ``ckey`` (digits of up to 11 bits, fewer
+    for few keys); ``skey``, ``tkey``, ``torder`` (s) and ``bucket`` (2049) are scratch.
+    One call site, inlined: :func:`expand` compiles as one function."""
+    kmin, kmax = ckey[0], ckey[0]
+    for t in range(s):
+        skey[t] = ckey[t]
+        kmin = min(kmin, ckey[t])
+        kmax = max(kmax, ckey[t])
+    bits, width = 0, 4
+    while (kmax - kmin) >> bits:
+        bits += 1
+    while width < 11 and (s >> width):
+        width += 1
+    mask = (1 << width) - 1
+    for shift in range(0, bits, width):
+        for d in range(mask + 2):
+            bucket[d] = 0
+        for j in range(s):
+            bucket[(((skey[j] - kmin) >> shift) & mask) + 1] += 1
+        for d in range(mask + 1):
+            bucket[d + 1] += bucket[d]
+        for j in range(s):
+            d = ((skey[j] - kmin) >> shift) & mask
+            tkey[bucket[d]] = skey[j]
+            torder[bucket[d]] = order[j]
+            bucket[d] += 1
+        for j in range(s):
+            skey[j] = tkey[j]
+            order[j] = torder[j]
 
 
 @njit(cache=True, nogil=True)
@@ -91,33 +125,8 @@ def expand(rows, start, size, count, tgt, cost, reduce, positional, base, with_c
                 digit[level] = 0
                 level -= 1
             digit[level] += 1
-        if reduce and s > 1:  # stable radix sort of order by ckey
-            kmin, kmax = ckey[0], ckey[0]
-            for t in range(s):
-                skey[t] = ckey[t]
-                kmin = min(kmin, ckey[t])
-                kmax = max(kmax, ckey[t])
-            bits, width = 0, 4
-            while (kmax - kmin) >> bits:
-                bits += 1
-            while width < 11 and (s >> width):
-                width += 1
-            mask = (1 << width) - 1
-            for shift in range(0, bits, width):
-                for d in range(mask + 2):
-                    bucket[d] = 0
-                for j in range(s):
-                    bucket[(((skey[j] - kmin) >> shift) & mask) + 1] += 1
-                for d in range(mask + 1):
-                    bucket[d + 1] += bucket[d]
-                for j in range(s):
-                    d = ((skey[j] - kmin) >> shift) & mask
-                    tkey[bucket[d]] = skey[j]
-                    torder[bucket[d]] = order[j]
-                    bucket[d] += 1
-                for j in range(s):
-                    skey[j] = tkey[j]
-                    order[j] = torder[j]
+        if reduce and s > 1:
+            _radix_sort(ckey, order, s, skey, tkey, torder, bucket)
         first = at
         j = 0
         while j < s:
