@@ -348,11 +348,17 @@ def _simplex(S, n, m, bv, inb, max_pivots, M, Binv, xB, u, d, col, dirn
             return True, count
         if count >= max_pivots:
             return False, count
-        _variable_column(S, 0, q, n, m, m, col, 0)
+        if q < n:  # q's column of [S | I], written here: through a (m, 1) matrix or a
+            for i in range(m):  # reshaped view (_variable_column) it costs ~20 % of the pivots
+                col[i] = S[i, q]
+        else:
+            for i in range(m):
+                col[i] = 0.0
+            col[q - n] = 1.0
         for i in range(m):
             s = 0.0
             for k in range(m):
-                s += Binv[i, k] * col[k, 0]
+                s += Binv[i, k] * col[k]
             dirn[i] = s
         r, _ = _ratio_test(xB, dirn, bv, m, bland, 1e-15)
         if r < 0:  # unbounded: impossible for S > 0 except by round-off
@@ -444,7 +450,7 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
     xB = np.empty(m)
     u = np.empty(m)
     dirn = np.empty(m)
-    col = np.empty((m, 1))  # the entering column
+    col = np.empty(m)  # the entering column
     bv = np.empty(m, dtype=np.int64)
     total = 0
     warm_hits = 0
