@@ -372,35 +372,8 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
                 bound[written] = sol.bound[written]
         oldL, oldU = L[a, k, p0:p1], U[a, k, p0:p1]
         if self_loops:
-            own, owner = block.wait_columns(c, nxt, qptr, p0)
-            if own.size:
-                for side in ("lower", "upper"):
-                    sol, x_red = (solL, xL) if side == "lower" else (solU, solU.x)
-                    wait = np.zeros(p1 - p0)
-                    wait[owner] = sol.y[own]
-                    rho = gamma * x_red[:, rs] / x_red.sum(axis=1) * wait
-                    new, old = (lowL, oldL) if side == "lower" else (upU, oldU)
-                    moved = new > old if side == "lower" else new < old
-                    sel = np.flatnonzero((rho > SELF_LOOP_MIN) & moved & (rho < 1.0))
-                    if not sel.size:
-                        continue
-                    cand = old[sel] + SELF_LOOP_REACH * (new[sel] - old[sel]) / (1.0 - rho[sel])
-                    V = VL if side == "lower" else VU
-                    s2, sptr, scols = _self_loop_step(bs, V, nxt, cost, gamma, qptr, p0, rs, sel,
-                                                      cand, sol.warm, where)
-                    if side == "lower":
-                        b2 = round_down(s2.lower / s2.x.sum(axis=1), 4 * (nq + 2 * m + 6))
-                        good = (b2 >= cand) & (b2 > lowL[sel])
-                        lowL[sel[good]] = b2[good]
-                        xL[sel[good]] = s2.x[good]
-                    else:
-                        sup2 = np.add.reduceat((s2.y > 0).astype(np.int64), sptr[:-1])
-                        b2 = round_up(s2.upper / np.add.reduceat(s2.y, sptr[:-1]),
-                                      4 * (nq + 2 * sup2 + 6))
-                        good = (b2 <= cand) & (b2 < upU[sel])
-                        upU[sel[good]] = b2[good]
-                        take = np.repeat(good, np.diff(sptr))
-                        yU[scols[take]] = s2.y[take]
+            _self_loop_updates(bs, block, c, nxt, cost, gamma, qptr, (p0, p1), rs, where,
+                               (solL, lowL, xL, oldL, VL), (solU, upU, yU, oldU, VU), nq, m)
         if p0 <= game.terminal < p1:
             lowL[game.terminal - p0] = 0.0
             upU[game.terminal - p0] = 0.0
@@ -412,6 +385,46 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
         block.replace_blue(p0, p1, acc_up, yU, qptr,
                            None if block.keep is None else cols, c0)
     block.iterations += 1
+
+
+def _self_loop_updates(bs: BlockSolver, block: _Block, c: int, nxt, cost, gamma: float, qptr,
+                       span: tuple[int, int], rs: int, where, lower: tuple, upper: tuple,
+                       nq: int, m: int) -> None:
+    """The certified self-loop updates of :func:`_step` (see its notes) for one chunk, in
+    place: ``lower = (solL, lowL, xL, oldL, VL)`` and ``upper = (solU, upU, yU, oldU, VU)``."""
+    p0, p1 = span
+    solL, lowL, xL, oldL, VL = lower
+    solU, upU, yU, oldU, VU = upper
+    own, owner = block.wait_columns(c, nxt, qptr, p0)
+    if not own.size:
+        return
+    for side in ("lower", "upper"):
+        sol, x_red = (solL, xL) if side == "lower" else (solU, solU.x)
+        wait = np.zeros(p1 - p0)
+        wait[owner] = sol.y[own]
+        rho = gamma * x_red[:, rs] / x_red.sum(axis=1) * wait
+        new, old = (lowL, oldL) if side == "lower" else (upU, oldU)
+        moved = new > old if side == "lower" else new < old
+        sel = np.flatnonzero((rho > SELF_LOOP_MIN) & moved & (rho < 1.0))
+        if not sel.size:
+            continue
+        cand = old[sel] + SELF_LOOP_REACH * (new[sel] - old[sel]) / (1.0 - rho[sel])
+        V = VL if side == "lower" else VU
+        s2, sptr, scols = _self_loop_step(bs, V, nxt, cost, gamma, qptr, p0, rs, sel,
+                                          cand, sol.warm, where)
+        if side == "lower":
+            b2 = round_down(s2.lower / s2.x.sum(axis=1), 4 * (nq + 2 * m + 6))
+            good = (b2 >= cand) & (b2 > lowL[sel])
+            lowL[sel[good]] = b2[good]
+            xL[sel[good]] = s2.x[good]
+        else:
+            sup2 = np.add.reduceat((s2.y > 0).astype(np.int64), sptr[:-1])
+            b2 = round_up(s2.upper / np.add.reduceat(s2.y, sptr[:-1]),
+                          4 * (nq + 2 * sup2 + 6))
+            good = (b2 <= cand) & (b2 < upU[sel])
+            upU[sel[good]] = b2[good]
+            take = np.repeat(good, np.diff(sptr))
+            yU[scols[take]] = s2.y[take]
 
 
 def _stalls(history: list[float], target: float, left: int) -> bool:
