@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from ._values import finite, fmt, is_int, is_label, key_name, num_hint, unknown_keys
 from .errors import ModelError, ModelWarning
 
-__all__ = ["Model", "Node", "AUTO_DISCOUNT"]
+__all__ = ["Model", "Node", "RedType", "AUTO_DISCOUNT", "PRIOR_SUM_TOL"]
 
 Node = int | str
 #: The paper's choice for ``discount: auto``: gamma = 1 - 1e-9.
@@ -37,7 +37,10 @@ _TOP_KEYS = ("name", "description", "goal", "graphs", "edges", "wait_cost", "red
              "start", "discount", "prune_unreachable", "nodes")
 _REQUIRED = ("name", "goal", "graphs", "edges", "red")
 _EDGE_KEYS = ("from", "to", "weights")
-_RED_KEYS = ("ammo", "moves")
+_RED_KEYS = ("ammo", "moves", "types")
+_TYPE_KEYS = ("name", "probability", "ammo", "moves")
+#: How far the probabilities of ``red.types`` may sum away from 1.
+PRIOR_SUM_TOL = 1e-9
 _START_KEYS = ("positions", "graph")
 
 
@@ -47,6 +50,28 @@ MAX_ROBOTS = 10_000
 MAX_VALUE = 1e306
 #: Smallest positive weight: below it products underflow to subnormal numbers.
 MIN_WEIGHT = 1e-300
+
+
+@dataclass(frozen=True)
+class RedType:
+    """One of red's private types: its prior probability, initial ammo and action graph.
+
+    Attributes
+    ----------
+    name : str
+        The type's name (``red.types[i].name``).
+    probability : float
+        Its prior probability :math:`b_0(\\theta) > 0`.
+    ammo : int
+        Its initial ammo :math:`\\bar\\alpha_\\theta`.
+    moves : tuple of tuple of int
+        Its action graph, as :attr:`Model.red_moves`.
+    """
+
+    name: str
+    probability: float
+    ammo: int
+    moves: tuple[tuple[int, ...], ...]
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,9 +97,12 @@ class Model:
         ``weights[e, k]`` is :math:`W^k` on edge ``e``.
     red_moves : tuple of tuple of int
         ``red_moves[k]``: graphs red may pick next when the current graph is ``k`` (with ammo);
-        always contains ``k`` itself.
+        always contains ``k`` itself. With ``red.types``, the union of the types' moves.
     ammo : int
-        Red's initial ammo :math:`\\bar\\alpha`.
+        Red's initial ammo :math:`\\bar\\alpha`. With ``red.types``, the largest type's.
+    red_types : tuple of RedType
+        Red's private types (``red.types``), empty for the full-information game: blue knows
+        only their prior (:mod:`adgt.bayes`).
     robots : int
         Number of blue robots M.
     start_positions : tuple of int
@@ -107,6 +135,7 @@ class Model:
     spec: dict = field(default_factory=dict, repr=False)
     dropped_goal_edges: tuple[int, ...] = ()
     pruned_nodes: tuple[Node, ...] = ()
+    red_types: tuple[RedType, ...] = ()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -203,6 +232,30 @@ class Model:
         spec["red"] = red
         if start:
             spec["start"] = start
+        return Model.from_dict(spec)
+
+    # ------------------------------------------------------------------ red's types
+    @property
+    def is_typed(self) -> bool:
+        """Whether red's ammo is private (``red.types``): the incomplete-information game."""
+        return bool(self.red_types)
+
+    def type_model(self, i: int) -> Model:
+        """The full-information model of red's type ``i``: its ammo and moves, no types."""
+        t = self.red_types[i]
+        return self._with_red(t.ammo, t.moves)
+
+    def capable_model(self) -> Model:
+        """The full-information model of the most capable red: the largest ammo of the types
+        and the union of their moves (the model itself when it has no types)."""
+        if not self.red_types:
+            return self
+        return self._with_red(self.ammo, self.red_moves)
+
+    def _with_red(self, ammo: int, moves: tuple[tuple[int, ...], ...]) -> Model:
+        spec = _deepcopy(self.spec)
+        spec["red"] = {"ammo": ammo, "moves": {g: [self.graphs[j] for j in moves[k]]
+                                               for k, g in enumerate(self.graphs)}}
         return Model.from_dict(spec)
 
     # ------------------------------------------------------------------ derived data
@@ -426,6 +479,8 @@ class _Draft:
     ammo: Any = 0
     moves_spec: Any = "complete"
     red_moves: list[tuple[int, ...]] = field(default_factory=list)
+    types_spec: list | None = None
+    red_types: list[RedType] = field(default_factory=list)
     robots: Any = 1
     start_positions: list[int] = field(default_factory=list)
     start_graph: int = 0
@@ -462,6 +517,7 @@ def _build(spec: Any, problems: list[str]) -> Model | None:
     return Model(
         name=d.name, nodes=tuple(d.nodes.labels), goal=d.gi, graphs=tuple(d.gnames), edges=E,
         weights=Wt, red_moves=tuple(d.red_moves), ammo=int(d.ammo), robots=int(d.robots),
+        red_types=tuple(d.red_types),
         start_positions=tuple(d.start_positions), start_graph=d.start_graph,
         discount=d.discount, description=d.description, spec=_clean_spec(spec, d),
         dropped_goal_edges=tuple(d.dropped), pruned_nodes=tuple(d.pruned),
@@ -634,8 +690,13 @@ def _parse_red(spec: Mapping, d: _Draft, problems: list[str]) -> None:
         problems.append(f"red: expected a mapping {{ammo, moves}}, got {fmt(red)}")
         red = {}
     unknown_keys("red", red, _RED_KEYS, problems)
-    if "ammo" not in red:
-        problems.append("red.ammo: required key is missing")
+    if "types" in red:
+        if "ammo" in red:
+            problems.append("red.ammo: give either red.ammo or red.types, not both")
+        d.types_spec = _parse_types(red["types"], problems)
+        d.ammo = max((t["ammo"] for t in d.types_spec), default=0)
+    elif "ammo" not in red:
+        problems.append("red.ammo: required key is missing (or give red.types)")
     else:
         d.ammo = red["ammo"]
         if not is_int(d.ammo) or d.ammo < 0:
@@ -646,34 +707,92 @@ def _parse_red(spec: Mapping, d: _Draft, problems: list[str]) -> None:
         d.moves_spec = "complete"
 
 
+def _parse_types(types: Any, problems: list[str]) -> list[dict]:
+    """``red.types``: a non-empty list of {name, probability, ammo, moves?}; the valid ones."""
+    if not isinstance(types, list) or not types:
+        problems.append(f"red.types: expected a non-empty list of {{name, probability, ammo, "
+                        f"moves?}}, got {fmt(types)}")
+        return []
+    out, names, total, ok = [], set(), 0.0, True
+    for i, t in enumerate(types):
+        where = f"red.types[{i}]"
+        if not isinstance(t, Mapping):
+            problems.append(f"{where}: expected a mapping {{name, probability, ammo, moves?}}, "
+                            f"got {fmt(t)}")
+            ok = False
+            continue
+        unknown_keys(where, t, _TYPE_KEYS, problems)
+        missing = [k for k in ("name", "probability", "ammo") if k not in t]
+        for k in missing:
+            problems.append(f"{where}.{k}: required key is missing")
+        name, p, a = t.get("name"), t.get("probability"), t.get("ammo")
+        if "name" in t and (not is_label(name) or str(name) in names):
+            problems.append(f"{where}.name: must be a unique name, got {fmt(name)}")
+        if "probability" in t and (not finite(p) or isinstance(p, bool) or not p > 0):
+            problems.append(f"{where}.probability: must be a number > 0, got {fmt(p)}")
+            p = None
+        if "ammo" in t and (not is_int(a) or a < 0):
+            problems.append(f"{where}.ammo: must be an integer >= 0, got {fmt(a)}")
+            a = None
+        if missing or p is None or a is None:
+            ok = False
+            continue
+        names.add(str(name))
+        total += float(p)
+        out.append({"name": str(name), "probability": float(p), "ammo": int(a),
+                    "moves": t.get("moves")})
+    if ok and abs(total - 1.0) > PRIOR_SUM_TOL:
+        problems.append(f"red.types: the probabilities must sum to 1 (within "
+                        f"{PRIOR_SUM_TOL:g}), got {total!r}")
+    return out
+
+
 def _parse_red_moves(spec: Mapping, d: _Draft, problems: list[str]) -> None:
-    K, gnames, moves = d.K, d.gnames, d.moves_spec
-    if K is None or len(gnames) != K:
+    K = d.K
+    if K is None or len(d.gnames) != K:
         return
+    d.red_moves = _moves_table(d.moves_spec, "red.moves", d, problems)
+    if d.types_spec is None or len(d.red_moves) != K:
+        return
+    for i, t in enumerate(d.types_spec):
+        moves = d.red_moves if t["moves"] is None else \
+            _moves_table(t["moves"], f"red.types[{i}].moves", d, problems)
+        if len(moves) == K:
+            d.red_types.append(RedType(t["name"], t["probability"], t["ammo"], tuple(moves)))
+    if d.red_types:  # the most capable red: every type's moves
+        d.red_moves = [tuple(sorted(set().union(*(t.moves[k] for t in d.red_types))))
+                       for k in range(K)]
+
+
+def _moves_table(moves: Any, where: str, d: _Draft, problems: list[str]
+                 ) -> list[tuple[int, ...]]:
+    """A moves specification ('complete' or graph -> [graphs]) as one tuple of next graphs per
+    graph (each with itself); [] with the problems appended when it is invalid."""
+    K, gnames = d.K, d.gnames
     gidx = {g: i for i, g in enumerate(gnames)}
     known = f"(graphs: {', '.join(map(str, gnames))})"
-    if moves == "complete":
-        d.red_moves = [tuple(range(K)) for _ in range(K)]
-    elif isinstance(moves, Mapping):
-        targets: list[set[int]] = [{k} for k in range(K)]
-        for src, dsts in moves.items():
-            if src not in gidx:
-                problems.append(f"red.moves.{key_name(src)}: unknown graph {fmt(src)} {known}")
-                continue
-            if not isinstance(dsts, list):
-                problems.append(f"red.moves.{key_name(src)}: must be a list of graph names, "
-                                f"got {fmt(dsts)}")
-                continue
-            for j, g in enumerate(dsts):
-                if not is_label(g) or g not in gidx:
-                    problems.append(f"red.moves.{key_name(src)}[{j}]: unknown graph {fmt(g)} "
-                                    f"{known}")
-                else:
-                    targets[gidx[src]].add(gidx[g])
-        d.red_moves = [tuple(sorted(t)) for t in targets]
-    else:
-        problems.append(f"red.moves: must be 'complete' or a mapping graph -> [graphs], "
+    if moves is None or moves == "complete":
+        return [tuple(range(K)) for _ in range(K)]
+    if not isinstance(moves, Mapping):
+        problems.append(f"{where}: must be 'complete' or a mapping graph -> [graphs], "
                         f"got {fmt(moves)}")
+        return []
+    targets: list[set[int]] = [{k} for k in range(K)]
+    for src, dsts in moves.items():
+        if src not in gidx:
+            problems.append(f"{where}.{key_name(src)}: unknown graph {fmt(src)} {known}")
+            continue
+        if not isinstance(dsts, list):
+            problems.append(f"{where}.{key_name(src)}: must be a list of graph names, "
+                            f"got {fmt(dsts)}")
+            continue
+        for j, g in enumerate(dsts):
+            if not is_label(g) or g not in gidx:
+                problems.append(f"{where}.{key_name(src)}[{j}]: unknown graph {fmt(g)} "
+                                f"{known}")
+            else:
+                targets[gidx[src]].add(gidx[g])
+    return [tuple(sorted(t)) for t in targets]
 
 
 def _parse_robots(spec: Mapping, d: _Draft, problems: list[str]) -> None:
@@ -849,7 +968,10 @@ def _clean_spec(spec: Mapping, d: _Draft) -> dict:
         "graphs": list(d.gnames),
         "edges": [{"from": e["from"], "to": e["to"], "weights": list(e["weights"])}
                   for e in spec["edges"]],
-        "red": {"ammo": d.ammo, "moves": _deepcopy(d.moves_spec)},
+        "red": {"ammo": d.ammo, "moves": _deepcopy(d.moves_spec)} if d.types_spec is None
+        else {"types": [{k: v for k, v in t.items() if k != "moves" or v is not None}
+                        for t in _deepcopy(d.types_spec)],
+              "moves": _deepcopy(d.moves_spec)},
         "robots": d.robots,
         "start": {"positions": [nodes[i] for i in starts]
                   if len(set(starts)) > 1 else [nodes[starts[0]]],

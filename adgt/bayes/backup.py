@@ -1,0 +1,331 @@
+"""Point-based backups of the belief bounds: one linear program each, then a certificate.
+
+The homogeneous Shapley equation of the public game at state :math:`s = (p, k, c)` and prior
+weights :math:`b` (red's stage strategy :math:`y_\\theta`, the posterior weights
+:math:`w_r(\\theta) = b_\\theta y_\\theta(r)` that red's pick r leaves, the next state
+:math:`s'_{jr} = (p^+_j, r, c + [r \\ne k])`) is
+
+.. math:: V(s, b) = \\min_{x \\in \\Delta} \\max_{y} \\sum_j x_j \\Big[C_j \\textstyle\\sum_\\theta
+          b_\\theta + \\gamma \\sum_r V(s'_{jr}, w_r)\\Big].
+
+* **Lower backup** (red's side): :math:`\\max_{y, \\lambda} t` subject to
+  :math:`t \\le C_j \\sum b + \\gamma \\sum_{r,m} \\lambda_{jrm} l_m` for every blue action j
+  and :math:`\\sum_m \\lambda_{jrm} b_m \\le w_r`: a max-min, so at most the min-max and, for
+  the fixed y it returns, a proved lower bound once :func:`certify_lower` has rounded it
+  (y normalised exactly, the multipliers scaled to feasibility, every sum rounded down).
+* **Upper backup** (blue's side): :math:`\\min \\sum_\\theta b_\\theta t_\\theta` over blue's
+  mixture x and the continuation mixtures :math:`z_{jri} \\ge 0`, :math:`\\sum_i z_{jri} =
+  x_j`, of the alpha-vectors of :math:`s'_{jr}`, subject to :math:`t_\\theta \\ge \\sum_j x_j
+  C_j + \\gamma \\sum_{j,i} z_{jri} \\alpha_i(\\theta)` for every pick r of type
+  :math:`\\theta`. The strategy "play x, then continue with the strategy of alpha-vector i
+  with probability :math:`z_{jri}/x_j`" costs at most :func:`certify_upper`'s vector against
+  every strategy of every type: a new alpha-vector, valid at every belief.
+
+Backends: ``"simplex"`` (default: HiGHS's simplex through :func:`scipy.optimize.linprog`,
+no modelling layer) and the cvxpy forms ``"clarabel"`` and ``"highs"``. All go through the
+same certificates, so they agree to the LP solvers' accuracy and are all proved.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from ..certify import round_down, round_up
+from ..errors import OptionError
+from .bounds import BeliefBounds, certified_hull
+
+__all__ = ["BACKENDS", "LowerBackup", "UpperBackup", "lower_backup", "upper_backup",
+           "solve_lp"]
+
+#: Linear-program backends of the backups.
+BACKENDS = ("simplex", "clarabel", "highs")
+_HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+
+
+@dataclass
+class _LP:
+    """min c.x subject to A_ub x <= b_ub, A_eq x = b_eq, x >= lb."""
+
+    c: NDArray[np.float64]
+    A_ub: sp.csr_matrix
+    b_ub: NDArray[np.float64]
+    A_eq: sp.csr_matrix
+    b_eq: NDArray[np.float64]
+    lb: NDArray[np.float64]
+
+
+def solve_lp(lp: _LP, backend: str) -> NDArray[np.float64] | None:
+    """A primal solution of ``lp`` with the named backend, or None if it failed."""
+    if backend == "simplex":
+        from scipy.optimize import linprog
+
+        bounds = [(None if np.isinf(v) else v, None) for v in lp.lb]
+        res = linprog(lp.c, A_ub=lp.A_ub if lp.A_ub.shape[0] else None,
+                      b_ub=lp.b_ub if lp.A_ub.shape[0] else None,
+                      A_eq=lp.A_eq if lp.A_eq.shape[0] else None,
+                      b_eq=lp.b_eq if lp.A_eq.shape[0] else None, bounds=bounds,
+                      method="highs-ds", options=_HIGHS_OPTIONS)
+        return res.x if res.status == 0 else None
+    if backend in ("clarabel", "highs"):
+        import cvxpy as cp
+
+        x = cp.Variable(lp.c.size)
+        cons = []
+        if lp.A_ub.shape[0]:
+            cons.append(lp.A_ub @ x <= lp.b_ub)
+        if lp.A_eq.shape[0]:
+            cons.append(lp.A_eq @ x == lp.b_eq)
+        fin = np.isfinite(lp.lb)
+        if fin.any():
+            cons.append(x[np.flatnonzero(fin)] >= lp.lb[fin])
+        prob = cp.Problem(cp.Minimize(lp.c @ x), cons)
+        try:
+            prob.solve(solver=cp.CLARABEL if backend == "clarabel" else cp.HIGHS)
+        except cp.error.SolverError:
+            return None
+        if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
+            return None
+        return np.asarray(x.value, dtype=np.float64)
+    raise OptionError(f"backend: unknown {backend!r} (choose from {', '.join(BACKENDS)})")
+
+
+class _Builder:
+    """Columns and rows of a sparse LP, appended as they are made."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.lb: list[float] = []
+        self.ub_rows: list[tuple[list[int], list[float], float]] = []
+        self.eq_rows: list[tuple[list[int], list[float], float]] = []
+
+    def var(self, count: int = 1, lb: float = 0.0) -> int:
+        start = self.n
+        self.n += count
+        self.lb.extend([lb] * count)
+        return start
+
+    def lp(self, c: NDArray[np.float64]) -> _LP:
+        def mat(rows):
+            data, ri, ci = [], [], []
+            for i, (cols, vals, _) in enumerate(rows):
+                ri.extend([i] * len(cols))
+                ci.extend(cols)
+                data.extend(vals)
+            return (sp.csr_matrix((data, (ri, ci)), shape=(len(rows), self.n)),
+                    np.array([r[2] for r in rows], dtype=np.float64))
+
+        A_ub, b_ub = mat(self.ub_rows)
+        A_eq, b_eq = mat(self.eq_rows)
+        return _LP(c, A_ub, b_ub, A_eq, b_eq, np.array(self.lb, dtype=np.float64))
+
+
+@dataclass
+class LowerBackup:
+    """A proved lower backup: the value at ``b`` and red's stage strategy per type.
+
+    ``y[r, t]`` is type t's probability of picking graph r; ``weights[r]`` the posterior
+    weights :math:`b_\\theta y_\\theta(r)` (red's split of the belief).
+    """
+
+    value: float
+    y: NDArray[np.float64]
+    weights: NDArray[np.float64]
+
+
+@dataclass
+class UpperBackup:
+    """A proved upper backup: the new alpha-vector and blue's strategy behind it.
+
+    ``acts`` are global action indices with probabilities ``x``; ``cont[(i, r)]`` is the pair
+    (controller nodes, probabilities) blue continues with after action ``acts[i]`` and red's
+    pick r (empty where the next position is the goal).
+    """
+
+    alpha: NDArray[np.float64]
+    value: float
+    acts: NDArray[np.int64]
+    x: NDArray[np.float64]
+    cont: dict[tuple[int, int], tuple[NDArray[np.int64], NDArray[np.float64]]]
+
+
+def _support(B: NDArray[np.float64], ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Rows of B that put weight only on the types in ok."""
+    return np.all(B[:, ~ok] == 0, axis=1)
+
+
+def lower_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],
+                 backend: str = "simplex") -> LowerBackup | None:
+    """The lower backup at public state (c, k, p) and weights b (None if the LP failed)."""
+    pg = bounds.pg
+    T, K, gamma = pg.num_types, pg.num_graphs, pg.model.discount
+    pos = b > 0
+    allowed = pg.allowed(c, k) & pos[None, :]
+    acts, nxt = pg.actions(p)
+    bl = _Builder()
+    t_var = bl.var(1, lb=0.0)
+    wvar = -np.ones((K, T), dtype=np.int64)
+    for r, t in zip(*np.nonzero(allowed)):
+        wvar[r, t] = bl.var()
+    for t in np.flatnonzero(pos):
+        cols = [int(v) for v in wvar[:, t] if v >= 0]
+        bl.eq_rows.append((cols, [1.0] * len(cols), float(b[t])))
+    sb = float(b.sum())
+    blocks = []
+    for i, (j, q) in enumerate(zip(acts, nxt)):
+        row_cols, row_vals = [t_var], [1.0]
+        for r in np.flatnonzero(allowed.any(axis=1)):
+            if pg.is_terminal(int(q)):
+                continue
+            c2, k2, p2 = pg.successor(c, k, int(q), int(r))
+            B, l = bounds.points(c2, k2, p2)
+            use = _support(B, allowed[r])
+            B, l = B[use], l[use]
+            if not l.size:
+                continue
+            lam = bl.var(l.size)
+            row_cols.extend(range(lam, lam + l.size))
+            row_vals.extend((-gamma * l).tolist())
+            for t in np.flatnonzero(allowed[r]):
+                cols = list(range(lam, lam + l.size)) + [int(wvar[r, t])]
+                bl.ub_rows.append((cols, B[:, t].tolist() + [-1.0], 0.0))
+            blocks.append((i, int(r), lam, B, l))
+        bl.ub_rows.append((row_cols, row_vals, float(pg.cost_down[j, k]) * sb))
+    cvec = np.zeros(bl.n)
+    cvec[t_var] = -1.0
+    sol = solve_lp(bl.lp(cvec), backend)
+    if sol is None:
+        return None
+    return certify_lower(bounds, c, k, p, b, sol, wvar, blocks)
+
+
+def certify_lower(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],
+                  sol: NDArray[np.float64], wvar: NDArray[np.int64], blocks: list
+                  ) -> LowerBackup:
+    """Round a lower backup's LP solution into a proved value (see the module notes)."""
+    pg = bounds.pg
+    T, K, gamma = pg.num_types, pg.num_graphs, pg.model.discount
+    w = np.where(wvar >= 0, np.maximum(sol[np.maximum(wvar, 0)], 0.0), 0.0)
+    S = w.sum(axis=0)
+    y = np.zeros((K, T))
+    for t in range(T):
+        if b[t] > 0 and S[t] <= 0:  # no split found: the type stays (always allowed)
+            w[:, t] = 0.0
+            w[k, t] = b[t]
+            S[t] = b[t]
+        if S[t] > 0:
+            y[:, t] = w[:, t] / S[t]
+    f = np.where(S > 0, np.minimum(1.0, round_down(b / np.where(S > 0, round_up(S, K), 1.0),
+                                                   1)), 0.0)
+    w_low = round_down(w * f[None, :], 1)
+    acts, _ = pg.actions(p)
+    cont = np.zeros(acts.size)
+    for i, r, lam, B, l in blocks:
+        cont[i] += certified_hull(sol[lam:lam + l.size], B, l, w_low[r])
+    sb = float(round_down(b.sum(), T))
+    stage = round_down(pg.cost_down[acts, k] * sb, 1)
+    future = round_down(gamma * round_down(cont, K + 1), 1)
+    value = float(np.min(round_down(stage + future, 1))) if acts.size else 0.0
+    return LowerBackup(value=value, y=y, weights=b[None, :] * y)
+
+
+def upper_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],
+                 backend: str = "simplex") -> UpperBackup | None:
+    """The upper backup at public state (c, k, p) and weights b (None if the LP failed)."""
+    pg = bounds.pg
+    T, K, gamma = pg.num_types, pg.num_graphs, pg.model.discount
+    pos = b > 0
+    allowed_all = pg.allowed(c, k)
+    allowed = allowed_all & pos[None, :]
+    acts, nxt = pg.actions(p)
+    n = acts.size
+    bl = _Builder()
+    x0 = bl.var(n)
+    bl.eq_rows.append((list(range(x0, x0 + n)), [1.0] * n, 1.0))
+    tvar = {int(t): bl.var(1, lb=-np.inf) for t in np.flatnonzero(pos)}
+    # the rows (t, r): sum_j x_j C_j + gamma sum z alpha - t_t <= 0
+    rows = {(int(t), int(r)): ([x0 + i for i in range(n)] + [tvar[int(t)]],
+                               pg.cost_up[acts, k].tolist() + [-1.0])
+            for r, t in zip(*np.nonzero(allowed))}
+    blocks = []
+    for i, q in enumerate(nxt):
+        if pg.is_terminal(int(q)):
+            continue
+        for r in np.flatnonzero(allowed.any(axis=1)):
+            c2, k2, p2 = pg.successor(c, k, int(q), int(r))
+            sbd = bounds.at(c2, k2, p2)
+            need = allowed[r]
+            A = sbd.alpha
+            ok = np.all(np.isfinite(A[:, need]), axis=1)
+            A, nodes = A[ok], np.asarray(sbd.nodes)[ok]
+            z0 = bl.var(A.shape[0])
+            bl.eq_rows.append((list(range(z0, z0 + A.shape[0])) + [x0 + i],
+                               [1.0] * A.shape[0] + [-1.0], 0.0))
+            for t in np.flatnonzero(need):
+                cols, vals = rows[(int(t), int(r))]
+                cols.extend(range(z0, z0 + A.shape[0]))
+                vals.extend((gamma * A[:, t]).tolist())
+            blocks.append((i, int(r), z0, A, nodes))
+    for cols, vals in rows.values():
+        bl.ub_rows.append((cols, vals, 0.0))
+    cvec = np.zeros(bl.n)
+    for t, v in tvar.items():
+        cvec[v] = b[t]
+    sol = solve_lp(bl.lp(cvec), backend)
+    if sol is None:
+        return None
+    return certify_upper(bounds, c, k, p, b, sol[x0:x0 + n], sol, blocks, allowed_all)
+
+
+def certify_upper(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],
+                  x: NDArray[np.float64], sol: NDArray[np.float64], blocks: list,
+                  allowed_all: NDArray[np.bool_]) -> UpperBackup:
+    """Round an upper backup's LP solution into a proved alpha-vector (see the module notes)."""
+    pg = bounds.pg
+    T, K, gamma = pg.num_types, pg.num_graphs, pg.model.discount
+    acts, nxt = pg.actions(p)
+    n = acts.size
+    x = np.maximum(x, 0.0)
+    sx = float(round_down(x.sum(), n))
+    alive = pg.alive(c)
+    # cont[i, r, t]: the continuation bound after action i and pick r (0 at the goal)
+    contv = np.zeros((n, K, T))
+    have = np.zeros((n, K), dtype=bool)
+    cont: dict = {}
+    for i, r, z0, A, nodes in blocks:
+        z = np.maximum(sol[z0:z0 + A.shape[0]], 0.0)
+        sz = float(round_down(z.sum(), z.size))
+        if sz <= 0:  # blue's choice is free here: continue as the most capable red's
+            z, sz = (nodes == 0).astype(np.float64), 1.0
+        zA = np.where(z[:, None] > 0, z[:, None] * A, 0.0)
+        contv[i, r] = round_up(round_up(zA.sum(axis=0), z.size + 1) / sz, 1)
+        have[i, r] = True
+        keep = z > 0
+        cont[(i, r)] = (nodes[keep].astype(np.int64), z[keep] / z[keep].sum())
+    for i, q in enumerate(nxt):  # picks no type makes at this belief: bound them as well
+        if pg.is_terminal(int(q)):
+            continue
+        for r in range(K):
+            if not have[i, r] and allowed_all[r].any():
+                c2, k2, p2 = pg.successor(c, k, int(q), r)
+                contv[i, r] = np.where(pg.alive(c2), pg.upper_capable[c2, k2, p2], 0.0)
+                cont[(i, r)] = (np.zeros(1, dtype=np.int64), np.ones(1))
+    alpha = np.zeros(T)
+    if sx <= 0:
+        alpha[alive] = np.inf
+    else:
+        for t in np.flatnonzero(alive):
+            best = 0.0
+            for r in np.flatnonzero(allowed_all[:, t]):
+                inner = round_up(pg.cost_up[acts, k] + round_up(gamma * contv[:, r, t], 1), 1)
+                terms = np.where(x > 0, x * inner, 0.0)
+                best = max(best, float(round_up(round_up(terms.sum(), n + 1) / sx, 1)))
+            alpha[t] = best
+    pos = b > 0
+    value = float(round_up(alpha[pos] @ b[pos], int(pos.sum()) + 1)) \
+        if np.all(np.isfinite(alpha[pos])) else np.inf
+    return UpperBackup(alpha=alpha, value=value, acts=acts, x=x / x.sum() if sx > 0 else x,
+                       cont=cont)

@@ -1,0 +1,187 @@
+"""Heuristic search value iteration for the typed game, with proved bounds at every step.
+
+The upper and lower bounds of :mod:`adgt.bayes.bounds` start from the full-information
+corners; trials (Smith and Simmons' HSVI, in the one-sided form of Horák, Bošanský, Kovařík and
+Kiekintveld, *AIJ* 2023) then walk from the start state and prior, backing up both bounds at
+every public state and belief they meet (:mod:`adgt.bayes.backup`), following the move and
+red pick whose posterior carries the largest weighted gap, and backing up again on the way
+back. Only proved numbers enter the bounds, so the bracket at the prior is proved after every
+trial, whether or not it has closed; the search stops once
+:math:`U - L \\le \\text{tol} \\cdot \\max(U, \\text{floor})` at the prior.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import OptionError
+from ..model import Model
+from ..result import value_floor
+from .backup import BACKENDS, lower_backup, upper_backup
+from .bounds import BeliefBounds
+from .controller import BlueController
+from .public_game import PublicGame
+from .result import BayesResult
+
+__all__ = ["solve_typed"]
+
+#: Full-information solves of the corners use this fraction of the requested tolerance.
+CORNER_TOL_FRACTION = 1e-3
+#: Probabilities below this are not followed by the search (they still enter the bounds).
+FOLLOW_CUTOFF = 1e-12
+
+
+def _backend(solver: str) -> str:
+    """The backups' LP backend of a stage-game solver name."""
+    if solver == "exact":
+        return "simplex"
+    if solver in BACKENDS:
+        return solver
+    raise OptionError(f"solver: unknown {solver!r} (choose from exact, clarabel, highs)")
+
+
+def public_game(model: Model, *, solver: str = "exact", tol: float = 1e-7,
+                **options) -> PublicGame:
+    """The public game of a typed model with every type's full-information solution."""
+    from ..shapley import solve
+    from ..state_space import JointStateGraph
+
+    ctol = max(tol * CORNER_TOL_FRACTION, 1e-12)
+    capable_model = model.capable_model()
+    game = JointStateGraph.from_model(capable_model)
+    capable = solve(capable_model, solver=solver, tol=ctol, game=game, **options)
+    full = []
+    for i, t in enumerate(model.red_types):
+        if t.ammo == model.ammo and t.moves == model.red_moves:
+            full.append(capable)
+        else:
+            full.append(solve(model.type_model(i), solver=solver, tol=ctol, **options))
+    prior = np.array([t.probability for t in model.red_types], dtype=np.float64)
+    return PublicGame(model=model, game=game, prior=prior, full=full, capable=capable)
+
+
+class _Search:
+    """The state of one solve: bounds, controller, counters."""
+
+    def __init__(self, pg: PublicGame, backend: str, tol: float) -> None:
+        self.pg, self.backend = pg, backend
+        self.bounds = BeliefBounds(pg)
+        self.controller = BlueController(pg)
+        self.floor = value_floor(pg.model)
+        self.tol = tol
+        self.lps = 0
+        self.failed = 0
+
+    def backup(self, c: int, k: int, p: int, b: NDArray[np.float64]):
+        """Back both bounds up at (c, k, p, b); returns the two backups (None if failed)."""
+        lo = lower_backup(self.bounds, c, k, p, b, self.backend)
+        up = upper_backup(self.bounds, c, k, p, b, self.backend)
+        self.lps += 2
+        if lo is None or up is None:
+            self.failed += 1
+        if lo is not None:
+            self.bounds.add_point(c, k, p, b, lo.value)
+        if up is not None and np.isfinite(up.value):
+            node = self.controller.add((c, k, p), up)
+            if not self.bounds.add_alpha(c, k, p, up.alpha, node):
+                self.controller.nodes[node] = self.controller.nodes[node]  # kept for reference
+        return lo, up
+
+    def gap(self, c: int, k: int, p: int, b: NDArray[np.float64]) -> float:
+        """U - L at (c, k, p, b)."""
+        return self.bounds.upper(c, k, p, b)[0] - self.bounds.lower(c, k, p, b)
+
+    def trial(self, eps: float, max_depth: int) -> int:
+        """One HSVI trial from the start; returns its depth."""
+        pg = self.pg
+        (c, k, p), b = pg.start, pg.prior.copy()
+        path = []
+        for _ in range(max_depth):
+            if pg.is_terminal(p) or np.count_nonzero(b) <= 1:
+                break
+            lo, up = self.backup(c, k, p, b)
+            path.append((c, k, p, b))
+            if lo is None or up is None or self.gap(c, k, p, b) <= eps:
+                break
+            best, nxt = 0.0, None
+            acts, q_of = pg.actions(p)
+            mass = lo.weights.sum(axis=1)
+            for i in np.flatnonzero(up.x > FOLLOW_CUTOFF):
+                q = int(q_of[i])
+                if pg.is_terminal(q):
+                    continue
+                for r in np.flatnonzero(mass > FOLLOW_CUTOFF):
+                    b2 = lo.weights[r] / mass[r]
+                    c2, k2, p2 = pg.successor(c, k, q, int(r))
+                    score = up.x[i] * mass[r] * self.gap(c2, k2, p2, b2)
+                    if score > best:
+                        best, nxt = score, (c2, k2, p2, b2)
+            if nxt is None or best <= eps * 1e-3:
+                break
+            c, k, p, b = nxt
+        for c, k, p, b in reversed(path):
+            self.backup(c, k, p, b)
+        return len(path)
+
+
+def solve_typed(model: Model, *, solver: str = "exact", tol: float = 1e-7,
+                max_iter: int = 10_000, time_limit: float | None = None,
+                **options) -> BayesResult:
+    """Solve the game in which blue does not know red's type (``red.types``).
+
+    Parameters
+    ----------
+    model : Model
+        A model with ``red.types``.
+    solver : {"exact", "clarabel", "highs"}
+        Backend of the full-information solves and of the backups' linear programs
+        (``"exact"``: adgt's exact stage games and HiGHS's simplex through scipy for the
+        backups; the others: the cvxpy forms).
+    tol : float
+        Stop once :math:`U - L \\le \\text{tol} \\cdot \\max(U, \\text{floor})` at the prior.
+    max_iter : int
+        Largest number of search trials.
+    time_limit : float, optional
+        Seconds after which the search stops (the bracket is proved, maybe not closed).
+    **options
+        Passed to the full-information solves (:func:`adgt.solve`).
+
+    Returns
+    -------
+    BayesResult
+    """
+    if not model.is_typed:
+        raise OptionError("model: has no red.types (use adgt.solve for the full-information "
+                          "game)")
+    backend = _backend(solver)
+    t0 = time.perf_counter()
+    pg = public_game(model, solver=solver, tol=tol, **options)
+    build = time.perf_counter() - t0
+    search = _Search(pg, backend, tol)
+    (c, k, p), b0 = pg.start, pg.prior
+    max_depth = max(50, 4 * pg.num_positions * pg.num_graphs)
+    history, it, converged = [], 0, False
+    while True:
+        up, _ = search.bounds.upper(c, k, p, b0)
+        lo = search.bounds.lower(c, k, p, b0)
+        history.append(up - lo)
+        if up - lo <= tol * max(up, search.floor):
+            converged = True
+            break
+        if it >= max_iter or (time_limit is not None
+                              and time.perf_counter() - t0 > time_limit):
+            break
+        search.trial(0.5 * tol * max(up, search.floor), max_depth)
+        it += 1
+    return BayesResult(public=pg, bounds=search.bounds, controller=search.controller,
+                       converged=converged, num_iter=it, tol=tol, solver=solver,
+                       wall_time_s=time.perf_counter() - t0, build_time_s=build,
+                       history=history,
+                       stats={"linear_programs": search.lps, "failed_backups": search.failed,
+                              "points": sum(s.l.size for s in search.bounds.states.values()),
+                              "alpha_vectors": sum(s.alpha.shape[0]
+                                                   for s in search.bounds.states.values()),
+                              "states_visited": len(search.bounds.states)})
