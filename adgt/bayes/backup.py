@@ -58,8 +58,9 @@ class _LP:
     lb: NDArray[np.float64]
 
 
-def solve_lp(lp: _LP, backend: str) -> NDArray[np.float64] | None:
-    """A primal solution of ``lp`` with the named backend, or None if it failed."""
+def solve_lp(lp: _LP, backend: str) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """A primal solution of ``lp`` and the multipliers (>= 0) of its inequality rows, with the
+    named backend, or None if it failed."""
     if backend == "simplex":
         from scipy.optimize import linprog
 
@@ -69,14 +70,19 @@ def solve_lp(lp: _LP, backend: str) -> NDArray[np.float64] | None:
                       A_eq=lp.A_eq if lp.A_eq.shape[0] else None,
                       b_eq=lp.b_eq if lp.A_eq.shape[0] else None, bounds=bounds,
                       method="highs-ds", options=_HIGHS_OPTIONS)
-        return res.x if res.status == 0 else None
+        if res.status != 0:
+            return None
+        duals = -res.ineqlin.marginals if lp.A_ub.shape[0] else np.zeros(0)
+        return res.x, np.maximum(duals, 0.0)
     if backend in ("clarabel", "highs"):
         import cvxpy as cp
 
         x = cp.Variable(lp.c.size)
         cons = []
+        ub = None
         if lp.A_ub.shape[0]:
-            cons.append(lp.A_ub @ x <= lp.b_ub)
+            ub = lp.A_ub @ x <= lp.b_ub
+            cons.append(ub)
         if lp.A_eq.shape[0]:
             cons.append(lp.A_eq @ x == lp.b_eq)
         fin = np.isfinite(lp.lb)
@@ -89,7 +95,8 @@ def solve_lp(lp: _LP, backend: str) -> NDArray[np.float64] | None:
             return None
         if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
             return None
-        return np.asarray(x.value, dtype=np.float64)
+        duals = np.zeros(0) if ub is None else np.maximum(np.asarray(ub.dual_value), 0.0)
+        return np.asarray(x.value, dtype=np.float64), duals
     raise OptionError(f"backend: unknown {backend!r} (choose from {', '.join(BACKENDS)})")
 
 
@@ -142,7 +149,8 @@ class UpperBackup:
 
     ``acts`` are global action indices with probabilities ``x``; ``cont[(i, r)]`` is the pair
     (controller nodes, probabilities) blue continues with after action ``acts[i]`` and red's
-    pick r (empty where the next position is the goal).
+    pick r (empty where the next position is the goal). ``red_weights[r]`` is red's split of
+    the belief against the upper bound (the LP's multipliers), which the search follows.
     """
 
     alpha: NDArray[np.float64]
@@ -150,6 +158,7 @@ class UpperBackup:
     acts: NDArray[np.int64]
     x: NDArray[np.float64]
     cont: dict[tuple[int, int], tuple[NDArray[np.int64], NDArray[np.float64]]]
+    red_weights: NDArray[np.float64] | None = None
 
 
 def _support(B: NDArray[np.float64], ok: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -196,10 +205,10 @@ def lower_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.flo
         bl.ub_rows.append((row_cols, row_vals, float(pg.cost_down[j, k]) * sb))
     cvec = np.zeros(bl.n)
     cvec[t_var] = -1.0
-    sol = solve_lp(bl.lp(cvec), backend)
-    if sol is None:
+    out = solve_lp(bl.lp(cvec), backend)
+    if out is None:
         return None
-    return certify_lower(bounds, c, k, p, b, sol, wvar, blocks)
+    return certify_lower(bounds, c, k, p, b, out[0], wvar, blocks)
 
 
 def certify_lower(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],
@@ -274,10 +283,17 @@ def upper_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.flo
     cvec = np.zeros(bl.n)
     for t, v in tvar.items():
         cvec[v] = b[t]
-    sol = solve_lp(bl.lp(cvec), backend)
-    if sol is None:
+    out = solve_lp(bl.lp(cvec), backend)
+    if out is None:
         return None
-    return certify_upper(bounds, c, k, p, b, sol[x0:x0 + n], sol, blocks, allowed_all)
+    sol, duals = out
+    # the rows' multipliers are red's split of b against the upper bound
+    split = np.zeros((K, T))
+    for (t, r), d in zip(rows, duals):
+        split[r, t] = d
+    res = certify_upper(bounds, c, k, p, b, sol[x0:x0 + n], sol, blocks, allowed_all)
+    res.red_weights = split
+    return res
 
 
 def certify_upper(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],

@@ -69,9 +69,9 @@ class BeliefBounds:
     """The lower points and upper alpha-vectors of every public state met so far.
 
     Each state starts from its corners (the full-information brackets of the types alive at
-    it) and the alpha-vector of the most capable red's equilibrium (node ``0`` of the
-    controller, the same strategy at every state), plus one alpha-vector per type that is
-    finite for that type only (its own full-information equilibrium).
+    it) and one alpha-vector per full-information equilibrium (the most capable red's, node
+    ``0`` of the controller, and each type's, node ``1 + t``), evaluated exactly against every
+    type.
     """
 
     def __init__(self, pg: PublicGame) -> None:
@@ -86,14 +86,10 @@ class BeliefBounds:
         sb = self.states.get(key)
         if sb is None:
             pg, T = self.pg, self.T
-            alive = pg.alive(c)
-            cap = np.where(alive, pg.upper_capable[c, k, p], 0.0)
-            rows, nodes = [cap], [0]
-            for t in np.flatnonzero(alive):
-                a = np.where(alive, np.inf, 0.0)
-                a[t] = pg.upper_corner[c, k, p, t]
-                rows.append(a)
-                nodes.append(1 + int(t))
+            # node h plays the full-information equilibrium of the most capable red (h = 0)
+            # or of type h - 1: its alpha-vector is its proved cost against every type
+            rows = pg.upper_assumed[:, c, k, p, :].copy()
+            nodes = list(range(rows.shape[0]))
             sb = StateBounds(B=np.zeros((0, T)), l=np.zeros(0), alpha=np.array(rows),
                              nodes=nodes)
             self.states[key] = sb
@@ -130,7 +126,7 @@ class BeliefBounds:
         if np.any(np.all(sb.alpha <= alpha, axis=1)):
             return False
         keep = ~np.all(alpha <= sb.alpha, axis=1)
-        keep[: 1 + int(self.pg.alive(c).sum())] = True  # the corners' strategies stay
+        keep[: 1 + self.T] = True  # the full-information strategies stay
         sb.alpha = np.vstack([sb.alpha[keep], alpha])
         sb.nodes = [n for n, kp in zip(sb.nodes, keep) if kp] + [node]
         return True

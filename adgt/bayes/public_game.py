@@ -23,6 +23,7 @@ from ..certify import round_down, round_up
 from ..model import Model
 from ..result import SolveResult
 from ..state_space import JointStateGraph
+from .misspecification import cross_evaluate
 
 __all__ = ["PublicGame"]
 
@@ -51,6 +52,11 @@ class PublicGame:
     upper_capable : ndarray, shape (C, K, P)
         The most capable red's certified upper end at :math:`(p, k, \\bar\\alpha - c)`: an upper
         bound on what blue pays by playing that red's equilibrium, against every type.
+    upper_assumed : ndarray, shape (1 + T, C, K, P, T)
+        ``upper_assumed[h, c, k, p, t]``: a proved upper bound of what blue pays from public
+        state (c, k, p) against type t when it plays the full-information equilibrium of the
+        most capable red (h = 0) or of type h - 1, evaluated exactly
+        (:func:`~adgt.bayes.misspecification.cross_evaluate`); ``inf`` where not proved.
     cost_down, cost_up : ndarray, shape (A, K)
         The stage costs rounded outwards (the robots' weights are summed in floating point).
     """
@@ -65,6 +71,7 @@ class PublicGame:
     upper_capable: NDArray[np.float64] = field(init=False, repr=False)
     cost_down: NDArray[np.float64] = field(init=False, repr=False)
     cost_up: NDArray[np.float64] = field(init=False, repr=False)
+    upper_assumed: NDArray[np.float64] = field(init=False, repr=False)
     _allowed: NDArray[np.bool_] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -92,6 +99,22 @@ class PublicGame:
                     else:
                         allowed[c, k, k, t] = True
         self._allowed = allowed
+        self.upper_assumed = np.full((1 + T, C, K, P, T), np.inf)
+        for h, sol in enumerate([self.capable, *self.full]):
+            for t, target in enumerate(self.full):
+                ce = cross_evaluate(sol, target.game)
+                up = ce.upper
+                if sol is target:  # its own certified bracket bounds the same strategy
+                    up = np.minimum(up, target.v_upper)
+                for c in range(ammo[t] + 1):
+                    self.upper_assumed[h, c, :, :, t] = up[ammo[t] - c]
+        for t in range(T):  # a type that is not alive carries no weight
+            self.upper_assumed[:, ammo[t] + 1:, :, :, t] = 0.0
+        # the most capable red's own bound holds against every type
+        for t in range(T):
+            self.upper_assumed[0, :, :, :, t] = np.minimum(
+                self.upper_assumed[0, :, :, :, t],
+                np.where((np.arange(C) <= ammo[t])[:, None, None], self.upper_capable, 0.0))
 
     # ------------------------------------------------------------------ sizes
     @property

@@ -108,13 +108,14 @@ class _Search:
                 break
             best, nxt = 0.0, None
             acts, q_of = pg.actions(p)
-            mass = lo.weights.sum(axis=1)
+            split = up.red_weights if up.red_weights is not None else lo.weights
+            mass = split.sum(axis=1)
             for i in np.flatnonzero(up.x > FOLLOW_CUTOFF):
                 q = int(q_of[i])
                 if pg.is_terminal(q):
                     continue
                 for r in np.flatnonzero(mass > FOLLOW_CUTOFF):
-                    b2 = lo.weights[r] / mass[r]
+                    b2 = split[r] / mass[r]
                     c2, k2, p2 = pg.successor(c, k, q, int(r))
                     score = up.x[i] * mass[r] * self.gap(c2, k2, p2, b2)
                     if score > best:
