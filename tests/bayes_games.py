@@ -15,7 +15,7 @@ from fractions import Fraction
 import numpy as np
 from bayes_oracle import game_size
 
-__all__ = ["MAX_HISTORIES", "PRIORS", "family", "random_typed_spec", "with_prior"]
+__all__ = ["MAX_HISTORIES", "MIN_HISTORIES", "PRIORS", "family", "random_typed_spec", "with_prior"]
 
 #: Priors whose float probabilities sum to exactly 1 as rationals (checked at import).
 PRIORS = {2: ((0.5, 0.5), (0.25, 0.75), (0.4, 0.6), (0.35, 0.65), (0.875, 0.125)),
@@ -24,8 +24,11 @@ assert all(sum(map(Fraction, p)) == 1 for ps in PRIORS.values() for p in ps)
 
 #: Integer and non-dyadic weights (the latter's rationals have huge denominators).
 WEIGHTS = (1.0, 2.0, 3.0, 5.0, 8.0, 0.1, 0.3, 0.7, 1.1, 2.675, 1 / 3, 4 / 7)
-#: Largest public game tree of a drawn game (about 0.1-0.3 s for the oracle).
-MAX_HISTORIES = 1500
+#: Factors of an edge's base weight in the graphs other than its cheap one.
+SWINGS = (1.0, 4.0, 10.0)
+#: Smallest and largest public game tree of a drawn game (the largest take the oracle
+#: about 0.2 s).
+MIN_HISTORIES, MAX_HISTORIES = 15, 1500
 
 
 def random_typed_spec(seed: int, robots: int = 1, graphs: int = 2, types: int = 2,
@@ -60,7 +63,9 @@ def random_typed_spec(seed: int, robots: int = 1, graphs: int = 2, types: int = 
     while True:
         n = int(rng.integers(4, 8))  # nodes, goal included
         inner = list(range(1, n - 1))
-        cut = int(rng.integers(1, len(inner) + 1)) if len(inner) > 1 else 1
+        # two middle layers (one for 4 nodes): three or four steps, so that blue can learn
+        # from a switch and still act on it
+        cut = int(rng.integers(1, len(inner))) if len(inner) > 2 else 1
         layers = [[0], inner[:cut], inner[cut:]]
         layers = [layer for layer in layers if layer] + [[n - 1]]
         edges = []
@@ -72,10 +77,14 @@ def random_typed_spec(seed: int, robots: int = 1, graphs: int = 2, types: int = 
                 if li + 2 < len(layers) and rng.random() < 0.3:
                     targets.append(n - 1)  # a shortcut to the goal
                 for w in sorted(set(targets)):
+                    # cheap in one graph, dearer in the others: switching the graph matters
+                    base, good = float(rng.choice(WEIGHTS)), int(rng.integers(graphs))
                     edges.append({"from": u, "to": w, "weights": [
-                        float(rng.choice(WEIGHTS)) * float(rng.choice([1, 1, 2, 4]))
-                        for _ in range(graphs)]})
-        ammo = sorted(int(a) for a in rng.choice(4, size=types, replace=False))
+                        base * (1.0 if k == good else float(rng.choice(SWINGS)))
+                        for k in range(graphs)]})
+        # low ammo levels more often: one or two switches are often all red can use
+        ammo = sorted(int(a) for a in rng.choice(4, size=types, replace=False,
+                                                 p=(0.35, 0.35, 0.2, 0.1)))
         prior = PRIORS[types][int(rng.integers(len(PRIORS[types])))]
         start = [0] * robots
         if robots == 2 and rng.random() < 0.5:
@@ -93,7 +102,7 @@ def random_typed_spec(seed: int, robots: int = 1, graphs: int = 2, types: int = 
             "start": {"positions": start, "graph": names[int(rng.integers(graphs))]},
             "discount": 1,
         }
-        if game_size(spec) <= MAX_HISTORIES:
+        if MIN_HISTORIES <= game_size(spec) <= MAX_HISTORIES:
             return spec
 
 

@@ -71,6 +71,8 @@ __all__ = ["SequenceFormResult", "full_information_values", "game_size", "load_s
 SUPPORT_TOL = 1e-9
 #: Refuse games whose public game tree has more nodes than this (the LP would be slow).
 MAX_TREE_NODES = 200_000
+#: Rounds of support repair when the first exact plans leave the bracket open.
+REPAIR_ROUNDS = 3
 #: Tolerance of the prior's sum (the issue's rule for ``red.types``).
 PRIOR_SUM_TOL = 1e-9
 
@@ -375,8 +377,8 @@ class _SequenceForm:
             for tau, a in row.items():
                 self.Acol[tau].append((s, a))
 
-    def solve_float(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """HiGHS on the LP: blue's plan x, red's values v, red's plan y, blue's values u."""
+    def solve_float(self) -> _FloatSolution:
+        """HiGHS on the LP: both plans, both value vectors and the slacks."""
         nb, nr, nrows = self.nb, self.nr, self.nrows
         # variables: x (nb) then v (nrows); one inequality row per red sequence tau:
         #   -v[row(tau)] + sum_{rows I' after tau} v[I'] + sum_sigma A[sigma, tau] x[sigma] <= 0
@@ -410,26 +412,38 @@ class _SequenceForm:
                                      bounds=bounds, method="highs")
         if res.status != 0:
             raise RuntimeError(f"sequence-form LP: HiGHS failed: {res.message}")
-        return (res.x[:nb], res.x[nb:], -np.asarray(res.ineqlin.marginals),
-                np.asarray(res.eqlin.marginals))
+        return _FloatSolution(res.x[:nb], res.x[nb:], -np.asarray(res.ineqlin.marginals),
+                              np.asarray(res.eqlin.marginals), np.asarray(res.ineqlin.residual),
+                              np.asarray(res.lower.marginals[:nb]))
 
     # ---------------------------------------------------------------- exact strategies
-    def _support(self, w: np.ndarray, blue: bool) -> set[int]:
-        """Sequences of weight > SUPPORT_TOL below supported parents (top-down, closed)."""
+    def _support(self, w: np.ndarray, blue: bool, extra: set[int]) -> set[int]:
+        """Sequences of weight > SUPPORT_TOL (or in ``extra``) below supported parents."""
         sup = {0}
         keys = self.bseq if blue else self.rseq
         for key, seqs in keys.items():  # parents first: histories are numbered top-down
             par = self.bpar[key] if blue else self.rpar[key]
             if par not in sup:
                 continue
-            chosen = [s for s in seqs if w[s] > SUPPORT_TOL]
+            chosen = [s for s in seqs if w[s] > SUPPORT_TOL or s in extra]
             sup.update(chosen or [max(seqs, key=lambda s: w[s])])
         return sup
 
-    def exact_plans(self, x: np.ndarray, v: np.ndarray, y: np.ndarray, u: np.ndarray
+    def exact_plans(self, fs: _FloatSolution, tight: bool, extra_b: set[int],
+                    extra_r: set[int]
                     ) -> tuple[dict[int, Fraction] | None, dict[int, Fraction] | None]:
-        """Exact plans on HiGHS's supports from the complementary-slackness equalities."""
-        sb, sr = self._support(x, True), self._support(y, False)
+        """Exact plans on HiGHS's supports from the complementary-slackness equalities.
+
+        Blue's plan makes tight the constraints of red's supported sequences, red's plan
+        those of blue's; with ``tight`` also every constraint HiGHS found tight (slack or
+        reduced cost <= SUPPORT_TOL), which pins the free directions of a degenerate LP.
+        """
+        x, v, y, u = fs.x, fs.v, fs.y, fs.u
+        sb, sr = self._support(x, True, extra_b), self._support(y, False, extra_r)
+        tr, tb = set(sr), set(sb)
+        if tight:
+            tr.update(np.flatnonzero(fs.red_slack <= SUPPORT_TOL).tolist())
+            tb.update(np.flatnonzero(fs.blue_slack <= SUPPORT_TOL).tolist())
         # blue's plan: E x = e on the support; red's supported sequences tight
         rows, rhs, guess = [{("x", 0): Fraction(1)}], [Fraction(1)], {}
         for h, seqs in self.bseq.items():
@@ -438,7 +452,7 @@ class _SequenceForm:
                 r[("x", self.bpar[h])] = Fraction(-1)
                 rows.append(r)
                 rhs.append(Fraction(0))
-        for tau in sr:
+        for tau in sorted(tr):
             r = defaultdict(Fraction)
             r[("v", self.seq_row[tau])] += 1
             for row in self.rkids[tau]:
@@ -460,7 +474,7 @@ class _SequenceForm:
                 rows.append(r)
                 rhs.append(Fraction(0))
         urow = {h: r for r, h in enumerate(self.bseq, start=1)}
-        for s in sb:
+        for s in sorted(tb):
             r = defaultdict(Fraction)
             r[("u", 0 if s == 0 else urow[self._bhist(s)])] += 1
             for h in self.bkids[s]:
@@ -483,11 +497,14 @@ class _SequenceForm:
         return self._seq_hist[s]
 
     # ---------------------------------------------------------------- exact best responses
-    def red_best_response(self, x: dict[int, Fraction]) -> Fraction:
-        """Exact value of red's best response (each type) to blue's plan ``x`` (>= 0)."""
+    def red_best_response(self, x: dict[int, Fraction]) -> tuple[Fraction, dict[int, Fraction]]:
+        """Exact value of red's best response (each type) to blue's plan ``x`` (>= 0).
+
+        Returns the value and the best response's (pure) realisation plan.
+        """
         tree, types = self.tree, self.tree.game.types
         beta = self._behaviour(x, self.bseq.items())
-        total = Fraction(0)
+        total, best = Fraction(0), {}
         for ti, ty in enumerate(types):
             W: dict[int, Fraction] = {}
             for h in range(tree.size - 1, -1, -1):
@@ -497,13 +514,18 @@ class _SequenceForm:
                 probs, kids = beta[h], tree.child[h]
                 mixed = [(ai, p, c) for ai, (p, c) in
                          enumerate(zip(probs, tree.cost[h], strict=True)) if p]
-                W[h] = max(sum(p * (c + W.get(kids[(ai, g)], 0)) for ai, p, c in mixed)
-                           for g in moves)
+                vals = [sum(p * (c + W.get(kids[(ai, g)], 0)) for ai, p, c in mixed)
+                        for g in moves]
+                W[h] = max(vals)
+                best[(ti, h)] = vals.index(W[h])
             total += ty.prior * W[0]
-        return total
+        return total, self._pure_plan(best, self.rseq.items(), self.rpar)
 
-    def blue_best_response(self, y: dict[int, Fraction]) -> Fraction:
-        """Exact value of blue's best response to red's plans ``y`` (>= 0) over the prior."""
+    def blue_best_response(self, y: dict[int, Fraction]) -> tuple[Fraction, dict[int, Fraction]]:
+        """Exact value of blue's best response to red's plans ``y`` (>= 0) over the prior.
+
+        Returns the value and the best response's (pure) realisation plan.
+        """
         tree, types = self.tree, self.tree.game.types
         rho = self._behaviour(y, self.rseq.items())
         weight = [[Fraction(0)] * len(types) for _ in range(tree.size)]
@@ -516,6 +538,7 @@ class _SequenceForm:
                     if moves is not None and g in moves and weight[h][ti]:
                         weight[c][ti] = weight[h][ti] * rho[(ti, h)][moves.index(g)]
         B: dict[int, Fraction] = {}
+        best = {}
         for h in range(tree.size - 1, -1, -1):
             if not tree.actions[h]:
                 continue
@@ -523,8 +546,19 @@ class _SequenceForm:
             for (ai, _), kid in tree.child[h].items():
                 later[ai] += B.get(kid, 0)
             mass = sum(weight[h])
-            B[h] = min(mass * c + b for c, b in zip(tree.cost[h], later, strict=True))
-        return B[0]
+            vals = [mass * c + b for c, b in zip(tree.cost[h], later, strict=True)]
+            B[h] = min(vals)
+            best[h] = vals.index(B[h])
+        return B[0], self._pure_plan(best, self.bseq.items(), self.bpar)
+
+    @staticmethod
+    def _pure_plan(best: dict, infosets, parent: dict) -> dict[int, Fraction]:
+        """The realisation plan of a pure strategy (``best[infoset]``: the action index)."""
+        plan = {0: Fraction(1)}
+        for key, seqs in infosets:  # parents first
+            if parent[key] in plan:
+                plan[seqs[best[key]]] = Fraction(1)
+        return plan
 
     @staticmethod
     def _behaviour(plan: dict[int, Fraction], infosets) -> dict:
@@ -536,6 +570,16 @@ class _SequenceForm:
             out[key] = [p / total for p in w] if total else [Fraction(1)] + [Fraction(0)] * (
                 len(seqs) - 1)
         return out
+
+
+@dataclass(frozen=True)
+class _FloatSolution:
+    x: np.ndarray  # blue's realisation plan
+    v: np.ndarray  # red's values per information-set row
+    y: np.ndarray  # red's realisation plan (the duals of the inequalities)
+    u: np.ndarray  # blue's values per row of E (the duals of E x = e)
+    red_slack: np.ndarray  # slack of each red sequence's inequality
+    blue_slack: np.ndarray  # reduced cost of each blue sequence
 
 
 def _rational(v: float) -> Fraction:
@@ -649,14 +693,34 @@ def solve_sequence_form(spec: dict) -> SequenceFormResult:
     """
     tree = _Tree(_game(spec))
     sf = _SequenceForm(tree)
-    x, v, y, u = sf.solve_float()
-    xe, ye = sf.exact_plans(x, v, y, u)
-    xr = {s: _rational(val) for s, val in enumerate(x)}
-    yr = {s: _rational(val) for s, val in enumerate(y)}
-    upper = min(sf.red_best_response(p) for p in (xe, xr)
-                if p is not None and min(p.values()) >= 0)
-    lower = max(sf.blue_best_response(p) for p in (ye, yr)
-                if p is not None and min(p.values()) >= 0)
+    fs = sf.solve_float()
+    # Every best-response value below is a proved bound; the tightest are kept. First the
+    # rounded floating-point plans (negative roundings count as 0), then exact plans on
+    # HiGHS's supports; while the bracket is open, the supports grow by the best responses
+    # found (floating point cannot see exact near-ties, e.g. 1.2 + 2.8 against 4).
+    upper, red_br = sf.red_best_response({s: _rational(v) for s, v in enumerate(fs.x)})
+    lower, blue_br = sf.blue_best_response({s: _rational(v) for s, v in enumerate(fs.y)})
+    extra_b, extra_r = set(), set()
+    for _ in range(REPAIR_ROUNDS):
+        for tight in (False, True):
+            if lower == upper:
+                break
+            xe, ye = sf.exact_plans(fs, tight, extra_b, extra_r)
+            if xe is not None and min(xe.values()) >= 0:
+                val, br = sf.red_best_response(xe)
+                red_br.update(br)
+                upper = min(upper, val)
+            if ye is not None and min(ye.values()) >= 0:
+                val, br = sf.blue_best_response(ye)
+                blue_br.update(br)
+                lower = max(lower, val)
+        if lower == upper:
+            break
+        # the opponents' best responses are candidate strategies too
+        upper = min(upper, sf.red_best_response(blue_br)[0])
+        lower = max(lower, sf.blue_best_response(red_br)[0])
+        extra_b.update(blue_br)
+        extra_r.update(red_br)
     return SequenceFormResult(lower, upper, tree.size, sf.nb, sf.nr)
 
 
