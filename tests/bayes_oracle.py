@@ -45,8 +45,13 @@ supported ones tight). Nothing of that is trusted: the bracket is
 
 both computed by exact backward induction on the game tree, so ``lower <= V <= upper`` holds
 for the exact game whatever the floating-point solve did. When the supports are right the two
-meet and ``lower == upper == V`` exactly (:attr:`SequenceFormResult.exact`); otherwise the
-rounded floating-point strategies give the tighter of the two brackets, still proved.
+meet and ``lower == upper == V`` exactly (:attr:`SequenceFormResult.exact`). Floating point
+cannot see exact near-ties (a path of 1 + 1.2 + 2.8 against one of 5), so HiGHS may pick a
+support that is optimal only to 1e-16; then the supports grow by the exact best responses
+just computed and the equalities are solved again (``REPAIR_ROUNDS``). Should the bracket
+still be open, it is reported as it is, proved, with ``exact`` false (every game of
+``tests/bayes_games.py`` tried so far closes). Each best response is a proved bound, so the
+tightest found are kept, the rounded floating-point plans included.
 """
 
 from __future__ import annotations
@@ -359,6 +364,7 @@ class _SequenceForm:
         self.rkids: list[list[int]] = [[] for _ in range(nr)]
         for key, row in self.rrow.items():
             self.rkids[self.rpar[key]].append(row)
+        self.bhist = {s: h for h, seqs in self.bseq.items() for s in seqs}
         self.bkids: list[list[int]] = [[] for _ in range(nb)]
         for h, s in self.bpar.items():
             self.bkids[s].append(h)
@@ -476,7 +482,7 @@ class _SequenceForm:
         urow = {h: r for r, h in enumerate(self.bseq, start=1)}
         for s in sorted(tb):
             r = defaultdict(Fraction)
-            r[("u", 0 if s == 0 else urow[self._bhist(s)])] += 1
+            r[("u", 0 if s == 0 else urow[self.bhist[s]])] += 1
             for h in self.bkids[s]:
                 r[("u", urow[h])] -= 1
             for tau, a in self.A[s].items():
@@ -490,11 +496,6 @@ class _SequenceForm:
         xe = None if xs is None else {k[1]: val for k, val in xs.items() if k[0] == "x"}
         ye = None if ys is None else {k[1]: val for k, val in ys.items() if k[0] == "y"}
         return xe, ye
-
-    def _bhist(self, s: int) -> int:
-        if not hasattr(self, "_seq_hist"):
-            self._seq_hist = {q: h for h, seqs in self.bseq.items() for q in seqs}
-        return self._seq_hist[s]
 
     # ---------------------------------------------------------------- exact best responses
     def red_best_response(self, x: dict[int, Fraction]) -> tuple[Fraction, dict[int, Fraction]]:
@@ -652,6 +653,8 @@ class SequenceFormResult:
     lower, upper : Fraction
         ``lower <= V <= upper`` exactly: blue's exact best response to red's strategies, and
         red's exact best response (type by type) to blue's strategy.
+    lp_value : float
+        HiGHS's floating-point optimum of the LP (not a bound).
     histories : int
         Nodes of the public game tree.
     blue_sequences, red_sequences : int
@@ -660,6 +663,7 @@ class SequenceFormResult:
 
     lower: Fraction
     upper: Fraction
+    lp_value: float
     histories: int
     blue_sequences: int
     red_sequences: int
@@ -721,7 +725,7 @@ def solve_sequence_form(spec: dict) -> SequenceFormResult:
         lower = max(lower, sf.blue_best_response(red_br)[0])
         extra_b.update(blue_br)
         extra_r.update(red_br)
-    return SequenceFormResult(lower, upper, tree.size, sf.nb, sf.nr)
+    return SequenceFormResult(lower, upper, float(fs.v[0]), tree.size, sf.nb, sf.nr)
 
 
 def sequence_form_value(spec: dict) -> Fraction:

@@ -162,6 +162,8 @@ def test_family_is_exact_and_fast(spec: dict) -> None:
     res = solve_sequence_form(spec)
     seconds = time.perf_counter() - t0
     assert res.exact and res.lower == res.upper == res.value
+    # the exact best responses (on the tree) and the LP (on the sequence form) agree
+    assert abs(float(res.value) - res.lp_value) <= 1e-9 * max(1.0, res.lp_value)
     assert seconds < 1.0, f"{spec['name']}: {seconds:.2f} s ({res.histories} histories)"
 
 
