@@ -1,6 +1,7 @@
 """The sequence-form oracle of the incomplete-information game, on its own (no adgt solver).
 
-The hand-solved game of ``models/unknown-ammo.yaml`` at several priors; the one-type values
+The hand-solved game of ``models/unknown-ammo.yaml`` at several priors and discounts; the
+one-type values
 against an independent full-information backward induction written here (exact matrix games
 by support enumeration); and, on the seeded random family of ``tests/bayes_games.py``,
 exactness, speed, concavity in the prior, the bounds sum_theta b(theta) V_theta <= V <=
@@ -45,6 +46,14 @@ def _one_type(spec: dict, i: int) -> dict:
 def test_hand_solved_value(q) -> None:
     got = sequence_form_value(with_prior(HAND, [1 - Fraction(q), Fraction(q)]))
     assert got == 2 + min(10 * Fraction(q), Fraction(10, 3))
+
+
+@pytest.mark.parametrize("q", [Fraction(1, 5), Fraction(2, 3)])
+@pytest.mark.parametrize("gamma", [Fraction(9, 10), 0.5])
+def test_hand_solved_value_discounted(q, gamma) -> None:
+    # the second step's costs are discounted once: V = 1 + gamma (1 + min(10q, 10/3))
+    spec = {**with_prior(HAND, [1 - q, q]), "discount": gamma}
+    assert sequence_form_value(spec) == 1 + Fraction(gamma) * (1 + min(10 * q, Fraction(10, 3)))
 
 
 def test_hand_solved_corners_and_file() -> None:
@@ -148,6 +157,15 @@ def test_one_type_equals_backward_induction(spec: dict) -> None:
     for t in spec["red"]["types"]:
         moves = t.get("moves", spec["red"]["moves"])
         assert fi[t["name"]] == _full_information(spec, t["ammo"], moves), t["name"]
+
+
+@pytest.mark.parametrize("discount", [0.9, 0.5])
+def test_one_type_equals_backward_induction_discounted(discount: float) -> None:
+    for spec in FAMILY[::5]:
+        spec = {**spec, "discount": discount}
+        for i, t in enumerate(spec["red"]["types"]):
+            assert sequence_form_value(_one_type(spec, i)) == \
+                _full_information(spec, t["ammo"], spec["red"]["moves"])
 
 
 def test_hand_solved_backward_induction() -> None:
