@@ -1,11 +1,10 @@
 """The sequence-form oracle of the incomplete-information game, on its own (no adgt solver).
 
 The hand-solved game of ``models/unknown-ammo.yaml`` at several priors and discounts; the
-one-type values
-against an independent full-information backward induction written here (exact matrix games
-by support enumeration); and, on the seeded random family of ``tests/bayes_games.py``,
-exactness, speed, concavity in the prior, the bounds sum_theta b(theta) V_theta <= V <=
-max_theta V_theta, and the value growing with ammo.
+one-type values against an independent full-information backward induction written here
+(exact matrix games by support enumeration); and, on the seeded random family of
+``tests/bayes_games.py``, exactness, speed, concavity in the prior, the bounds
+sum_theta b(theta) V_theta <= V <= max_theta V_theta, and the value growing with ammo.
 """
 
 from __future__ import annotations
