@@ -30,6 +30,16 @@ HAND = load_spec(ROOT / "models" / "unknown-ammo.yaml")
 FAMILY = family()
 
 
+@cache
+def _family_value(name: str) -> Fraction:
+    return sequence_form_value(next(s for s in FAMILY if s["name"] == name))
+
+
+@cache
+def _family_fi(name: str) -> dict[str, Fraction]:
+    return full_information_values(next(s for s in FAMILY if s["name"] == name))
+
+
 def _ids(specs: list[dict]) -> list[str]:
     return [s["name"] for s in specs]
 
@@ -152,7 +162,7 @@ def test_matrix_value_reference() -> None:
 
 @pytest.mark.parametrize("spec", FAMILY, ids=_ids(FAMILY))
 def test_one_type_equals_backward_induction(spec: dict) -> None:
-    fi = full_information_values(spec)
+    fi = _family_fi(spec["name"])
     for t in spec["red"]["types"]:
         moves = t.get("moves", spec["red"]["moves"])
         assert fi[t["name"]] == _full_information(spec, t["ammo"], moves), t["name"]
@@ -186,8 +196,8 @@ def test_family_is_exact_and_fast(spec: dict) -> None:
 
 @pytest.mark.parametrize("spec", FAMILY, ids=_ids(FAMILY))
 def test_value_between_corners_and_worst_type(spec: dict) -> None:
-    V = sequence_form_value(spec)
-    fi = full_information_values(spec)
+    V = _family_value(spec["name"])
+    fi = _family_fi(spec["name"])
     prior = [Fraction(t["probability"]) for t in spec["red"]["types"]]
     assert sum(prior) == 1
     # concave in the prior: above the chord through the corners; blue can always plan for
@@ -210,8 +220,8 @@ def test_concave_along_a_segment_of_priors(spec: dict) -> None:
 def test_value_grows_with_ammo(spec: dict) -> None:
     prior = [t["probability"] for t in spec["red"]["types"]]
     ammo = [t["ammo"] for t in spec["red"]["types"]]
-    V = sequence_form_value(spec)
-    fi = list(full_information_values(spec).values())
+    V = _family_value(spec["name"])
+    fi = list(_family_fi(spec["name"]).values())
     assert fi == sorted(fi)  # the types are listed by increasing ammo
     for i in range(len(ammo)):
         more = ammo[:i] + [ammo[i] + 1] + ammo[i + 1:]
@@ -222,9 +232,9 @@ def test_family_is_not_trivial() -> None:
     """Enough games where the type matters, and some where not knowing it costs blue."""
     differ = informative = 0
     for spec in FAMILY:
-        fi = full_information_values(spec)
+        fi = _family_fi(spec["name"])
         prior = [Fraction(t["probability"]) for t in spec["red"]["types"]]
-        V = sequence_form_value(spec)
+        V = _family_value(spec["name"])
         differ += max(fi.values()) > min(fi.values())
         informative += sum(p * v for p, v in zip(prior, fi.values(), strict=True)) < V
     assert differ >= len(FAMILY) // 3 and informative >= 3
