@@ -746,9 +746,10 @@ def full_information_values(spec: dict) -> dict[str, Fraction]:
     if "types" not in red:
         return {"default": sequence_form_value(spec)}
     out = {}
-    for t in red["types"]:
-        one = {"name": t["name"], "probability": 1, "ammo": t["ammo"]}
+    for i, t in enumerate(red["types"]):
+        name = t.get("name", f"type{i}")
+        one = {"name": name, "probability": 1, "ammo": t.get("ammo")}
         if "moves" in t:
             one["moves"] = t["moves"]
-        out[t["name"]] = sequence_form_value({**spec, "red": {**red, "types": [one]}})
+        out[name] = sequence_form_value({**spec, "red": {**red, "types": [one]}})
     return out
