@@ -78,6 +78,20 @@ def test_hand_solved_corners_and_file() -> None:
     assert full_information_values(plain) == {"default": Fraction(16, 3)}
 
 
+def test_type_moves_override_the_default() -> None:
+    # a type whose moves forbid every switch plays like ammo 0, whatever its ammo
+    types = [{"name": "stuck", "probability": 0.75, "ammo": 1, "moves": {}},
+             {"name": "armed", "probability": 0.25, "ammo": 1}]
+    spec = {**HAND, "red": {"moves": "complete", "types": types}}
+    assert sequence_form_value(spec) == Fraction(9, 2)
+    assert full_information_values(spec) == {"stuck": 2, "armed": Fraction(16, 3)}
+    # and a type may switch where the default forbids it
+    types = [{"name": "calm", "probability": 0.5, "ammo": 1},
+             {"name": "storm", "probability": 0.5, "ammo": 1, "moves": {"calm": ["storm"]}}]
+    spec = {**HAND, "red": {"moves": {}, "types": types}}
+    assert sequence_form_value(spec) == Fraction(16, 3)  # q = 1/2 >= 1/3
+
+
 # --------------------------------------------------------------------------- full information
 def _matrix_value(Q: list[list[Fraction]]) -> Fraction:
     """Exact value of a matrix game (rows maximise) by enumerating square supports.
