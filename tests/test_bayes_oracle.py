@@ -16,6 +16,7 @@ from fractions import Fraction
 from functools import cache
 from pathlib import Path
 
+import bayes_oracle
 import pytest
 from bayes_games import PRIORS, family, random_typed_spec, with_prior
 from bayes_oracle import (
@@ -269,6 +270,23 @@ def test_family_covers_the_issue() -> None:
     assert any(Fraction(w).denominator % 2 or Fraction(w).denominator > 2**20 for w in weights)
     assert all(sum(map(Fraction, p)) == 1 for ps in PRIORS.values() for p in ps)
     assert random_typed_spec(5, 2, 3, 3, "chain") == random_typed_spec(5, 2, 3, 3, "chain")
+
+
+def test_near_tie_is_repaired_and_open_brackets_are_proved(monkeypatch) -> None:
+    # on g0, the paths 0 -> 5 (5) and 0 -> 1 -> 4 -> 5 (1 + 1.2 + 2.8) of the robot that
+    # starts at 0 tie in floating point only; HiGHS's support is the dearer one by 2**-52
+    spec = _one_type(random_typed_spec(1, 2, 2, 2, "chain"), 0)
+    weights = {(e["from"], e["to"]): e["weights"][0] for e in spec["edges"]}
+    assert (weights[(0, 5)], weights[(0, 1)], weights[(1, 4)], weights[(4, 5)]) == \
+        (5.0, 1.0, 1.2, 2.8) and spec["start"] == {"positions": [0, 1], "graph": "g0"}
+    exact = sequence_form_value(spec)
+    assert exact == _full_information(spec, 0, spec["red"]["moves"])
+    monkeypatch.setattr(bayes_oracle, "REPAIR_ROUNDS", 0)
+    res = solve_sequence_form(spec)
+    assert not res.exact and res.lower <= exact <= res.upper
+    assert res.upper - res.lower < Fraction(1, 2**40)
+    with pytest.raises(ArithmeticError, match="did not close"):
+        _ = res.value
 
 
 def test_robots_are_distinguishable_or_not() -> None:
