@@ -165,6 +165,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             raise OptionError(f"--states: expected a file name ending in .csv or .parquet, "
                               f"got {states!r}")
     sol = solve_from_args(args)
+    if sol.model.is_typed:
+        return _report_typed(sol, args)
     if states is not None:
         from .tables import write_states
 
@@ -198,6 +200,31 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         why = ("the bracket could not be proved" if not sol.stage_stats.get("verified", True)
                else f"the value bracket did not close within --max-iter {args.max_iter}")
         print(f"adgt: error: {why}: value in [{lo!r}, {up!r}]", file=sys.stderr)
+        return EXIT_UNCERTIFIED
+    return EXIT_OK
+
+
+def _report_typed(sol, args: argparse.Namespace) -> int:
+    """Print the result of a model with red.types (blue does not know red's ammo)."""
+    if getattr(args, "states", None) is not None:
+        raise OptionError("--states: a model with red.types has a value per state and belief; "
+                          "the state table is for full-information models")
+    check = None if not sol.converged or getattr(args, "no_check", False) else sol.check()
+    if args.json:
+        d = sol.to_dict()
+        if check is not None:
+            d["red_best_reply"] = check
+        print(to_json(d))
+    else:
+        print(sol.summary())
+        if check is not None:
+            rows = ", ".join(f"{t} {v!r}" for t, v in check["per_type"].items())
+            print(f"red's best replies to blue's strategy: {rows}; over the prior "
+                  f"{check['expected']!r} ({check['meaning']})")
+    if not sol.converged:
+        lo, up = sol.interval()
+        print(f"adgt: error: the value bracket did not close within --max-iter "
+              f"{args.max_iter} search trials: value in [{lo!r}, {up!r}]", file=sys.stderr)
         return EXIT_UNCERTIFIED
     return EXIT_OK
 

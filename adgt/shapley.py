@@ -535,8 +535,11 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
 
     Returns
     -------
-    SolveResult
-        The bracket is proved by a final verification pass (:mod:`adgt.certify`):
+    SolveResult or BayesResult
+        For a model with ``red.types`` (blue does not know red's ammo), the
+        :class:`~adgt.bayes.BayesResult` of :func:`adgt.bayes.solve_typed`; ``method``,
+        ``reduce``, ``prune``, ``polish`` and ``workers`` apply to its full-information solves.
+        Otherwise the bracket is proved by a final verification pass (:mod:`adgt.certify`):
         ``stage_stats["verified"]``. ``converged`` is True only when it is proved and meets
         ``tol``; otherwise a :class:`~adgt.errors.ConvergenceWarning` is emitted and the
         bracket reached is still valid.
@@ -549,7 +552,12 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
         When a stage game cannot be solved, or the bounds cross (a defect, never clamped).
     """
     _check_options(method, solver, tol, max_iter, workers)
-    # refuse before building (issue 7)
+    if model.is_typed:  # red's type is private: the incomplete-information game
+        from .bayes import solve_typed
+
+        return solve_typed(model, solver=solver, tol=tol, max_iter=max_iter, method=method,
+                           reduce=reduce, prune=prune, polish=polish, workers=workers)
+    # refuse before building
     check_resources(model, reduce=reduce, game=game, workers=workers)
     model.check_discount()
     t0 = time.perf_counter()

@@ -65,6 +65,50 @@ class BlueController:
         keep = n.backup.x > 0
         return n.backup.acts[keep], n.backup.x[keep]
 
+    def is_public(self) -> bool:
+        """Whether every continuation is a single node: blue's node is then a function of the
+        public history, and red's best reply to the controller is an MDP per type."""
+        return all(n is None or all(nodes.size == 1 for nodes, _ in n.backup.cont.values())
+                   for n in self.nodes)
+
+    def red_best_reply(self) -> NDArray[np.float64]:
+        """Type by type, red's exact best-reply value against every node from its state,
+        shape (num_nodes, T) (0 where the type is not alive).
+
+        Red is granted sight of blue's node (the outcome of blue's private continuation
+        draws): exactly red's best reply when :meth:`is_public`, an upper bound of it
+        otherwise. Nodes only continue with nodes made before them, so one pass in order
+        solves the MDP; the full-information nodes take their exact values from
+        :attr:`PublicGame.value_assumed`.
+        """
+        pg = self.pg
+        T, gamma = pg.num_types, pg.model.discount
+        V = np.zeros((self.num_nodes, T))
+        c0, k0, p0 = pg.start
+        V[: 1 + T] = pg.value_assumed[:, c0, k0, p0, :]
+        for n in range(1 + T, self.num_nodes):
+            node = self.nodes[n]
+            c, k, p = node.state
+            acts, nxt = pg.actions(p)
+            allowed = pg.allowed(c, k)
+            for t in np.flatnonzero(pg.alive(c)):
+                best = 0.0
+                for r in np.flatnonzero(allowed[:, t]):
+                    tot = 0.0
+                    for i in np.flatnonzero(node.backup.x > 0):
+                        q = int(nxt[i])
+                        cont = 0.0
+                        if not pg.is_terminal(q):
+                            c2, k2, p2 = pg.successor(c, k, q, int(r))
+                            ids, probs = node.backup.cont.get((int(i), int(r)),
+                                                              (np.zeros(1, int), np.ones(1)))
+                            cont = sum(pr * (pg.value_assumed[m, c2, k2, p2, t] if m <= T
+                                             else V[m, t]) for m, pr in zip(ids, probs))
+                        tot += node.backup.x[i] * (pg.game.act_cost[acts[i], k] + gamma * cont)
+                    best = max(best, tot)
+                V[n, t] = best
+        return V
+
     def next(self, node: int, c: int, k: int, p: int, act: int, r: int
              ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """The nodes (and probabilities) blue continues with after global action ``act`` and

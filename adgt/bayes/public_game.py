@@ -57,6 +57,8 @@ class PublicGame:
         state (c, k, p) against type t when it plays the full-information equilibrium of the
         most capable red (h = 0) or of type h - 1, evaluated exactly
         (:func:`~adgt.bayes.misspecification.cross_evaluate`); ``inf`` where not proved.
+    value_assumed : ndarray, shape (1 + T, C, K, P, T)
+        The exact costs that ``upper_assumed`` bounds (red's best reply by policy iteration).
     cost_down, cost_up : ndarray, shape (A, K)
         The stage costs rounded outwards (the robots' weights are summed in floating point).
     """
@@ -72,6 +74,7 @@ class PublicGame:
     cost_down: NDArray[np.float64] = field(init=False, repr=False)
     cost_up: NDArray[np.float64] = field(init=False, repr=False)
     upper_assumed: NDArray[np.float64] = field(init=False, repr=False)
+    value_assumed: NDArray[np.float64] = field(init=False, repr=False)
     _allowed: NDArray[np.bool_] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -100,9 +103,12 @@ class PublicGame:
                         allowed[c, k, k, t] = True
         self._allowed = allowed
         self.upper_assumed = np.full((1 + T, C, K, P, T), np.inf)
+        self.value_assumed = np.zeros((1 + T, C, K, P, T))
         for h, sol in enumerate([self.capable, *self.full]):
             for t, target in enumerate(self.full):
                 ce = cross_evaluate(sol, target.game)
+                for c in range(ammo[t] + 1):
+                    self.value_assumed[h, c, :, :, t] = ce.values[ammo[t] - c]
                 up = ce.upper
                 if sol is target:  # its own certified bracket bounds the same strategy
                     up = np.minimum(up, target.v_upper)

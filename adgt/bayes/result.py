@@ -129,6 +129,27 @@ class BayesResult:
         c, k, p = self.public.start
         return self.bounds.upper(c, k, p, self.prior)[1]
 
+    def check(self) -> dict:
+        """Red's exact best reply to blue's returned strategy, type by type and over the prior.
+
+        Blue's strategy is the controller started at :meth:`blue_node`. Red's best reply is
+        computed with sight of blue's controller node (:meth:`BlueController.red_best_reply`):
+        exact when the controller is public, an upper bound of red's best reply otherwise
+        (``meaning`` says which). Blue's best reply to red's strategy is a POMDP and is not
+        computed: the proved lower end :math:`L` bounds it, so blue's exploitability is at
+        most ``expected - L`` and red's at most ``U - L``.
+        """
+        V = self.controller.red_best_reply()[self.blue_node()]
+        b = self.prior / self.prior.sum()
+        exp = float(V @ b)
+        lo, _ = self.interval()
+        public = self.controller.is_public()
+        return {"per_type": {t.name: float(v) for t, v in zip(self.model.red_types, V)},
+                "expected": exp, "exploitability_at_most": max(0.0, exp - lo),
+                "exact": public,
+                "meaning": "exact: blue's controller is public" if public else
+                "an upper bound: red is shown blue's private continuation draws"}
+
     def to_dict(self) -> dict:
         """JSON-safe summary (what ``adgt solve --json`` prints for a typed model)."""
         model, pg = self.model, self.public

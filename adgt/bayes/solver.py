@@ -51,7 +51,8 @@ def public_game(model: Model, *, solver: str = "exact", tol: float = 1e-7,
 
     ctol = max(tol * CORNER_TOL_FRACTION, 1e-12)
     capable_model = model.capable_model()
-    game = JointStateGraph.from_model(capable_model)
+    game = JointStateGraph.from_model(capable_model, reduce=options.get("reduce", True),
+                                      workers=options.get("workers", 1))
     capable = solve(capable_model, solver=solver, tol=ctol, game=game, **options)
     full = []
     for i, t in enumerate(model.red_types):
