@@ -141,7 +141,10 @@ class BeliefBounds:
         A = sb.alpha[:, pos]
         ok = np.all(np.isfinite(A), axis=1)
         vals = np.full(A.shape[0], np.inf)
-        vals[ok] = round_up(A[ok] @ w[pos], int(pos.sum()) + 1)
+        if int(pos.sum()) == 1 and w[pos][0] == 1.0:  # a corner: the entries, exactly
+            vals[ok] = A[ok, 0]
+        else:
+            vals[ok] = round_up(A[ok] @ w[pos], int(pos.sum()) + 1)
         i = int(np.argmin(vals))
         return float(vals[i]), sb.nodes[i]
 
@@ -158,6 +161,8 @@ class BeliefBounds:
         if int(pos.sum()) == 1:  # one type: the best point on its ray
             t = int(np.flatnonzero(pos)[0])
             i = int(np.argmax(l / B[:, t]))
+            if w[t] == B[i, t]:  # the point itself: no arithmetic, no rounding
+                return float(max(l[i], 0.0))
             lam = np.zeros(l.size)
             lam[i] = w[t] / B[i, t]
             return certified_hull(lam, B, l, w)

@@ -111,7 +111,7 @@ class PublicGame:
                     self.value_assumed[h, c, :, :, t] = ce.values[ammo[t] - c]
                 up = ce.upper
                 if sol is target:  # its own certified bracket bounds the same strategy
-                    up = np.minimum(up, target.v_upper)
+                    up = target.v_upper if T == 1 else np.minimum(up, target.v_upper)
                 for c in range(ammo[t] + 1):
                     self.upper_assumed[h, c, :, :, t] = up[ammo[t] - c]
         for t in range(T):  # a type that is not alive carries no weight

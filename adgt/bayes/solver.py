@@ -49,7 +49,9 @@ def public_game(model: Model, *, solver: str = "exact", tol: float = 1e-7,
     from ..shapley import solve
     from ..state_space import JointStateGraph
 
-    ctol = max(tol * CORNER_TOL_FRACTION, 1e-12)
+    # one type is the full-information game: its own tolerance; several: tighter corners,
+    # whose widths enter the bracket at the prior
+    ctol = tol if len(model.red_types) == 1 else max(tol * CORNER_TOL_FRACTION, 1e-12)
     capable_model = model.capable_model()
     game = JointStateGraph.from_model(capable_model, reduce=options.get("reduce", True),
                                       workers=options.get("workers", 1))
