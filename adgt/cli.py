@@ -463,6 +463,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise OptionError(f"--runs: must be an integer >= 1, got {args.runs}")
     if args.max_steps < 1:
         raise OptionError(f"--max-steps: must be an integer >= 1, got {args.max_steps}")
+    if load_with_overrides(args).is_typed:
+        return _simulate_typed(args)
     try:
         game, blue, red = _policies_from_args(args)
     except _Uncertified as exc:
@@ -478,6 +480,27 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         d["expected_cost_per_robot"] = mc.mean / game.model.robots
         d["goal_probability"] = mc.goal_fraction
         print(to_json(d) if args.json else mc.summary())
+    return EXIT_OK
+
+
+def _simulate_typed(args: argparse.Namespace) -> int:
+    """``adgt simulate`` on a model with red.types: one play with blue's belief."""
+    from .bayes.play import simulate_typed
+
+    if args.runs != 1:
+        raise OptionError("--runs: a model with red.types is simulated one play at a time "
+                          "(its trajectory shows blue's belief)")
+    if args.blue != "equilibrium" or args.red != "equilibrium":
+        raise OptionError("--blue/--red: a model with red.types plays its equilibrium "
+                          "(blue's controller, red's type-dependent strategy)")
+    sol = solve_from_args(args)
+    if not sol.converged:
+        lo, up = sol.interval()
+        print(f"adgt: error: the value bracket did not close: value in [{lo!r}, {up!r}]",
+              file=sys.stderr)
+        return EXIT_UNCERTIFIED
+    run = simulate_typed(sol, seed=args.seed, max_steps=args.max_steps)
+    print(to_json(run.to_dict()) if args.json else run.table())
     return EXIT_OK
 
 
