@@ -98,8 +98,7 @@ CHUNK_ACTIONS = 1 << 20
 #: hundred bytes per joint action of one block (checked against the budget by
 #: :func:`polish_fits`), so this limit is about time: measured (``docs/performance.md``) the
 #: polish took 1.6 times the value iteration at 16.5 M choices (10 s) and 2.1 times at 57 M
-#: (31 s). It stays at 20 M, the value it had when the best-response MDPs were built over all
-#: the choices at once: above it the polish would cost ``adgt.solve`` more than twice its value
+#: (31 s): above 20 M the polish would cost ``adgt.solve`` more than twice its value
 #: iteration, while ``adgt solve``'s check computes the same best responses anyway.
 #: Defined here because the estimates depend on it (:func:`game_size`).
 POLISH_MAX_CHOICES = 20_000_000
@@ -329,11 +328,11 @@ EXACT_COUNT_MAX_ACTIONS = 600_000_000
 #: Joint actions counted per second by :func:`~adgt.state_space.count_joint_game` (measured
 #: 0.65 M/s on the 64.6 M-action game of ``docs/performance.md``; a round lower figure).
 COUNT_ACTIONS_PER_SECOND = 500_000
-#: Bytes of the best responses (:mod:`adgt.evaluation`, solved one (ammo, graph) block at a
+#: Bytes of the best responses (:mod:`adgt.best_response`, solved one (ammo, graph) block at a
 #: time): per joint action (blue's block MDP: rewards, transitions, Q values and
 #: policy-iteration temporaries over the A choices of a block), per blue strategy entry (red's
 #: block MDP) and per state (values, policies, the strategies' full-size arrays). Counted
-#: from the arrays :mod:`adgt.evaluation` allocates and checked by
+#: from the arrays :mod:`adgt.best_response` allocates and checked by
 #: ``benchmarks/bench_memory.py --calibrate --check``; see ``docs/performance.md``.
 BR_PER_ACTION = 120
 BR_PER_ENTRY = 100

@@ -12,17 +12,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import adgt
-from adgt.bounds import ammo_zero_values, lower_bound, upper_bound
+from adgt.best_response import blue_best_response, red_best_response
+from adgt.bounds import ammo_zero_values, check_discount, lower_bound, upper_bound
 from adgt.cli import main
 from adgt.errors import ModelWarning, OptionError, PolicyError
-from adgt.evaluation import (
-    blue_best_response,
-    check_equilibrium,
-    evaluate,
-    exploitability,
-    named_policies,
-    red_best_response,
-)
+from adgt.evaluation import check_equilibrium, evaluate, exploitability, named_policies
 from adgt.policy import (
     blue_from_robot_kernel,
     blue_from_robot_table,
@@ -34,6 +28,7 @@ from adgt.policy import (
     stay_policy,
 )
 from adgt.state_space import JointStateGraph
+from conftest import examples
 
 ROOT = Path(__file__).resolve().parents[1]
 TWO = str(ROOT / "models" / "two-branches.yaml")
@@ -134,9 +129,9 @@ def test_red_best_response_at_every_state_is_consistent(two):
         br = red_best_response(game, blue)
         assert br.residual < 1e-9
         again = evaluate(game, blue, br.policy)
-        np.testing.assert_allclose(again.cost, br.values, atol=1e-9)
+        np.testing.assert_allclose(again.values, br.values, atol=1e-9)
         for red in (stay_policy(game), red_security_policy(game)):
-            assert np.all(evaluate(game, blue, red).cost <= br.values + 1e-9)
+            assert np.all(evaluate(game, blue, red).values <= br.values + 1e-9)
 
 
 # ---------------------------------------------------------------------- gamma = 1, traps
@@ -179,7 +174,7 @@ def test_red_can_trap_a_graph_dependent_blue(undiscounted):
     # red's trapping strategy really traps
     ev = evaluate(game, pol, br.policy)
     assert ev.value() == np.inf and ev.probability() == 0.0
-    np.testing.assert_array_equal(np.isinf(ev.cost), np.isinf(br.values))
+    np.testing.assert_array_equal(np.isinf(ev.values), np.isinf(br.values))
 
 
 def test_partial_goal_probability_with_discount():
@@ -187,7 +182,7 @@ def test_partial_goal_probability_with_discount():
     # from 1 go to 2 or 3 with 1/2 each; 3 waits forever
     pol = blue_from_robot_table(game, {1: {2: 0.5, 3: 0.5}, 2: 4, 3: 3})
     with pytest.warns(ModelWarning):
-        game.model.check_discount()
+        check_discount(game.model)
     ev = evaluate(game, pol, stay_policy(game))
     assert ev.probability() == pytest.approx(0.5)
     assert ev.value(([3], "g1", 1)) == pytest.approx(10.0)  # 1 / (1 - 0.9)
@@ -399,7 +394,7 @@ def test_cli_solve_reports_exploitability(capsys):
     assert "exploitability:" in out and "goal reached:    probability 1" in out
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=examples(12), deadline=None)
 @given(seed=st.integers(0, 10_000), n=st.integers(3, 5), robots=st.integers(1, 2),
        ammo=st.integers(0, 2))
 def test_property_best_responses_bracket_fixed_strategies(seed, n, robots, ammo):
@@ -410,9 +405,9 @@ def test_property_best_responses_bracket_fixed_strategies(seed, n, robots, ammo)
     for blue in (sec, naive):
         worst = red_best_response(game, blue).values
         for red in (stay, rsec):
-            assert np.all(evaluate(game, blue, red).cost <= worst + 1e-9)
+            assert np.all(evaluate(game, blue, red).values <= worst + 1e-9)
         best_vs_rsec = blue_best_response(game, rsec).values
-        assert np.all(best_vs_rsec <= evaluate(game, blue, rsec).cost + 1e-9)
+        assert np.all(best_vs_rsec <= evaluate(game, blue, rsec).values + 1e-9)
     assert np.all(red_best_response(game, sec).values <= J_up[None] + 1e-9)
     np.testing.assert_allclose(blue_best_response(game, stay).values,
                                np.broadcast_to(ammo_zero_values(game), (ammo + 1,) + J_up.shape),
@@ -420,11 +415,11 @@ def test_property_best_responses_bracket_fixed_strategies(seed, n, robots, ammo)
 
 
 def test_vocabulary_values_and_to_dict(two):
-    """Issue 13: one name for value arrays (``values``) and ``to_dict`` on every result."""
+    """One name for value arrays (``values``) and ``to_dict`` on every result."""
     _, game = two
     sec = security_policy(game)
     ev = evaluate(game, sec, stay_policy(game))
-    assert ev.cost is ev.values
+    assert not hasattr(ev, "cost")
     br = red_best_response(game, sec)
     d = br.to_dict()
     assert d["player"] == "red" and d["value"] == pytest.approx(br.value())
@@ -445,6 +440,7 @@ def _close_with_infs(x, y):
     np.testing.assert_allclose(x[f], y[f], rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", BLOCK_CASES, ids=lambda c: "seed{}-n{}-M{}-a{}-g{}".format(*c))
 def test_block_best_responses_match_the_full_mdp(case):
     """The block-by-block best responses equal policy iteration on the whole MDP

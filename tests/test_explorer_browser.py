@@ -17,7 +17,7 @@ import pytest
 
 import adgt
 from adgt.policy import equilibrium_policies, state_labels
-from adgt.simulate import simulate
+from adgt.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ("install headless Chromium with: apt-get install -y chromium chromium-driver, and "
@@ -26,6 +26,8 @@ INSTALL = ("install headless Chromium with: apt-get install -y chromium chromium
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                   "--no-first-run", "--disable-background-networking",
                   "--disable-component-update", "--disable-sync", "--window-size=1400,1000")
+
+pytestmark = pytest.mark.slow  # a real browser: the slow tier
 
 
 def _executable(names: tuple[str, ...], env: str) -> str | None:

@@ -31,7 +31,7 @@ API = ROOT / "docs" / "api.md"
 
 #: Lowest layer first. A module may import the modules of the layers below its own.
 LAYERS: list[list[str]] = [
-    ["errors", "_values", "report", "_certify_kernels",   # no adgt imports
+    ["errors", "_values", "summary", "_certify_kernels",  # no adgt imports
      "_evaluation_kernels", "_state_space_kernels", "matrix_games._kernels",
      "matrix_games.solution"],
     ["model"],                                            # the validated scenario
@@ -39,11 +39,12 @@ LAYERS: list[list[str]] = [
     ["bounds", "resources", "certify",                   # bounds, sizes, certificates
      "matrix_games.exact", "matrix_games.lp", "matrix_games.support"],  # stage-game backends
     ["matrix_games.block", "policy", "stage_games"],      # block driver; strategies; Q
-    ["matrix_games", "result"],                           # the backends' API; the result
-    ["evaluation", "simulate"],                           # strategies evaluated and played
-    ["polish"],                                           # best responses, strategy iteration
-    ["shapley", "tables"],                                # the solver; state tables
-    ["sensitivity"],                                      # derivatives of the value
+    ["matrix_games", "result", "_markov", "_brackets"],   # backends' API; result; chains; gaps
+    ["best_response", "simulation"],                      # best responses; strategies played
+    ["polish"],                                           # strategy iteration on the bracket
+    ["shapley"],                                          # the solver
+    ["evaluation"],                                       # strategies evaluated, solves checked
+    ["sensitivities", "tables"],                          # derivatives of the value; state tables
     ["plots", "export"],                                  # figures and exchange formats
     ["studies.spec", "studies.table"],                    # study files; study tables
     ["studies.cases", "studies.claims"],                  # cases of a study; the paper's claims
@@ -55,10 +56,6 @@ LAYERS: list[list[str]] = [
 
 #: Lazy imports (inside a function) of a higher layer, each with the reason it is allowed.
 LAZY_UPWARD: dict[tuple[str, str], str] = {
-    ("model", "convert"): "Model.from_networkx / from_arrays: constructors as classmethods; "
-                          "convert builds the specification and calls Model.from_dict",
-    ("model", "bounds"): "Model.discount_condition: a public method kept as a one-line "
-                         "delegate to bounds.discount_condition (it needs shortest paths)",
     ("model", "display"): "Model._repr_html_: the Jupyter view draws with plots",
     ("result", "display"): "SolveResult._repr_html_: the Jupyter view",
     ("result", "explorer"): "SolveResult.to_html: a thin wrapper of explorer.write_html",
@@ -162,6 +159,7 @@ def test_no_module_imports_a_higher_layer():
     assert not stale, f"LAZY_UPWARD lists imports that no longer exist: {stale}"
 
 
+@pytest.mark.slow
 def test_importing_in_layer_order_loads_nothing_above():
     order = [name for layer in LAYERS for name in layer if name != "__init__"]
     # a stand-in package: importing adgt.x must not run adgt/__init__ (it imports everything);
@@ -212,6 +210,15 @@ def diagram_layers() -> list[list[str]]:
         pending = ""
         rows.append([n.strip() for n in names.split("·")])
     return rows[::-1]
+
+
+def test_best_responses_below_the_solver_and_its_checks_above():
+    """Chains and linear solves under the best responses, which the solver's polish uses;
+    the evaluation of strategies and the equilibrium check of a solve above the solver."""
+    layer = layer_of()
+    order = ["_markov", "best_response", "polish", "shapley", "evaluation"]
+    assert [layer[m] for m in order] == sorted({layer[m] for m in order}), order
+    assert layer["_brackets"] < layer["polish"] and layer["result"] < layer["polish"]
 
 
 def test_the_docs_diagram_matches_the_layers():

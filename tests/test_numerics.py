@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 import adgt
 from adgt.bounds import worst_case_distances
 from adgt.matrix_games import SOLVERS, solve_matrix_game
-from conftest import lp_value
+from conftest import examples, lp_value
 
 pytestmark = pytest.mark.filterwarnings("ignore::adgt.ModelWarning")
 
@@ -72,7 +72,8 @@ def test_two_branches_stage_strategy():
     assert np.allclose(sol.col_strategy, [0.5, 0.5], atol=1e-12)
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
+@pytest.mark.slow
+@settings(max_examples=examples(40), deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(m=st.integers(1, 4), n=st.integers(1, 5), data=st.data())
 def test_random_tied_stage_games(m, n, data):
@@ -168,6 +169,7 @@ def _probability_vectors(sol: adgt.SolveResult) -> None:
     assert np.all(np.abs(sums - 1.0) <= 1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(GAMES))
 def test_whole_game_bracket_contains_reference(name):
     with warnings.catch_warnings():
@@ -190,13 +192,13 @@ def test_whole_game_bracket_contains_reference(name):
     assert sol.converged, (name, lo, up)
 
 
-#: Known numerical limit (issue 10): at gamma = 1 with waiting at 1e-9, red's equilibrium makes
+#: Known numerical limit: at gamma = 1 with waiting at 1e-9, red's equilibrium makes
 #: blue indifferent between waiting and moving by switching with probability w / dV ~ 1.7e-10;
 #: a double-precision stage strategy misses that by ~1e-7 relative, and then blue's best
 #: response waits, so the proved lower bound stays ~1e-6 below V* = 6.0000775 (exact oracle):
 #: bracket [6.0000765, 6.0000775], relative width 1.7e-7 > tol = 1e-7. The bracket is valid
 #: (checked above) and reported as not converged. The spread models (1e-6..1e6) and the
-#: gamma ~ 1 near-zero wait, xfail before issue 10, now converge by strategy iteration.
+#: gamma ~ 1 near-zero wait converge (by strategy iteration where needed).
 STALLS = {
     "near-zero wait": "gamma = 1, wait 1e-9: red's indifference probability ~1.7e-10 is "
                       "ill-conditioned in double precision",

@@ -24,6 +24,8 @@ from adgt.plots import (  # noqa: E402
     node_layout,
     trajectory_steps,
 )
+from adgt.policy import equilibrium_policies  # noqa: E402
+from adgt.simulation import simulate  # noqa: E402
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 
@@ -84,6 +86,7 @@ def test_layout_with_a_cycle_uses_hops() -> None:
     assert [pos[model.node_index(n)][0] for n in (1, 2, 3)] == [0.0, 1.0, 2.0]
 
 
+@pytest.mark.slow
 def test_draw_model_shows_every_weight_per_graph(mixing) -> None:
     fig = draw_model(mixing)
     K = mixing.num_graphs
@@ -105,6 +108,7 @@ def test_draw_model_shows_every_weight_per_graph(mixing) -> None:
     assert _png(draw_model(mixing)) == _png(draw_model(mixing))  # same model, same picture
 
 
+@pytest.mark.slow
 def test_draw_model_marks_special_waiting_costs() -> None:
     model = adgt.load_model(MODELS / "coordination.yaml")
     fig = draw_model(model)
@@ -183,14 +187,17 @@ def test_trajectory_steps_normalises_and_refuses() -> None:
 
 
 def test_draw_trajectory_of_a_simulated_play(mixing_sol) -> None:
-    fig = draw("trajectory", mixing_sol.model, mixing_sol, seed=0)
+    blue, red = equilibrium_policies(mixing_sol)
+    run = simulate(mixing_sol.game, blue, red, seed=0, max_steps=200)
+    fig = draw("trajectory", mixing_sol.model, run, seed=0)
     assert "a play" in fig.get_suptitle()
-    with pytest.raises(OptionError, match="needs a solution"):
+    with pytest.raises(OptionError, match="data: drawing the policy needs a SolveResult"):
         draw("policy", mixing_sol.model)
     with pytest.raises(OptionError, match="unknown picture"):
         draw("movie", mixing_sol.model, mixing_sol)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("what", "ext", "magic"), [
     ("model", "png", b"\x89PNG"), ("policy", "svg", b"<?xml"), ("trajectory", "png", b"\x89PNG"),
 ])

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 import adgt
+from adgt._markov import _chain
 from adgt.cli import main
-from adgt.evaluation import _chain, reach_probabilities
+from adgt.evaluation import reach_probabilities
 from adgt.policy import equilibrium_policies, naive_policy, red_security_policy
 from adgt.tables import COLUMNS, state_table
 from conftest import MODELS, tiny_random_model
@@ -37,6 +38,7 @@ def _hitting_reference(game, blue, red) -> np.ndarray:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["two-branches", "mixing-with-waiting", "tiny"])
 def test_reach_probabilities_match_hitting_iteration(name):
     with warnings.catch_warnings():
@@ -108,6 +110,7 @@ def test_cli_states_csv_and_parquet(tmp_path, capsys):
                                                f"'{tmp_path / 's.txt'}'")
 
 
+@pytest.mark.slow
 def test_notebook_html():
     pytest.importorskip("matplotlib")
     model = adgt.load_model(TWO)

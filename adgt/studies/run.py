@@ -42,7 +42,7 @@ from typing import IO, Any
 
 from .._values import is_int as _is_int
 from ..errors import ConvergenceWarning, ModelWarning, OptionError
-from ..report import to_json
+from ..summary import to_json
 from .cases import Case, Study, load_study
 from .table import (
     FAILED,
@@ -139,7 +139,7 @@ def _level_columns(sol: Any, state: tuple[int, int, int], robots: int) -> dict:
 
 def _top_gradients(sol: Any) -> dict:
     """The sensitivity columns of a case's full-ammo row."""
-    from ..sensitivity import sensitivity
+    from ..sensitivities import sensitivity
 
     sens = sensitivity(sol, directional=False)
     top = "; ".join(f"{d['from']}->{d['to']}@{d['graph']}={d['dvalue']:.6g}"
@@ -150,7 +150,7 @@ def _top_gradients(sol: Any) -> dict:
 
 def _strategy_costs(game, metric: str, levels: Iterable[int], k: int, p: int) -> list[float]:
     """Worst-case expected cost (red's best response) of a blue baseline at each ammo level."""
-    from ..evaluation import red_best_response
+    from ..best_response import red_best_response
     from ..policy import naive_policy, security_policy
 
     blue = security_policy(game) if metric == "security" else naive_policy(game)

@@ -1,6 +1,6 @@
-"""The compiled state graph builder against the NumPy batches it replaced.
+"""The compiled state graph builder against the same construction in NumPy.
 
-``_numpy_explore`` is :meth:`JointStateGraph._explore` as it stood before the compiled kernel
+``_numpy_explore`` is :meth:`JointStateGraph._explore` without the compiled kernel
 (:func:`adgt._state_space_kernels.expand`): the same batches, with the enumeration, the sorts,
 the merge of duplicate moves (``np.minimum.reduceat``) and the numbering in NumPy. On
 hypothesis-drawn small models (spread starts, float weights that round by order, signed
@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from adgt import state_space
 from adgt.model import Model
 from adgt.state_space import JointStateGraph, _Keyer, _Moves, count_joint_game
+from conftest import examples
 
 
 def _patterns(rows, reduce):
@@ -186,8 +187,9 @@ def models(draw):
     return Model.from_dict(spec)
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::adgt.errors.ModelWarning")
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(60), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(model=models(), reduce=st.booleans(), budget=st.sampled_from([1, 7, 50, 1 << 18]),
        dense=st.booleans())
 def test_kernel_matches_the_numpy_batches(model, reduce, budget, dense):

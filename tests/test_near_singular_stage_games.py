@@ -1,5 +1,5 @@
 """Nearly singular stage games: the refined second simplex (``_kernels.refine_block``) closes
-their certificates without the LP fallback (issue 11).
+their certificates without the LP fallback.
 
 The games come from the discount 1 - 1e-9: rows that agree up to ~1e-9 on the support and
 mirrored column pairs, so the optimal basis is nearly singular and the scaled simplex reads
@@ -22,6 +22,7 @@ from scipy.optimize import linprog
 
 from adgt.matrix_games import BlockSolver
 from adgt.matrix_games.exact import ExactBlockSolver, block_bounds, refine_strategies
+from conftest import examples
 from conftest import lp_value as conftest_lp_value
 
 GATE = 1e-10  # the relative certificate gap above which BlockSolver falls back to the LP
@@ -149,6 +150,7 @@ def test_paper_games_refine_from_their_own_final_bases():
     assert np.all(upper - lower <= 1e-15 * np.maximum(1.0, res.scale))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("m", [2, 3, 4, 5])
 def test_near_duplicate_family_closes_without_the_lp(m):
     rng = np.random.default_rng([0, m])
@@ -163,7 +165,7 @@ def test_near_duplicate_family_closes_without_the_lp(m):
     check_block(Q, ptr)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(m=st.integers(2, 5), n=st.integers(1, 60), seed=st.integers(0, 2**32 - 1),
        exponent=st.floats(-12.0, -7.0))
 def test_property_near_duplicate_rows(m, n, seed, exponent):
