@@ -43,7 +43,14 @@ LAYERS: list[list[str]] = [
     ["best_response", "simulation"],                      # best responses; strategies played
     ["polish"],                                           # strategy iteration on the bracket
     ["shapley"],                                          # the solver
-    ["evaluation"],                                       # strategies evaluated, solves checked
+    ["evaluation", "bayes.misspecification"],             # strategies evaluated; assumed ammo
+    ["bayes.public_game"],                                # the typed game: public states
+    ["bayes.bounds"],                                     # bounds over the belief simplex
+    ["bayes.backup"],                                     # point-based backups (LPs)
+    ["bayes.controller"],                                 # blue's finite controller
+    ["bayes.result"],                                     # the typed game's result
+    ["bayes.solver", "bayes.play"],                       # the search; sampled play
+    ["bayes"],                                            # the typed game's API
     ["sensitivities", "tables"],                          # derivatives of the value; state tables
     ["plots", "export"],                                  # figures and exchange formats
     ["studies.spec", "studies.table"],                    # study files; study tables
@@ -56,6 +63,8 @@ LAYERS: list[list[str]] = [
 
 #: Lazy imports (inside a function) of a higher layer, each with the reason it is allowed.
 LAZY_UPWARD: dict[tuple[str, str], str] = {
+    ("shapley", "bayes"): "solve: a model with red.types (blue does not know red's ammo) is "
+                          "handed to adgt.bayes.solve_typed, a one-line delegation",
     ("model", "display"): "Model._repr_html_: the Jupyter view draws with plots",
     ("result", "display"): "SolveResult._repr_html_: the Jupyter view",
     ("result", "explorer"): "SolveResult.to_html: a thin wrapper of explorer.write_html",

@@ -19,10 +19,11 @@ from numpy.typing import NDArray
 
 from ..certify import inflate_upper
 from ..errors import OptionError
-from ..evaluation import red_best_response
+from ..best_response import red_best_response
 from ..model import Model
 from ..policy import BluePolicy
 from ..result import SolveResult
+from ..shapley import solve
 from ..state_space import JointStateGraph
 
 __all__ = ["CrossEvaluation", "assumed_blue", "cross_evaluate", "misspecification_table"]
@@ -86,8 +87,6 @@ def misspecification_table(model: Model, *, assumed: list[int] | None = None,
     Returns one dict per (assumed, true) pair with the exact cost at the start and, for a
     typed model, the prior-weighted cost of each assumption (``expected``).
     """
-    from ..shapley import solve
-
     if model.is_typed:
         names = [t.name for t in model.red_types]
         models = [model.type_model(i) for i in range(len(names))]

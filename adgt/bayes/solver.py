@@ -19,7 +19,9 @@ from numpy.typing import NDArray
 
 from ..errors import OptionError
 from ..model import Model
-from ..result import value_floor
+from ..shapley import solve
+from ..state_space import JointStateGraph
+from .._brackets import value_floor
 from .backup import BACKENDS, lower_backup, upper_backup
 from .bounds import BeliefBounds
 from .controller import BlueController
@@ -46,9 +48,6 @@ def _backend(solver: str) -> str:
 def public_game(model: Model, *, solver: str = "exact", tol: float = 1e-7,
                 **options) -> PublicGame:
     """The public game of a typed model with every type's full-information solution."""
-    from ..shapley import solve
-    from ..state_space import JointStateGraph
-
     # one type is the full-information game: its own tolerance; several: tighter corners,
     # whose widths enter the bracket at the prior
     ctol = tol if len(model.red_types) == 1 else max(tol * CORNER_TOL_FRACTION, 1e-12)
