@@ -651,7 +651,7 @@ def _parse_red(spec: Mapping, d: _Draft, problems: list[str]) -> None:
         d.types_spec = _parse_types(red["types"], problems)
         d.ammo = max((t["ammo"] for t in d.types_spec), default=0)
     elif "ammo" not in red:
-        problems.append("red.ammo: required key is missing (or give red.types)")
+        problems.append("red.ammo: required key is missing")
     else:
         d.ammo = red["ammo"]
         if not is_int(d.ammo) or d.ammo < 0:

@@ -106,6 +106,7 @@ CASES = [
     Case("ten-nodes.yaml", 55.1596, overrides=(("ammo", 1),), quoted=("55.1596",)),
     Case("ten-nodes.yaml", 27.9025, overrides=(("robots", 2), ("ammo", 2)),
          quoted=("27.9025",)),
+    Case("unknown-ammo.yaml", 4.5, quoted=("value 4.5", "5/3", "5/6")),
 ]
 
 
@@ -120,6 +121,9 @@ def test_every_model_loads_solves_and_is_documented(name: str) -> None:
     assert sol.converged
     lo, up = sol.interval()
     assert lo <= up and up - lo <= 1e-6 * max(1.0, up)
+    if model.is_typed:  # blue does not know red's ammo: a bracket at the prior, no J bounds
+        assert any(c.file == name for c in CASES), f"{name}: add its numbers to CASES"
+        return
     jl, ju = sol.bounds()
     assert jl <= sol.value() * (1 + 1e-9) and sol.value() <= ju * (1 + 1e-9)
     assert any(c.file == name and not c.overrides and c.state is None for c in CASES), \
@@ -140,7 +144,7 @@ def test_documented_numbers(case: Case) -> None:
                                                                          abs=DOC_TOL)
     if case.bounds is not None:
         assert sol.bounds(case.state) == pytest.approx(case.bounds, rel=1e-6)
-    strat = sol.strategies(case.state)
+    strat = sol.strategies(case.state) if case.blue or case.red else {}
     if case.blue:
         got = {tuple(sorted(tuple(m) for m in e["moves"])): e["probability"]
                for e in strat["blue"] if e["probability"] > PROB_TOL}
