@@ -135,12 +135,14 @@ class LowerBackup:
     """A proved lower backup: the value at ``b`` and red's stage strategy per type.
 
     ``y[r, t]`` is type t's probability of picking graph r; ``weights[r]`` the posterior
-    weights :math:`b_\\theta y_\\theta(r)` (red's split of the belief).
+    weights :math:`b_\\theta y_\\theta(r)` (red's split of the belief); ``blue_x`` blue's
+    mixture against that bound (the LP's multipliers), which the search follows.
     """
 
     value: float
     y: NDArray[np.float64]
     weights: NDArray[np.float64]
+    blue_x: NDArray[np.float64] | None = None
 
 
 @dataclass
@@ -183,7 +185,7 @@ def lower_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.flo
         cols = [int(v) for v in wvar[:, t] if v >= 0]
         bl.eq_rows.append((cols, [1.0] * len(cols), float(b[t])))
     sb = float(b.sum())
-    blocks = []
+    blocks, t_rows = [], []
     for i, (j, q) in enumerate(zip(acts, nxt)):
         row_cols, row_vals = [t_var], [1.0]
         for r in np.flatnonzero(allowed.any(axis=1)):
@@ -202,13 +204,17 @@ def lower_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.flo
                 cols = list(range(lam, lam + l.size)) + [int(wvar[r, t])]
                 bl.ub_rows.append((cols, B[:, t].tolist() + [-1.0], 0.0))
             blocks.append((i, int(r), lam, B, l))
+        t_rows.append(len(bl.ub_rows))
         bl.ub_rows.append((row_cols, row_vals, float(pg.cost_down[j, k]) * sb))
     cvec = np.zeros(bl.n)
     cvec[t_var] = -1.0
     out = solve_lp(bl.lp(cvec), backend)
     if out is None:
         return None
-    return certify_lower(bounds, c, k, p, b, out[0], wvar, blocks)
+    res = certify_lower(bounds, c, k, p, b, out[0], wvar, blocks)
+    x = out[1][t_rows] if out[1].size else np.zeros(len(t_rows))
+    res.blue_x = x / x.sum() if x.sum() > 0 else np.full(x.size, 1.0 / max(x.size, 1))
+    return res
 
 
 def certify_lower(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],

@@ -34,6 +34,9 @@ __all__ = ["solve_typed"]
 CORNER_TOL_FRACTION = 1e-3
 #: Probabilities below this are not followed by the search (they still enter the bounds).
 FOLLOW_CUTOFF = 1e-12
+#: At each state of a trial, the next states with the largest weighted gaps backed up (the
+#: largest is followed).
+BREADTH = 8
 
 
 def _backend(solver: str) -> str:
@@ -108,20 +111,32 @@ class _Search:
             path.append((c, k, p, b))
             if lo is None or up is None or self.gap(c, k, p, b) <= eps:
                 break
-            best, nxt = 0.0, None
-            acts, q_of = pg.actions(p)
-            split = up.red_weights if up.red_weights is not None else lo.weights
-            mass = split.sum(axis=1)
-            for i in np.flatnonzero(up.x > FOLLOW_CUTOFF):
-                q = int(q_of[i])
-                if pg.is_terminal(q):
+            # U - L <= F_U(x_L, y_U) - F_L(x_L, y_U): blue's mixture against the lower bound,
+            # red's split against the upper one, tell where the gap lies; the lower bound
+            # itself rises only at the posteriors of its own split, so those are backed up too
+            cands = []
+            _, q_of = pg.actions(p)
+            xs = [x for x in (lo.blue_x, up.x) if x is not None]
+            for split in (up.red_weights, lo.weights):
+                if split is None:
                     continue
-                for r in np.flatnonzero(mass > FOLLOW_CUTOFF):
-                    b2 = split[r] / mass[r]
-                    c2, k2, p2 = pg.successor(c, k, q, int(r))
-                    score = up.x[i] * mass[r] * self.gap(c2, k2, p2, b2)
-                    if score > best:
-                        best, nxt = score, (c2, k2, p2, b2)
+                mass = split.sum(axis=1)
+                for i in np.flatnonzero(np.max(xs, axis=0) > FOLLOW_CUTOFF):
+                    q = int(q_of[i])
+                    if pg.is_terminal(q):
+                        continue
+                    for r in np.flatnonzero(mass > FOLLOW_CUTOFF):
+                        b2 = split[r] / mass[r]
+                        c2, k2, p2 = pg.successor(c, k, q, int(r))
+                        if np.count_nonzero(b2) <= 1:
+                            continue
+                        score = float(np.max(xs, axis=0)[i]) * mass[r] * self.gap(c2, k2, p2, b2)
+                        cands.append((score, (c2, k2, p2, b2)))
+            cands.sort(key=lambda e: -e[0])
+            for score, (c2, k2, p2, b2) in cands[1:BREADTH]:
+                if score > eps:
+                    self.backup(c2, k2, p2, b2)
+            best, nxt = cands[0] if cands else (0.0, None)
             if nxt is None or best <= eps * 1e-3:
                 break
             c, k, p, b = nxt
