@@ -441,12 +441,68 @@ def _add_evaluate(sub) -> None:
     _add_model_options(p)
     _add_solver_options(p)
     _add_policy_options(p, "security", "best-response")
+    p.add_argument("--assume-ammo", metavar="LIST", default=None,
+                   help="instead: the mis-specification table. Blue plays the equilibrium for "
+                   "each assumed ammo in LIST (comma-separated, or 'all'), red of every true "
+                   "ammo (a typed model: every type) replies best; exact costs at the start")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _parse_ammo_list(text: str) -> list[int] | None:
+    """``--assume-ammo``: 'all' (None) or comma-separated integers >= 0."""
+    if text.strip() == "all":
+        return None
+    try:
+        out = [int(x) for x in text.split(",")]
+    except ValueError:
+        out = [-1]
+    if any(a < 0 for a in out):
+        raise OptionError(f"--assume-ammo: expected 'all' or integers >= 0 separated by "
+                          f"commas, got {text!r}")
+    return out
+
+
+def _cmd_misspecification(args: argparse.Namespace) -> int:
+    """``adgt evaluate --assume-ammo``: blue plans for an assumed ammo, red replies best."""
+    from .bayes.misspecification import best_assumption, misspecification_table
+
+    model = load_with_overrides(args)
+    assumed = _parse_ammo_list(args.assume_ammo)
+    if not model.is_typed and assumed is not None:
+        bad = [a for a in assumed if a > model.ammo]
+        if bad:
+            raise OptionError(f"--assume-ammo: {bad[0]} is above the model's ammo "
+                              f"{model.ammo}")
+    with _as_flag("assumed", "--assume-ammo"):
+        table = misspecification_table(model, assumed=assumed, solver=args.solver,
+                                       tol=args.tol)
+    best = best_assumption(table)
+    if args.json:
+        print(to_json({"model": model.name, "table": table, "best_assumption": best}))
+        return EXIT_OK
+    print(f"model: {model.name}: blue plays the equilibrium for the assumed ammo, red of the "
+          "true ammo replies best (exact cost at the start)")
+    trues = list(dict.fromkeys(e["true"] for e in table))
+    head = ["assumed \\ true", *map(str, trues)] + (["expected"] if best else [])
+    rows = []
+    for a in dict.fromkeys(e["assumed"] for e in table):
+        es = [e for e in table if e["assumed"] == a]
+        rows.append([str(a), *(f"{e['cost']:.10g}" for e in es)]
+                    + ([f"{es[0]['expected']:.10g}"] if best else []))
+    width = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    for r in [head, *rows]:
+        print("  ".join(x.rjust(w) for x, w in zip(r, width)))
+    if best:
+        print(f"best single assumption against the prior: {best['assumed']} "
+              f"(expected cost {best['expected']:.10g})")
+    return EXIT_OK
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .evaluation import evaluate
 
+    if args.assume_ammo is not None:
+        return _cmd_misspecification(args)
     try:
         game, blue, red = _policies_from_args(args)
     except _Uncertified as exc:

@@ -224,3 +224,18 @@ def test_cli_json(tmp_path):
     assert d["value_of_information"]["lower"] <= 5 / 3 <= d["value_of_information"]["upper"]
     assert {"lower", "upper"} <= set(d["worst_type_premium"])
     assert d["red_best_reply"]["exact"] is True
+
+
+def test_cli_assume_ammo(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "adgt.cli", "evaluate", str(HAND),
+                          "--assume-ammo", "all", "--json"],
+                         capture_output=True, text=True, cwd=ROOT, check=True)
+    d = json.loads(out.stdout)
+    cost = {(e["assumed"], e["true"]): e["cost"] for e in d["table"]}
+    assert cost[("unarmed", "armed")] == pytest.approx(12) and \
+        cost[("armed", "unarmed")] == pytest.approx(16 / 3)
+    assert d["best_assumption"] == {"assumed": "unarmed", "expected": pytest.approx(4.5)}
+    bad = subprocess.run([sys.executable, "-m", "adgt.cli", "evaluate", str(HAND),
+                          "--assume-ammo", "7"], capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+    assert "--assume-ammo: no type has ammo 7" in bad.stderr

@@ -26,7 +26,8 @@ from ..result import SolveResult
 from ..shapley import solve
 from ..state_space import JointStateGraph
 
-__all__ = ["CrossEvaluation", "assumed_blue", "cross_evaluate", "misspecification_table"]
+__all__ = ["CrossEvaluation", "assumed_blue", "best_assumption", "cross_evaluate",
+           "misspecification_table"]
 
 
 def assumed_blue(sol: SolveResult, game: JointStateGraph) -> BluePolicy:
@@ -93,13 +94,19 @@ def misspecification_table(model: Model, *, assumed: list[int] | None = None,
         ammos = [t.ammo for t in model.red_types]
         prior = [t.probability for t in model.red_types]
         rows = cols = list(range(len(names)))
+        if assumed is not None:  # the types with these ammo levels
+            unknown = sorted(set(assumed) - set(ammos))
+            if unknown:
+                raise OptionError(f"assumed: no type has ammo {unknown[0]!r} (types' ammo: "
+                                  f"{', '.join(map(str, ammos))})")
+            rows = [i for i in rows if ammos[i] in assumed]
     else:
         levels = list(range(model.ammo + 1))
         rows = levels if assumed is None else list(assumed)
         cols = levels if true is None else list(true)
         for a in rows + cols:
             if not isinstance(a, int) or a < 0:
-                raise OptionError(f"assume-ammo: must be integers >= 0, got {a!r}")
+                raise OptionError(f"assumed, true: must be integers >= 0, got {a!r}")
         names = None
         models = {a: model.with_(ammo=a) for a in set(rows) | set(cols)}
         ammos = {a: a for a in models}
@@ -125,3 +132,12 @@ def misspecification_table(model: Model, *, assumed: list[int] | None = None,
                 if e["assumed"] == names[i]:
                     e["expected"] = exp
     return out
+
+
+def best_assumption(table: list[dict]) -> dict | None:
+    """The assumption with the lowest prior-weighted cost (typed tables), or None."""
+    rows = {e["assumed"]: e["expected"] for e in table if "expected" in e}
+    if not rows:
+        return None
+    name = min(rows, key=rows.get)
+    return {"assumed": name, "expected": rows[name]}
