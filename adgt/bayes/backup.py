@@ -28,7 +28,7 @@ same certificates, so they agree to the LP solvers' accuracy and are all proved.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -101,33 +101,44 @@ def solve_lp(lp: _LP, backend: str) -> tuple[NDArray[np.float64], NDArray[np.flo
 
 
 class _Builder:
-    """Columns and rows of a sparse LP, appended as they are made."""
+    """Columns and rows of a sparse LP, appended as they are made (rows as index and value
+    arrays, each row's pieces concatenated when the LP is made)."""
 
     def __init__(self) -> None:
         self.n = 0
-        self.lb: list[float] = []
-        self.ub_rows: list[tuple[list[int], list[float], float]] = []
-        self.eq_rows: list[tuple[list[int], list[float], float]] = []
+        self.lb: list[NDArray[np.float64]] = []
+        self.ub: list[tuple[list, list, float]] = []
+        self.eq: list[tuple[list, list, float]] = []
 
     def var(self, count: int = 1, lb: float = 0.0) -> int:
         start = self.n
         self.n += count
-        self.lb.extend([lb] * count)
+        self.lb.append(np.full(count, lb))
         return start
+
+    def row(self, rows: list, cols, vals, rhs: float) -> int:
+        """Append a row (its pieces: lists of index and value arrays); returns its index."""
+        rows.append((list(cols), list(vals), rhs))
+        return len(rows) - 1
 
     def lp(self, c: NDArray[np.float64]) -> _LP:
         def mat(rows):
-            data, ri, ci = [], [], []
-            for i, (cols, vals, _) in enumerate(rows):
-                ri.extend([i] * len(cols))
-                ci.extend(cols)
-                data.extend(vals)
-            return (sp.csr_matrix((data, (ri, ci)), shape=(len(rows), self.n)),
-                    np.array([r[2] for r in rows], dtype=np.float64))
+            if not rows:
+                return sp.csr_matrix((0, self.n)), np.zeros(0)
+            cols = [np.concatenate([np.atleast_1d(np.asarray(x, dtype=np.int64)) for x in r[0]])
+                    for r in rows]
+            vals = [np.concatenate([np.atleast_1d(np.asarray(x, dtype=np.float64))
+                                    for x in r[1]]) for r in rows]
+            lens = np.array([x.size for x in cols])
+            ptr = np.concatenate([[0], np.cumsum(lens)])
+            A = sp.csr_matrix((np.concatenate(vals), np.concatenate(cols), ptr),
+                              shape=(len(rows), self.n))
+            A.sum_duplicates()
+            return A, np.array([r[2] for r in rows], dtype=np.float64)
 
-        A_ub, b_ub = mat(self.ub_rows)
-        A_eq, b_eq = mat(self.eq_rows)
-        return _LP(c, A_ub, b_ub, A_eq, b_eq, np.array(self.lb, dtype=np.float64))
+        A_ub, b_ub = mat(self.ub)
+        A_eq, b_eq = mat(self.eq)
+        return _LP(c, A_ub, b_ub, A_eq, b_eq, np.concatenate(self.lb))
 
 
 @dataclass
@@ -143,6 +154,7 @@ class LowerBackup:
     y: NDArray[np.float64]
     weights: NDArray[np.float64]
     blue_x: NDArray[np.float64] | None = None
+    short: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 
 @dataclass
@@ -168,9 +180,36 @@ def _support(B: NDArray[np.float64], ok: NDArray[np.bool_]) -> NDArray[np.bool_]
     return np.all(B[:, ~ok] == 0, axis=1)
 
 
+#: Rounds of column generation in a lower backup: blue actions left out of the LP whose
+#: certified value (with corner interpolation) falls below the LP's are added and it is solved
+#: again; after the last round they simply enter the minimum with that value.
+LOWER_ROUNDS = 3
+
+
 def lower_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],
-                 backend: str = "simplex") -> LowerBackup | None:
-    """The lower backup at public state (c, k, p) and weights b (None if the LP failed)."""
+                 backend: str = "simplex", candidates: NDArray[np.int64] | None = None
+                 ) -> LowerBackup | None:
+    """The lower backup at public state (c, k, p) and weights b (None if the LP failed).
+
+    ``candidates`` (local action indices) restricts the LP to those blue actions; the others
+    still enter the proved minimum, bounded by the corners' interpolation at their next
+    states, and those that would lower it are added and the LP solved again
+    (:data:`LOWER_ROUNDS`). The value is proved either way.
+    """
+    n = bounds.pg.actions(p)[0].size
+    use = np.arange(n) if candidates is None else np.unique(candidates)
+    res = None
+    for _ in range(LOWER_ROUNDS):
+        res = _lower_lp(bounds, c, k, p, b, backend, use)
+        if res is None or res.short.size == 0 or use.size == n:
+            break
+        use = np.union1d(use, res.short)
+    return res
+
+
+def _lower_lp(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],
+              backend: str, use: NDArray[np.int64]) -> LowerBackup | None:
+    """One lower-backup LP over the blue actions ``use`` (local indices), certified over all."""
     pg = bounds.pg
     T, K, gamma = pg.num_types, pg.num_graphs, pg.model.discount
     pos = b > 0
@@ -182,45 +221,48 @@ def lower_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.flo
     for r, t in zip(*np.nonzero(allowed)):
         wvar[r, t] = bl.var()
     for t in np.flatnonzero(pos):
-        cols = [int(v) for v in wvar[:, t] if v >= 0]
-        bl.eq_rows.append((cols, [1.0] * len(cols), float(b[t])))
+        cols = wvar[:, t][wvar[:, t] >= 0]
+        bl.row(bl.eq, [cols], [np.ones(cols.size)], float(b[t]))
     sb = float(b.sum())
     blocks, t_rows = [], []
-    for i, (j, q) in enumerate(zip(acts, nxt)):
+    picks = np.flatnonzero(allowed.any(axis=1))
+    for i in use:
+        j, q = acts[i], nxt[i]
         row_cols, row_vals = [t_var], [1.0]
-        for r in np.flatnonzero(allowed.any(axis=1)):
-            if pg.is_terminal(int(q)):
-                continue
+        for r in picks if not pg.is_terminal(int(q)) else ():
             c2, k2, p2 = pg.successor(c, k, int(q), int(r))
             B, l = bounds.points(c2, k2, p2)
-            use = _support(B, allowed[r])
-            B, l = B[use], l[use]
+            fits = _support(B, allowed[r])
+            B, l = B[fits], l[fits]
             if not l.size:
                 continue
             lam = bl.var(l.size)
-            row_cols.extend(range(lam, lam + l.size))
-            row_vals.extend((-gamma * l).tolist())
+            idx = np.arange(lam, lam + l.size)
+            row_cols.append(idx)
+            row_vals.append(-gamma * l)
             for t in np.flatnonzero(allowed[r]):
-                cols = list(range(lam, lam + l.size)) + [int(wvar[r, t])]
-                bl.ub_rows.append((cols, B[:, t].tolist() + [-1.0], 0.0))
-            blocks.append((i, int(r), lam, B, l))
-        t_rows.append(len(bl.ub_rows))
-        bl.ub_rows.append((row_cols, row_vals, float(pg.cost_down[j, k]) * sb))
+                bl.row(bl.ub, [idx, wvar[r, t]], [B[:, t], -1.0], 0.0)
+            blocks.append((int(i), int(r), lam, B, l))
+        t_rows.append(bl.row(bl.ub, row_cols, row_vals, float(pg.cost_down[j, k]) * sb))
     cvec = np.zeros(bl.n)
     cvec[t_var] = -1.0
     out = solve_lp(bl.lp(cvec), backend)
     if out is None:
         return None
-    res = certify_lower(bounds, c, k, p, b, out[0], wvar, blocks)
-    x = out[1][t_rows] if out[1].size else np.zeros(len(t_rows))
-    res.blue_x = x / x.sum() if x.sum() > 0 else np.full(x.size, 1.0 / max(x.size, 1))
+    res = certify_lower(bounds, c, k, p, b, out[0], wvar, blocks, use)
+    x = np.zeros(acts.size)
+    x[use] = out[1][t_rows] if out[1].size else 0.0
+    res.blue_x = x / x.sum() if x.sum() > 0 else np.where(np.isin(np.arange(x.size), use),
+                                                        1.0 / use.size, 0.0)
     return res
 
 
 def certify_lower(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],
-                  sol: NDArray[np.float64], wvar: NDArray[np.int64], blocks: list
-                  ) -> LowerBackup:
-    """Round a lower backup's LP solution into a proved value (see the module notes)."""
+                  sol: NDArray[np.float64], wvar: NDArray[np.int64], blocks: list,
+                  use: NDArray[np.int64]) -> LowerBackup:
+    """Round a lower backup's LP solution into a proved value (see the module notes): blue's
+    actions in ``use`` with their LP multipliers, the others with the corners' interpolation
+    at their next states."""
     pg = bounds.pg
     T, K, gamma = pg.num_types, pg.num_graphs, pg.model.discount
     w = np.where(wvar >= 0, np.maximum(sol[np.maximum(wvar, 0)], 0.0), 0.0)
@@ -236,40 +278,61 @@ def certify_lower(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.fl
     f = np.where(S > 0, np.minimum(1.0, round_down(b / np.where(S > 0, round_up(S, K), 1.0),
                                                    1)), 0.0)
     w_low = round_down(w * f[None, :], 1)
-    acts, _ = pg.actions(p)
+    acts, nxt = pg.actions(p)
     cont = np.zeros(acts.size)
     for i, r, lam, B, l in blocks:
         cont[i] += certified_hull(sol[lam:lam + l.size], B, l, w_low[r])
+    rest = np.setdiff1d(np.arange(acts.size), use)
+    picks = np.flatnonzero(w_low.sum(axis=1) > 0)
+    for i in rest:  # left out of the LP: the corners' interpolation bounds their next states
+        q = int(nxt[i])
+        if pg.is_terminal(q):
+            continue
+        for r in picks:
+            c2, k2, p2 = pg.successor(c, k, q, int(r))
+            cont[i] += float(round_down(w_low[r] @ pg.lower_corner[c2, k2, p2], T + 1))
     sb = float(round_down(b.sum(), T))
     stage = round_down(pg.cost_down[acts, k] * sb, 1)
     future = round_down(gamma * round_down(cont, K + 1), 1)
-    value = float(np.min(round_down(stage + future, 1))) if acts.size else 0.0
-    return LowerBackup(value=value, y=y, weights=b[None, :] * y)
+    total = round_down(stage + future, 1)
+    value = float(np.min(total)) if acts.size else 0.0
+    inside = float(np.min(total[use])) if use.size else np.inf
+    short = rest[total[rest] < inside]
+    return LowerBackup(value=value, y=y, weights=b[None, :] * y, short=short)
 
 
 def upper_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],
-                 backend: str = "simplex") -> UpperBackup | None:
-    """The upper backup at public state (c, k, p) and weights b (None if the LP failed)."""
+                 backend: str = "simplex", candidates: NDArray[np.int64] | None = None
+                 ) -> UpperBackup | None:
+    """The upper backup at public state (c, k, p) and weights b (None if the LP failed).
+
+    ``candidates`` (local action indices) restricts blue to those actions: any subset gives a
+    valid strategy, hence a proved alpha-vector (only, perhaps, a looser one).
+    """
     pg = bounds.pg
     T, K, gamma = pg.num_types, pg.num_graphs, pg.model.discount
     pos = b > 0
     allowed_all = pg.allowed(c, k)
     allowed = allowed_all & pos[None, :]
     acts, nxt = pg.actions(p)
+    if candidates is not None:
+        keep = np.unique(candidates)
+        acts, nxt = acts[keep], nxt[keep]
     n = acts.size
     bl = _Builder()
     x0 = bl.var(n)
-    bl.eq_rows.append((list(range(x0, x0 + n)), [1.0] * n, 1.0))
+    xs = np.arange(x0, x0 + n)
+    bl.row(bl.eq, [xs], [np.ones(n)], 1.0)
     tvar = {int(t): bl.var(1, lb=-np.inf) for t in np.flatnonzero(pos)}
     # the rows (t, r): sum_j x_j C_j + gamma sum z alpha - t_t <= 0
-    rows = {(int(t), int(r)): ([x0 + i for i in range(n)] + [tvar[int(t)]],
-                               pg.cost_up[acts, k].tolist() + [-1.0])
+    rows = {(int(t), int(r)): ([xs, tvar[int(t)]], [pg.cost_up[acts, k], -1.0])
             for r, t in zip(*np.nonzero(allowed))}
     blocks = []
+    picks = np.flatnonzero(allowed.any(axis=1))
     for i, q in enumerate(nxt):
         if pg.is_terminal(int(q)):
             continue
-        for r in np.flatnonzero(allowed.any(axis=1)):
+        for r in picks:
             c2, k2, p2 = pg.successor(c, k, int(q), int(r))
             sbd = bounds.at(c2, k2, p2)
             need = allowed[r]
@@ -277,15 +340,15 @@ def upper_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.flo
             ok = np.all(np.isfinite(A[:, need]), axis=1)
             A, nodes = A[ok], np.asarray(sbd.nodes)[ok]
             z0 = bl.var(A.shape[0])
-            bl.eq_rows.append((list(range(z0, z0 + A.shape[0])) + [x0 + i],
-                               [1.0] * A.shape[0] + [-1.0], 0.0))
+            zs = np.arange(z0, z0 + A.shape[0])
+            bl.row(bl.eq, [zs, x0 + i], [np.ones(zs.size), -1.0], 0.0)
             for t in np.flatnonzero(need):
                 cols, vals = rows[(int(t), int(r))]
-                cols.extend(range(z0, z0 + A.shape[0]))
-                vals.extend((gamma * A[:, t]).tolist())
+                cols.append(zs)
+                vals.append(gamma * A[:, t])
             blocks.append((i, int(r), z0, A, nodes))
     for cols, vals in rows.values():
-        bl.ub_rows.append((cols, vals, 0.0))
+        bl.row(bl.ub, cols, vals, 0.0)
     cvec = np.zeros(bl.n)
     for t, v in tvar.items():
         cvec[v] = b[t]
@@ -297,18 +360,20 @@ def upper_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.flo
     split = np.zeros((K, T))
     for (t, r), d in zip(rows, duals):
         split[r, t] = d
-    res = certify_upper(bounds, c, k, p, b, sol[x0:x0 + n], sol, blocks, allowed_all)
+    res = certify_upper(bounds, c, k, p, b, sol[x0:x0 + n], sol, blocks, allowed_all,
+                        acts, nxt)
     res.red_weights = split
     return res
 
 
 def certify_upper(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float64],
                   x: NDArray[np.float64], sol: NDArray[np.float64], blocks: list,
-                  allowed_all: NDArray[np.bool_]) -> UpperBackup:
-    """Round an upper backup's LP solution into a proved alpha-vector (see the module notes)."""
+                  allowed_all: NDArray[np.bool_], acts: NDArray[np.int64],
+                  nxt: NDArray[np.int64]) -> UpperBackup:
+    """Round an upper backup's LP solution into a proved alpha-vector (see the module notes);
+    ``acts`` and ``nxt`` are the LP's blue actions (global indices) and next positions."""
     pg = bounds.pg
     T, K, gamma = pg.num_types, pg.num_graphs, pg.model.discount
-    acts, nxt = pg.actions(p)
     n = acts.size
     x = np.maximum(x, 0.0)
     sx = float(round_down(x.sum(), n))

@@ -89,7 +89,8 @@ class BlueController:
         for n in range(1 + T, self.num_nodes):
             node = self.nodes[n]
             c, k, p = node.state
-            acts, nxt = pg.actions(p)
+            acts = node.backup.acts
+            nxt = pg.game.act_next[acts]
             allowed = pg.allowed(c, k)
             for t in np.flatnonzero(pg.alive(c)):
                 best = 0.0

@@ -79,11 +79,35 @@ class _Search:
         self.tol = tol
         self.lps = 0
         self.failed = 0
+        self._cands: dict[tuple[int, int, int], set[int]] = {}
+
+    def candidates(self, c: int, k: int, p: int) -> set[int]:
+        """Blue's actions (local indices) the backups at a state start from: those of the
+        full-information equilibria there, then every action a lower backup's blue
+        mixture has used."""
+        key = (c, k, p)
+        got = self._cands.get(key)
+        if got is None:
+            pg = self.pg
+            lo0 = pg.game.act_ptr[p]
+            got = set()
+            for sol, ammo in [(pg.capable, pg.model.ammo),
+                              *((s, t.ammo) for s, t in zip(pg.full, pg.model.red_types))]:
+                acts, probs = sol.blue.at(max(ammo - c, 0), k, p)
+                got.update(int(a - lo0) for a in acts[probs > 0])
+            self._cands[key] = got
+        return got
 
     def backup(self, c: int, k: int, p: int, b: NDArray[np.float64]):
         """Back both bounds up at (c, k, p, b); returns the two backups (None if failed)."""
-        lo = lower_backup(self.bounds, c, k, p, b, self.backend)
-        up = upper_backup(self.bounds, c, k, p, b, self.backend)
+        cand = self.candidates(c, k, p)
+        lo = lower_backup(self.bounds, c, k, p, b, self.backend,
+                          np.fromiter(cand, dtype=np.int64))
+        if lo is not None and lo.blue_x is not None:
+            cand.update(int(i) for i in np.flatnonzero(lo.blue_x > FOLLOW_CUTOFF))
+            cand.update(int(i) for i in lo.short)
+        up = upper_backup(self.bounds, c, k, p, b, self.backend,
+                          np.fromiter(cand, dtype=np.int64))
         self.lps += 2
         if lo is None or up is None:
             self.failed += 1
@@ -116,7 +140,9 @@ class _Search:
             # itself rises only at the posteriors of its own split, so those are backed up too
             cands = []
             _, q_of = pg.actions(p)
-            xs = [x for x in (lo.blue_x, up.x) if x is not None]
+            x_up = np.zeros(q_of.size)
+            x_up[up.acts - pg.game.act_ptr[p]] = up.x
+            xs = [x for x in (lo.blue_x, x_up) if x is not None]
             for split in (up.red_weights, lo.weights):
                 if split is None:
                     continue
