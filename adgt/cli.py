@@ -491,7 +491,7 @@ def _cmd_misspecification(args: argparse.Namespace) -> int:
                     + ([f"{es[0]['expected']:.10g}"] if best else []))
     width = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
     for r in [head, *rows]:
-        print("  ".join(x.rjust(w) for x, w in zip(r, width)))
+        print("  ".join(x.rjust(w) for x, w in zip(r, width, strict=False)))
     if best:
         print(f"best single assumption against the prior: {best['assumed']} "
               f"(expected cost {best['expected']:.10g})")

@@ -104,7 +104,7 @@ def typed_random(seed: int, ammo: tuple[int, ...], probs: tuple[float, ...], *,
     spec = dict(m.spec)
     spec["red"] = {"moves": spec["red"]["moves"],
                    "types": [{"name": f"ammo{a}", "probability": p, "ammo": a}
-                             for a, p in zip(ammo, probs)]}
+                             for a, p in zip(ammo, probs, strict=False)]}
     return adgt.Model.from_dict(spec)
 
 

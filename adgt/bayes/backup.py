@@ -218,7 +218,7 @@ def _lower_lp(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float6
     bl = _Builder()
     t_var = bl.var(1, lb=0.0)
     wvar = -np.ones((K, T), dtype=np.int64)
-    for r, t in zip(*np.nonzero(allowed)):
+    for r, t in zip(*np.nonzero(allowed), strict=False):
         wvar[r, t] = bl.var()
     for t in np.flatnonzero(pos):
         cols = wvar[:, t][wvar[:, t] >= 0]
@@ -231,18 +231,18 @@ def _lower_lp(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.float6
         row_cols, row_vals = [t_var], [1.0]
         for r in picks if not pg.is_terminal(int(q)) else ():
             c2, k2, p2 = pg.successor(c, k, int(q), int(r))
-            B, l = bounds.points(c2, k2, p2)
+            B, lv = bounds.points(c2, k2, p2)
             fits = _support(B, allowed[r])
-            B, l = B[fits], l[fits]
-            if not l.size:
+            B, lv = B[fits], lv[fits]
+            if not lv.size:
                 continue
-            lam = bl.var(l.size)
-            idx = np.arange(lam, lam + l.size)
+            lam = bl.var(lv.size)
+            idx = np.arange(lam, lam + lv.size)
             row_cols.append(idx)
-            row_vals.append(-gamma * l)
+            row_vals.append(-gamma * lv)
             for t in np.flatnonzero(allowed[r]):
                 bl.row(bl.ub, [idx, wvar[r, t]], [B[:, t], -1.0], 0.0)
-            blocks.append((int(i), int(r), lam, B, l))
+            blocks.append((int(i), int(r), lam, B, lv))
         t_rows.append(bl.row(bl.ub, row_cols, row_vals, float(pg.cost_down[j, k]) * sb))
     cvec = np.zeros(bl.n)
     cvec[t_var] = -1.0
@@ -280,8 +280,8 @@ def certify_lower(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.fl
     w_low = round_down(w * f[None, :], 1)
     acts, nxt = pg.actions(p)
     cont = np.zeros(acts.size)
-    for i, r, lam, B, l in blocks:
-        cont[i] += certified_hull(sol[lam:lam + l.size], B, l, w_low[r])
+    for i, r, lam, B, lv in blocks:
+        cont[i] += certified_hull(sol[lam:lam + lv.size], B, lv, w_low[r])
     rest = np.setdiff1d(np.arange(acts.size), use)
     picks = np.flatnonzero(w_low.sum(axis=1) > 0)
     for i in rest:  # left out of the LP: the corners' interpolation bounds their next states
@@ -326,7 +326,7 @@ def upper_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.flo
     tvar = {int(t): bl.var(1, lb=-np.inf) for t in np.flatnonzero(pos)}
     # the rows (t, r): sum_j x_j C_j + gamma sum z alpha - t_t <= 0
     rows = {(int(t), int(r)): ([xs, tvar[int(t)]], [pg.cost_up[acts, k], -1.0])
-            for r, t in zip(*np.nonzero(allowed))}
+            for r, t in zip(*np.nonzero(allowed), strict=False)}
     blocks = []
     picks = np.flatnonzero(allowed.any(axis=1))
     for i, q in enumerate(nxt):
@@ -358,7 +358,7 @@ def upper_backup(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.flo
     sol, duals = out
     # the rows' multipliers are red's split of b against the upper bound
     split = np.zeros((K, T))
-    for (t, r), d in zip(rows, duals):
+    for (t, r), d in zip(rows, duals, strict=False):
         split[r, t] = d
     res = certify_upper(bounds, c, k, p, b, sol[x0:x0 + n], sol, blocks, allowed_all,
                         acts, nxt)

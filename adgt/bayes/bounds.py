@@ -33,9 +33,9 @@ from .public_game import PublicGame
 __all__ = ["StateBounds", "BeliefBounds", "certified_hull"]
 
 
-def certified_hull(lam: NDArray[np.float64], B: NDArray[np.float64], l: NDArray[np.float64],
+def certified_hull(lam: NDArray[np.float64], B: NDArray[np.float64], lv: NDArray[np.float64],
                    w: NDArray[np.float64]) -> float:
-    """A proved lower bound of :math:`V(s, w)` from multipliers ``lam`` of the points (B, l).
+    """A proved lower bound of :math:`V(s, w)` from multipliers ``lam`` of the points (B, lv).
 
     ``lam`` is scaled down until :math:`\\sum_m \\lambda_m b_m \\le w` holds in exact
     arithmetic; the result is :math:`\\sum_m \\lambda_m l_m` rounded down.
@@ -52,7 +52,7 @@ def certified_hull(lam: NDArray[np.float64], B: NDArray[np.float64], l: NDArray[
     g = min(1.0, float(np.min(round_down(w[pos] / u[pos], 1))))
     if g <= 0.0:
         return 0.0
-    return float(round_down(g * float(round_down(lam @ np.maximum(l, 0.0), n)), 1))
+    return float(round_down(g * float(round_down(lam @ np.maximum(lv, 0.0), n)), 1))
 
 
 @dataclass
@@ -60,7 +60,7 @@ class StateBounds:
     """The points and alpha-vectors stored at one public state (beyond its corners)."""
 
     B: NDArray[np.float64]
-    l: NDArray[np.float64]
+    lv: NDArray[np.float64]
     alpha: NDArray[np.float64]
     nodes: list[int] = field(default_factory=list)
 
@@ -90,34 +90,34 @@ class BeliefBounds:
             # or of type h - 1: its alpha-vector is its proved cost against every type
             rows = pg.upper_assumed[:, c, k, p, :].copy()
             nodes = list(range(rows.shape[0]))
-            sb = StateBounds(B=np.zeros((0, T)), l=np.zeros(0), alpha=np.array(rows),
+            sb = StateBounds(B=np.zeros((0, T)), lv=np.zeros(0), alpha=np.array(rows),
                              nodes=nodes)
             self.states[key] = sb
         return sb
 
     def points(self, c: int, k: int, p: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """All lower points of the state, corners first: ``(B, l)`` of shapes (m, T), (m,)."""
+        """All lower points of the state, corners first: ``(B, lv)`` of shapes (m, T), (m,)."""
         pg, T = self.pg, self.T
         alive = np.flatnonzero(pg.alive(c))
         B = np.zeros((alive.size, T))
         B[np.arange(alive.size), alive] = 1.0
-        l = pg.lower_corner[c, k, p, alive]
+        lv = pg.lower_corner[c, k, p, alive]
         sb = self.states.get((c, k, p))
-        if sb is not None and sb.l.size:
-            B, l = np.vstack([B, sb.B]), np.concatenate([l, sb.l])
-        return B, l
+        if sb is not None and sb.lv.size:
+            B, lv = np.vstack([B, sb.B]), np.concatenate([lv, sb.lv])
+        return B, lv
 
     def add_point(self, c: int, k: int, p: int, b: NDArray[np.float64], value: float) -> bool:
         """Store a proved point; returns whether it raised the bound at ``b``."""
         sb = self.at(c, k, p)
         if value <= self.lower(c, k, p, b) * (1 + 1e-15):
             return False
-        same = np.flatnonzero(np.all(sb.B == b, axis=1)) if sb.l.size else np.zeros(0, int)
+        same = np.flatnonzero(np.all(b == sb.B, axis=1)) if sb.lv.size else np.zeros(0, int)
         if same.size:
-            sb.l[same[0]] = max(sb.l[same[0]], value)
+            sb.lv[same[0]] = max(sb.lv[same[0]], value)
         else:
             sb.B = np.vstack([sb.B, b])
-            sb.l = np.append(sb.l, value)
+            sb.lv = np.append(sb.lv, value)
         return True
 
     def add_alpha(self, c: int, k: int, p: int, alpha: NDArray[np.float64], node: int) -> bool:
@@ -128,7 +128,7 @@ class BeliefBounds:
         keep = ~np.all(alpha <= sb.alpha, axis=1)
         keep[: 1 + self.T] = True  # the full-information strategies stay
         sb.alpha = np.vstack([sb.alpha[keep], alpha])
-        sb.nodes = [n for n, kp in zip(sb.nodes, keep) if kp] + [node]
+        sb.nodes = [n for n, kp in zip(sb.nodes, keep, strict=False) if kp] + [node]
         return True
 
     # ------------------------------------------------------------------ values
@@ -152,23 +152,23 @@ class BeliefBounds:
         """Proved :math:`L(s, w)` (a small LP over the points)."""
         if self.pg.is_terminal(p):
             return 0.0
-        B, l = self.points(c, k, p)
+        B, lv = self.points(c, k, p)
         pos = w > 0
         use = np.all(B[:, ~pos] == 0, axis=1)
-        B, l = B[use], l[use]
-        if l.size == 0:
+        B, lv = B[use], lv[use]
+        if lv.size == 0:
             return 0.0
         if int(pos.sum()) == 1:  # one type: the best point on its ray
             t = int(np.flatnonzero(pos)[0])
-            i = int(np.argmax(l / B[:, t]))
+            i = int(np.argmax(lv / B[:, t]))
             if w[t] == B[i, t]:  # the point itself: no arithmetic, no rounding
-                return float(max(l[i], 0.0))
-            lam = np.zeros(l.size)
+                return float(max(lv[i], 0.0))
+            lam = np.zeros(lv.size)
             lam[i] = w[t] / B[i, t]
-            return certified_hull(lam, B, l, w)
+            return certified_hull(lam, B, lv, w)
         from scipy.optimize import linprog
 
-        res = linprog(-l, A_ub=B[:, pos].T, b_ub=w[pos], bounds=(0, None), method="highs")
+        res = linprog(-lv, A_ub=B[:, pos].T, b_ub=w[pos], bounds=(0, None), method="highs")
         if res.status != 0:
             return 0.0
-        return certified_hull(res.x, B, l, w)
+        return certified_hull(res.x, B, lv, w)

@@ -104,7 +104,8 @@ class BlueController:
                             ids, probs = node.backup.cont.get((int(i), int(r)),
                                                               (np.zeros(1, int), np.ones(1)))
                             cont = sum(pr * (pg.value_assumed[m, c2, k2, p2, t] if m <= T
-                                             else V[m, t]) for m, pr in zip(ids, probs))
+                                             else V[m, t])
+                                       for m, pr in zip(ids, probs, strict=True))
                         tot += node.backup.x[i] * (pg.game.act_cost[acts[i], k] + gamma * cont)
                     best = max(best, tot)
                 V[n, t] = best

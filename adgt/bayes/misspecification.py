@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..best_response import red_best_response
 from ..certify import inflate_upper
 from ..errors import OptionError
-from ..best_response import red_best_response
 from ..model import Model
 from ..policy import BluePolicy
 from ..result import SolveResult

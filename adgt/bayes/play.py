@@ -57,7 +57,7 @@ class TypedTrajectory:
                            "belief": b, "cost": x}
                           for t, (p, g, c, b, x) in enumerate(zip(
                               self.positions, self.graphs, self.switches, self.beliefs,
-                              self.cost))]}
+                              self.cost, strict=False))]}
 
     def table(self) -> str:
         """The play as an aligned text table, one row per step."""
@@ -67,9 +67,9 @@ class TypedTrajectory:
                  f"{x:.6g}"]
                 for t, (p, g, c, b, x) in enumerate(zip(self.positions, self.graphs,
                                                         self.switches, self.beliefs,
-                                                        self.cost))]
+                                                        self.cost, strict=False))]
         w = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-        lines = ["  ".join(h.rjust(n) for h, n in zip(r, w)) for r in [head, *rows]]
+        lines = ["  ".join(h.rjust(n) for h, n in zip(r, w, strict=False)) for r in [head, *rows]]
         return f"red's type: {self.red_type} (hidden from blue)\n" + "\n".join(lines)
 
 
@@ -112,7 +112,7 @@ def simulate_typed(res: BayesResult, *, seed: int | np.random.Generator | None =
         out["positions"].append(pos)
         out["graphs"].append(graph)
         out["switches"].append(c)
-        out["beliefs"].append({n: float(x) for n, x in zip(names, b)})
+        out["beliefs"].append({n: float(x) for n, x in zip(names, b, strict=False)})
         out["cost"].append(cost)
         if pg.is_terminal(p) or t >= max_steps:
             break

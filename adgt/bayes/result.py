@@ -94,7 +94,7 @@ class BayesResult:
         pg = self.public
         _, k, p = pg.start
         out = []
-        for t, (rt, sol) in enumerate(zip(self.model.red_types, pg.full)):
+        for _t, (rt, sol) in enumerate(zip(self.model.red_types, pg.full, strict=False)):
             out.append({"type": rt.name, "probability": rt.probability, "ammo": rt.ammo,
                         "value_interval": [float(sol.v_lower[rt.ammo, k, p]),
                                            float(sol.v_upper[rt.ammo, k, p])]})
@@ -107,9 +107,10 @@ class BayesResult:
         fi = self.full_information()
         b = self.prior / self.prior.sum()
         T = b.size
-        sum_lo = float(round_down(sum(bi * f["value_interval"][0] for bi, f in zip(b, fi)),
-                                  2 * T))
-        sum_up = float(round_up(sum(bi * f["value_interval"][1] for bi, f in zip(b, fi)),
+        lows = [f["value_interval"][0] for f in fi]
+        ups = [f["value_interval"][1] for f in fi]
+        sum_lo = float(round_down(float(np.dot(b, lows)), 2 * T))
+        sum_up = float(round_up(float(np.dot(b, ups)),
                                 2 * T))
         return max(0.0, float(round_down(lo - sum_up, 1))), max(0.0, float(round_up(up - sum_lo,
                                                                                      1)))
@@ -144,7 +145,8 @@ class BayesResult:
         exp = float(V @ b)
         lo, _ = self.interval()
         public = self.controller.is_public()
-        return {"per_type": {t.name: float(v) for t, v in zip(self.model.red_types, V)},
+        names = [t.name for t in self.model.red_types]
+        return {"per_type": {n: float(v) for n, v in zip(names, V, strict=True)},
                 "expected": exp, "exploitability_at_most": max(0.0, exp - lo),
                 "exact": public,
                 "meaning": "exact: blue's controller is public" if public else
@@ -179,7 +181,7 @@ class BayesResult:
         d = self.to_dict()
         lo, up = d["value_interval"]
         lines = [f"model: {d['model']}", f"discount: {d['discount']!r}",
-                 f"prior: " + ", ".join(f"{k} {v:g}" for k, v in d["prior"].items()),
+                 "prior: " + ", ".join(f"{k} {v:g}" for k, v in d["prior"].items()),
                  f"value interval: [{lo!r}, {up!r}]", f"converged: {d['converged']}"]
         for f in d["full_information"]:
             a, b = f["value_interval"]

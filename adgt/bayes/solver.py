@@ -17,11 +17,11 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
+from .._brackets import value_floor
 from ..errors import OptionError
 from ..model import Model
 from ..shapley import solve
 from ..state_space import JointStateGraph
-from .._brackets import value_floor
 from .backup import BACKENDS, lower_backup, upper_backup
 from .bounds import BeliefBounds
 from .controller import BlueController
@@ -92,7 +92,8 @@ class _Search:
             lo0 = pg.game.act_ptr[p]
             got = set()
             for sol, ammo in [(pg.capable, pg.model.ammo),
-                              *((s, t.ammo) for s, t in zip(pg.full, pg.model.red_types))]:
+                              *((s, t.ammo) for s, t in
+                                zip(pg.full, pg.model.red_types, strict=True))]:
                 acts, probs = sol.blue.at(max(ammo - c, 0), k, p)
                 got.update(int(a - lo0) for a in acts[probs > 0])
             self._cands[key] = got
@@ -225,7 +226,7 @@ def solve_typed(model: Model, *, solver: str = "exact", tol: float = 1e-7,
                        wall_time_s=time.perf_counter() - t0, build_time_s=build,
                        history=history,
                        stats={"linear_programs": search.lps, "failed_backups": search.failed,
-                              "points": sum(s.l.size for s in search.bounds.states.values()),
+                              "points": sum(s.lv.size for s in search.bounds.states.values()),
                               "alpha_vectors": sum(s.alpha.shape[0]
                                                    for s in search.bounds.states.values()),
                               "states_visited": len(search.bounds.states)})
