@@ -819,9 +819,20 @@ def _cmd_report(args: argparse.Namespace) -> int:
                      max_states=args.max_states)
     text = page_html(data)
     _write_text(args.out, text)
+    size = f"{len(text.encode()) / 1024:.0f} KiB"
+    if sol.model.is_typed:  # no state table: the bracket at the prior and the plays
+        print(f"{args.out}: explorer of model '{sol.model.name}' (red's ammo private), "
+              f"{len(data['plays'])} plays with blue's belief, {size}")
+        if not sol.converged:
+            lo, up = sol.interval()
+            print(f"adgt: error: the value bracket did not close within --max-iter "
+                  f"{args.max_iter} search trials: value in [{lo!r}, {up!r}] (the page says "
+                  "so)", file=sys.stderr)
+            return EXIT_UNCERTIFIED
+        return EXIT_OK
     c = data["counts"]
     print(f"{args.out}: explorer of model '{sol.model.name}', {c['embedded']} of {c['total']} "
-          f"states embedded, {len(text.encode()) / 1024:.0f} KiB")
+          f"states embedded, {size}")
     if not sol.converged:
         print(f"adgt: error: {_uncertified(sol, None)} (the page says so)", file=sys.stderr)
         return EXIT_UNCERTIFIED

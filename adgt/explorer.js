@@ -2,14 +2,20 @@
 (function () {
 const D = JSON.parse(document.getElementById("adgt-data").textContent);
 const M = D.model, N = M.nodes.length, K = M.graphs.length, R = M.robots;
+// a typed model (red's ammo private) has its own panels: drop the other kind's
+const TYPED = D.format === "adgt-explorer-typed";
+document.querySelectorAll(TYPED ? ".plain-only" : ".typed-only").forEach(function (e) {
+  e.parentNode.removeChild(e);
+});
 const SVGNS = "http://www.w3.org/2000/svg";
 const BLUE = "#1f5fbf", RED = "#c62828", GOLD = "#ffd54f";
 const posIndex = new Map();  // joint position (key) -> local index
-D.positions.forEach(function (nodes, i) { posIndex.set(posKey(nodes), i); });
+(D.positions || []).forEach(function (nodes, i) { posIndex.set(posKey(nodes), i); });
 let cur = {nodes: [], k: 0, a: 0};
 let shownGraph = null;  // null: the state's graph
 let activeRobot = 0;
 let play = null, playT = 0;
+let typedPlay = 0, typedT = 0;  // the typed page's play and step
 
 function posKey(nodes) {
   const c = nodes.slice();
@@ -47,8 +53,20 @@ function posText(nodes) { return "[" + nodes.map(label).join(", ") + "]"; }
 // ------------------------------------------------------------------ header
 (function header() {
   const h = document.getElementById("head");
-  h.appendChild(el("h1", {}, M.name + ": equilibrium explorer"));
+  h.appendChild(el("h1", {}, M.name + ": equilibrium explorer" +
+    (TYPED ? " (red's ammo private)" : "")));
   if (M.description) h.appendChild(el("p", {}, M.description));
+  if (TYPED) {
+    h.appendChild(el("p", {id: "meta"}, "adgt " + D.adgt_version + " \u00b7 model sha256 " +
+      D.model_hash.slice(0, 16) + " \u00b7 " + R + " robot(s), " + D.types.length +
+      " red types, discount " + g10(M.discount) + " \u00b7 " + D.solver.method + "/" +
+      D.solver.backend + ", " + D.solver.iterations + " trials" +
+      (D.converged ? ", converged" : ", NOT CONVERGED (the bracket did not close)")));
+    h.appendChild(el("p", {id: "prior"}, "prior: " + D.types.map(function (t) {
+      return t.name + " " + g10(t.probability) + " (ammo " + t.ammo + ")";
+    }).join(", ") + "; blue knows only the prior, and sees the switches red makes."));
+    return;
+  }
   const c = D.counts;
   h.appendChild(el("p", {id: "meta"}, "adgt " + D.adgt_version + " \u00b7 model sha256 " +
     D.model_hash.slice(0, 16) + " \u00b7 " + R + " robot(s), ammo " + M.ammo + ", discount " +
@@ -190,6 +208,8 @@ function drawTabs(st) {
   });
 }
 (function drawRed() {
+  if (TYPED) document.getElementById("redgraph-title").textContent =
+    "Red's action graph (every type's moves)";
   const svg = document.getElementById("redgraph");
   const rx = M.graphs.map(function (g) { return Math.max(18, 3.8 * g.length + 8); });
   const big = Math.max.apply(null, rx), r = 50 + big, cx = r + big + 6, cy = r + 24, pts = [];
@@ -223,7 +243,7 @@ function drawTabs(st) {
       "font-size": 12}, M.graphs[k]));
   });
 })();
-(function drawAmmo() {
+function drawAmmo() {
   const C = D.ammo_curve, svg = document.getElementById("ammo");
   const w = 300, h = 170, l = 48, b = 28, t = 10, rr = 10;
   svg.setAttribute("viewBox", "0 0 " + w + " " + h);
@@ -254,13 +274,13 @@ function drawTabs(st) {
     tb.appendChild(tr([String(c.ammo), g10(vals[a]), g10(vals[a] / R),
       "[" + g10(c.lo) + ", " + g10(c.up) + "]"]));
   });
-})();
+}
 function tr(cells, tag) {
   const r = el("tr");
   cells.forEach(function (c) { r.appendChild(el(tag || "td", {}, c)); });
   return r;
 }
-(function drawCompare() {
+function drawCompare() {
   const tb = document.getElementById("compare");
   if (!D.comparison.length) { tb.appendChild(tr(["not computed"])); return; }
   tb.appendChild(tr(["blue", "vs red's best response", "per robot", "vs red's equilibrium"], "th"));
@@ -268,7 +288,7 @@ function tr(cells, tag) {
     const br = c["best-response"];
     tb.appendChild(tr([c.blue, g10(br), br === null ? "n/a" : g10(br / R), g10(c.equilibrium)]));
   });
-})();
+}
 
 // ------------------------------------------------------------------ state picker
 function buildPicker() {
@@ -299,7 +319,9 @@ function markActive() {
   for (let m = 0; m < R; m++)
     document.getElementById("robot-" + m).classList.toggle("on", m === activeRobot && R > 1);
 }
-function clickNode(i) { cur.nodes[activeRobot] = i; stopPlay(); render(); }
+function clickNode(i) {
+  if (TYPED) return;  // the typed page shows the plays' states only
+  cur.nodes[activeRobot] = i; stopPlay(); render(); }
 function goTo(key) {
   const s = fromKey(key);
   cur = s; shownGraph = null; stopPlay(); render();
@@ -313,6 +335,7 @@ function syncPicker() {
 
 // ------------------------------------------------------------------ the state's panels
 function render() {
+  if (TYPED) { renderTyped(); return; }
   syncPicker();
   const key = stateKey(cur);
   const rec = key === null ? undefined : D.states[key];
@@ -425,6 +448,113 @@ function renderPlay() {
     "(the most likely play cycles from here)" : "(stopped before the goal)"]));
 }
 
+
+// ------------------------------------------------------------------ the typed game
+function bracketText(b) { return "[" + b[0].toPrecision(12) + ", " + b[1].toPrecision(12) + "]"; }
+function movesText(moves) {
+  const out = [];
+  moves.forEach(function (row, k) {
+    row.forEach(function (k2) { if (k2 !== k) out.push(M.graphs[k] + "\u2192" + M.graphs[k2]); });
+  });
+  return out.length ? out.join(", ") : "none";
+}
+function drawTyped() {
+  const tb = document.getElementById("types-table");
+  const own = D.types.some(function (t) { return movesText(t.moves) !== movesText(M.red_moves); });
+  const best = D.best_reply;
+  const head = ["type", "probability", "ammo", "full-information bracket"];
+  if (own) head.push("moves");
+  if (best) head.push("red's best reply to blue" + (best.exact ? "" : " (at most)"));
+  tb.appendChild(tr(head, "th"));
+  D.types.forEach(function (t, i) {
+    const cells = [t.name, g10(t.probability), String(t.ammo), bracketText(t.value_interval)];
+    if (own) cells.push(movesText(t.moves));
+    if (best) cells.push(g10(best.per_type[i]));
+    const r = tr(cells);
+    r.dataset.type = t.name;
+    tb.appendChild(r);
+  });
+  const box = document.getElementById("typed-values");
+  const kv = function (id, text) { box.appendChild(el("p", {class: "kv", id: id}, text)); };
+  const b = D.bracket;
+  kv("bayes-value", D.converged ? "value at the prior:   " + g10((b[0] + b[1]) / 2) +
+     (R > 1 ? "  (" + g10((b[0] + b[1]) / 2 / R) + " per robot)" : "") :
+     "value at the prior:   not converged");
+  kv("bayes-bracket", "certified bracket:    " + bracketText(b));
+  kv("voi", "value of information: " + bracketText(D.value_of_information) +
+     "\n    what blue would pay to be told red's type");
+  kv("premium", "worst-type premium:   " + bracketText(D.worst_type_premium) +
+     "\n    what planning for the most capable red costs beyond the Bayesian plan");
+  if (best) kv("best-reply", "red's best reply to blue's strategy, over the prior: " +
+     g10(best.expected) + " (" + best.meaning + ")");
+}
+function buildTypedStepper() {
+  const box = document.getElementById("type-stepper");
+  const s = el("select", {id: "type-play-pick"});
+  D.plays.forEach(function (p, i) {
+    s.appendChild(el("option", {value: String(i)}, "red " + p.name));
+  });
+  s.addEventListener("change", function () { typedPlay = Number(s.value); typedT = 0; shownGraph = null; render(); });
+  box.appendChild(s);
+  [["first", "\u00ab first"], ["back", "\u2039 back"], ["fwd", "next \u203a"],
+   ["last", "last \u00bb"]].forEach(function (b) {
+    const e = el("button", {id: "type-play-" + b[0], title: b[0]}, b[1]);
+    e.addEventListener("click", function () {
+      const n = D.plays[typedPlay].graphs.length - 1;
+      typedT = b[0] === "first" ? 0 : b[0] === "last" ? n :
+        Math.max(0, Math.min(n, typedT + (b[0] === "fwd" ? 1 : -1)));
+      shownGraph = null;
+      render();
+    });
+    box.appendChild(e);
+  });
+  box.appendChild(el("p", {id: "type-play-where", class: "kv"}));
+}
+function renderTyped() {
+  const p = D.plays[typedPlay], t = typedT, n = p.graphs.length - 1;
+  document.getElementById("type-play-pick").value = String(typedPlay);
+  cur = {nodes: p.positions[t].slice(), k: p.graphs[t], a: 0};
+  const where = document.getElementById("type-play-where");
+  where.textContent = "t = " + t + " of " + n + ": positions " + posText(cur.nodes) +
+    ", graph " + M.graphs[cur.k] + ", switches " + p.switches[t] + ", cost so far " +
+    g10(p.cost[t]) + (t === n ? (p.reached_goal ? " (goal)" : " (stopped before the goal)") : "");
+  where.dataset.t = String(t);
+  const bars = document.getElementById("belief-bars");
+  bars.textContent = "";
+  D.types.forEach(function (ty, i) {
+    const q = p.beliefs[t][i];
+    const row = el("div", {class: "bar", "data-type": ty.name, "data-prob": q});
+    row.appendChild(el("span", {class: "n type"}, ty.name +
+      (ty.name === p.red_type ? " (true)" : "")));
+    row.appendChild(el("span", {class: "b belief", style: "width:" + Math.round(160 * q) + "px"}));
+    row.appendChild(el("span", {class: "q"}, q.toFixed(6)));
+    bars.appendChild(row);
+  });
+  const tb = document.getElementById("type-play-table");
+  tb.textContent = "";
+  tb.appendChild(tr(["t", "positions", "graph", "switches"].concat(
+    D.types.map(function (ty) { return "b(" + ty.name + ")"; }), ["cost"]), "th"));
+  for (let i = 0; i <= n; i++) {
+    const r = tr([String(i), posText(p.positions[i]), M.graphs[p.graphs[i]],
+      String(p.switches[i])].concat(p.beliefs[i].map(function (q) { return q.toFixed(4); }),
+      [g10(p.cost[i])]));
+    if (i === t) r.className = "cur";
+    r.style.cursor = "pointer";
+    r.addEventListener("click", function () { typedT = i; shownGraph = null; render(); });
+    tb.appendChild(r);
+  }
+  drawTabs(cur);
+  drawGraph(cur, null);
+}
+// a link can open a step of a play: game.html#play=1&t=3
+function openTypedHash() {
+  const h = new URLSearchParams(location.hash.slice(1));
+  typedPlay = h.has("play") && D.plays[Number(h.get("play"))] ? Number(h.get("play")) : 0;
+  typedT = Math.max(0, Math.min(D.plays[typedPlay].graphs.length - 1, Number(h.get("t")) || 0));
+  shownGraph = null;
+  render();
+}
+
 // a link can open a state or a step of a play: game.html#state=5,0,0 or #play=1&t=3
 function openHash() {
   const h = new URLSearchParams(location.hash.slice(1));
@@ -439,9 +569,18 @@ function openHash() {
     goTo(D.start);
   }
 }
-buildPicker();
-buildStepper();
-openHash();
-window.addEventListener("hashchange", openHash);
+if (TYPED) {
+  drawTyped();
+  buildTypedStepper();
+  openTypedHash();
+  window.addEventListener("hashchange", openTypedHash);
+} else {
+  drawAmmo();
+  drawCompare();
+  buildPicker();
+  buildStepper();
+  openHash();
+  window.addEventListener("hashchange", openHash);
+}
 document.body.dataset.ready = "1";
 })();

@@ -29,6 +29,14 @@ every state of a game with at most ``max_states`` states. A state takes 200-300 
 page, so the default limit keeps a page under about 6 MB (measured sizes:
 ``docs/performance.md``). The page states the adgt version and the SHA-256 of the model
 (:func:`model_hash`).
+
+Typed models (``red.types``: blue does not know red's ammo; :class:`adgt.bayes.BayesResult`)
+get their own page, :func:`typed_page_data`: the model and the prior, the proved Bayesian
+bracket at the prior, each type's full-information bracket, the value of information and the
+worst-type premium, red's exact best reply to blue's strategy, and sampled plays
+(:func:`adgt.bayes.play.simulate_typed`, chance's draw fixed to each type in turn) with blue's
+belief over the types at every step. Its value lives on the belief simplex, so no per-state
+table is embedded.
 """
 
 from __future__ import annotations
@@ -41,7 +49,7 @@ import os
 from collections.abc import Iterable
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,8 +58,11 @@ from .errors import OptionError
 from .result import SolveResult
 from .state_space import STRATEGY_CUTOFF
 
+if TYPE_CHECKING:
+    from .bayes.result import BayesResult
+
 __all__ = ["MAX_STATES", "model_hash", "reachable_states", "most_likely_play",
-           "page_data", "page_html", "write_html"]
+           "page_data", "typed_page_data", "page_html", "write_html"]
 
 #: Default cap on the states a page embeds (200-300 bytes each: about 6 MB at most).
 MAX_STATES = 20_000
@@ -154,15 +165,16 @@ def _comparison(sol: SolveResult) -> list[dict]:
     return rows
 
 
-def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
+def page_data(sol: SolveResult | BayesResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
               max_steps: int = 200, all_states: bool = False, compare: bool = True,
               max_states: int | None = None) -> dict:
     """Everything the explorer page shows, as JSON-safe data.
 
     Parameters
     ----------
-    sol : SolveResult
-        The solved game.
+    sol : SolveResult or BayesResult
+        The solved game; a typed model's result is handed to :func:`typed_page_data` (with
+        ``seeds``, ``max_steps`` and ``compare``).
     seeds : iterable of int
         Seeds of the sampled plays (:func:`adgt.simulation.simulate` of the equilibrium).
     max_steps : int
@@ -189,9 +201,16 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
     Raises
     ------
     OptionError
-        For ``all_states`` on a game with more than ``max_states`` states, or a bad
-        ``max_steps`` or ``max_states``.
+        For ``all_states`` on a game with more than ``max_states`` states (or on a typed
+        model), or a bad ``max_steps`` or ``max_states``.
     """
+    if sol.model.is_typed:
+        if all_states:
+            raise OptionError("all_states: a model with red.types has a value per state and "
+                              "belief; its page shows the bracket at the prior and the plays")
+        if max_states is not None:
+            _check_page_options(sol.public.game, max_steps, max_states, False)
+        return typed_page_data(sol, seeds=seeds, max_steps=max_steps, compare=compare)
     cap = _check_page_options(sol.game, max_steps, max_states, all_states)
     game, model = sol.game, sol.model
     plays = _plays(sol, seeds, max_steps)
@@ -211,7 +230,7 @@ def page_data(sol: SolveResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
         "format": "adgt-explorer",
         "adgt_version": __version__,
         "model_hash": model_hash(model),
-        "model": _model_data(sol),
+        "model": _model_data(model, game),
         "converged": bool(sol.converged),
         "solver": {"method": sol.method, "backend": sol.solver, "tolerance": sol.tol,
                    "relative_gap": float(sol.gap), "iterations": int(sol.num_iter)},
@@ -315,11 +334,11 @@ def _state_entries(sol: SolveResult, chosen: list[tuple[int, int, int]],
     return states
 
 
-def _model_data(sol: SolveResult) -> dict:
-    """The model as the page draws it: nodes, graphs, weighted edges, red's moves, layout."""
+def _model_data(model: Any, game: Any) -> dict:
+    """The model as the page draws it: nodes, graphs, weighted edges, red's moves (every
+    type's, for a typed model), layout."""
     from .plots import node_layout
 
-    model = sol.model
     pos = node_layout(model)
     return {
         "name": model.name, "description": (model.description or "").strip(),
@@ -329,14 +348,100 @@ def _model_data(sol: SolveResult) -> dict:
                   zip(model.edges.tolist(), model.weights.tolist(), strict=True)],
         "red_moves": [list(map(int, r)) for r in model.red_moves],
         "robots": int(model.robots), "ammo": int(model.ammo),
-        "discount": float(model.discount), "reduced": bool(sol.game.reduced),
+        "discount": float(model.discount), "reduced": bool(game.reduced),
         "layout": [list(pos[i]) for i in range(model.num_nodes)],
     }
 
 
+def _bracket(b: tuple[float, float]) -> list[float]:
+    return [float(b[0]), float(b[1])]
+
+
+def typed_page_data(res: BayesResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
+                    max_steps: int = 200, compare: bool = True) -> dict:
+    """Everything the explorer page of a typed model shows, as JSON-safe data.
+
+    Parameters
+    ----------
+    res : BayesResult
+        The solved typed game (:func:`adgt.solve` on a model with ``red.types``).
+    seeds : iterable of int
+        For each seed, one play per type (:func:`adgt.bayes.play.simulate_typed` with chance's
+        draw fixed to that type), in the types' order.
+    max_steps : int
+        Cap on the length of each play.
+    compare : bool
+        Compute red's exact best reply to blue's strategy, per type
+        (:meth:`~adgt.bayes.BayesResult.check`).
+
+    Returns
+    -------
+    dict
+        ``format`` ``"adgt-explorer-typed"``, the ``model`` (as the plain page's), ``types``
+        (name, probability, ammo, moves, ``value_interval``: the full-information bracket),
+        ``bracket`` (the proved Bayesian bracket at the prior), ``value_of_information`` and
+        ``worst_type_premium`` (proved brackets), ``best_reply`` (or ``None``) and ``plays``:
+        ``{"name", "red_type", "seed", "positions": [[node, ...], ...], "graphs",
+        "switches", "beliefs": [[b per type], ...], "cost", "reached_goal"}``.
+
+    Raises
+    ------
+    OptionError
+        For a bad ``max_steps``.
+    """
+    from .bayes.play import simulate_typed
+
+    if not (isinstance(max_steps, int) and max_steps >= 1):
+        raise OptionError(f"max_steps: must be an integer >= 1, got {max_steps!r}")
+    model, pg = res.model, res.public
+    names = [t.name for t in model.red_types]
+    full = {f["type"]: f for f in res.full_information()}
+    types = [{"name": t.name, "probability": float(t.probability), "ammo": int(t.ammo),
+              "moves": [list(map(int, r)) for r in t.moves],
+              "value_interval": _bracket(full[t.name]["value_interval"])}
+             for t in model.red_types]
+    plays = []
+    for seed in seeds:
+        for name in names:
+            run = simulate_typed(res, seed=int(seed), red_type=name, max_steps=max_steps)
+            plays.append({"name": f"{name}, seed {int(seed)}", "red_type": name,
+                          "seed": int(seed),
+                          "positions": [[model.node_index(x) for x in pos]
+                                        for pos in run.positions],
+                          "graphs": [model.graph_index(g) for g in run.graphs],
+                          "switches": [int(c) for c in run.switches],
+                          "beliefs": [[float(b[n]) for n in names] for b in run.beliefs],
+                          "cost": [float(x) for x in run.cost],
+                          "reached_goal": bool(run.reached_goal)})
+    best = None
+    if compare and res.converged:
+        chk = res.check()
+        best = {"per_type": [_num(chk["per_type"][n]) for n in names],
+                "expected": _num(chk["expected"]), "exact": bool(chk["exact"]),
+                "meaning": chk["meaning"]}
+    _, k0, p0 = pg.start
+    return {
+        "format": "adgt-explorer-typed",
+        "adgt_version": __version__,
+        "model_hash": model_hash(model),
+        "model": _model_data(model, pg.game),
+        "converged": bool(res.converged),
+        "solver": {"method": res.method, "backend": res.solver, "tolerance": res.tol,
+                   "iterations": int(res.num_iter), "seconds": float(res.wall_time_s)},
+        "start": {"positions": pg.game.positions[p0].tolist(), "graph": int(k0)},
+        "types": types,
+        "bracket": _bracket(res.interval()),
+        "value_of_information": _bracket(res.value_of_information()),
+        "worst_type_premium": _bracket(res.worst_type_premium()),
+        "best_reply": best,
+        "plays": plays,
+    }
+
+
 def page_html(data: dict) -> str:
-    """The explorer page for :func:`page_data`'s ``data``: one HTML document, no external
-    resources (the template, style and script are ``adgt/explorer.{html,css,js}``)."""
+    """The explorer page for :func:`page_data`'s (or :func:`typed_page_data`'s) ``data``: one
+    HTML document, no external resources (the template, style and script are
+    ``adgt/explorer.{html,css,js}``)."""
     payload = json.dumps(data, separators=(",", ":"), allow_nan=False)
     payload = payload.replace("<", "\\u003c")  # no "</script>" or "<!--" in the embedded JSON
     title = html.escape(f"{data['model']['name']}: equilibrium explorer (adgt)")
@@ -346,8 +451,10 @@ def page_html(data: dict) -> str:
             .replace("@JS@", page["js"]).replace("@DATA@", payload))
 
 
-def write_html(sol: SolveResult, path: str | os.PathLike[str], **options: Any) -> Path:
-    """Write the explorer page of a solved game to ``path`` (``options``: :func:`page_data`).
+def write_html(sol: SolveResult | BayesResult, path: str | os.PathLike[str],
+               **options: Any) -> Path:
+    """Write the explorer page of a solved game, plain or typed, to ``path`` (``options``:
+    :func:`page_data`).
 
     Returns
     -------

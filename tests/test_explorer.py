@@ -211,3 +211,75 @@ def test_cli_report_from_model_and_from_saved_solution(tmp_path, capsys) -> None
     bad.write_text('{"format": "something"}')
     assert main(["report", str(bad), "--out", str(out2)]) == 2
     assert "format: not an adgt solution" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- the typed game
+@pytest.fixture(scope="module")
+def unknown_ammo():
+    """The hand-solved typed game: V = 4.5 at q = 0.25, full information 2 and 16/3."""
+    return adgt.solve(adgt.load_model(ROOT / "models" / "unknown-ammo.yaml"))
+
+
+def test_typed_page_has_the_proved_numbers(tmp_path, unknown_ammo) -> None:
+    res = unknown_ammo
+    path = res.to_html(tmp_path / "typed.html", seeds=[0])
+    text = path.read_text()
+    assert text.count("<script") == 2 and text.count("</script>") == 2
+    assert set(re.findall(r"https?://[^\s\"'<>)]+", text)) == {"http://www.w3.org/2000/svg"}
+    assert "<link" not in text and "src=" not in text
+    data = json.loads(DATA.search(text).group(1))
+    assert data["format"] == "adgt-explorer-typed" and data["converged"]
+    assert data["model_hash"] == explorer.model_hash(res.model)
+    assert data["bracket"] == list(res.interval())
+    assert data["bracket"][0] <= 4.5 <= data["bracket"][1]
+    assert data["value_of_information"] == list(res.value_of_information())
+    assert data["value_of_information"][0] <= 5 / 3 <= data["value_of_information"][1]
+    assert data["worst_type_premium"] == list(res.worst_type_premium())
+    assert data["worst_type_premium"][0] <= 5 / 6 <= data["worst_type_premium"][1]
+    assert [(t["name"], t["probability"], t["ammo"]) for t in data["types"]] == \
+        [("unarmed", 0.75, 0), ("armed", 0.25, 1)]
+    full = res.full_information()
+    assert [t["value_interval"] for t in data["types"]] == [f["value_interval"] for f in full]
+    lo, up = data["types"][1]["value_interval"]
+    assert lo <= 16 / 3 <= up
+    check = res.check()
+    assert data["best_reply"]["per_type"] == [check["per_type"]["unarmed"],
+                                              check["per_type"]["armed"]]
+    assert data["best_reply"]["expected"] == check["expected"]
+
+
+def test_typed_plays_are_those_of_simulate_typed(unknown_ammo) -> None:
+    from adgt.bayes.play import simulate_typed
+
+    res = unknown_ammo
+    model = res.model
+    data = explorer.page_data(res, seeds=[3, 5], compare=False)
+    assert data["best_reply"] is None
+    assert [(p["red_type"], p["seed"]) for p in data["plays"]] == \
+        [("unarmed", 3), ("armed", 3), ("unarmed", 5), ("armed", 5)]
+    for play in data["plays"]:
+        run = simulate_typed(res, seed=play["seed"], red_type=play["red_type"], max_steps=200)
+        assert [tuple(model.nodes[i] for i in pos) for pos in play["positions"]] == \
+            [tuple(p) for p in run.positions]
+        assert [model.graphs[k] for k in play["graphs"]] == run.graphs
+        assert play["switches"] == run.switches and play["cost"] == run.cost
+        assert play["beliefs"] == [[b["unarmed"], b["armed"]] for b in run.beliefs]
+        assert play["reached_goal"] == run.reached_goal
+    # blue goes to a; the armed type storms, and the storm tells blue the type
+    armed = data["plays"][1]
+    assert armed["beliefs"][0] == [0.75, 0.25] and armed["beliefs"][1] == [0.0, 1.0]
+    assert armed["switches"] == [0, 1, 1] and armed["cost"][-1] == 12.0
+
+
+def test_typed_page_options_and_cli(tmp_path, capsys, unknown_ammo) -> None:
+    with pytest.raises(OptionError, match="all_states: a model with red.types"):
+        explorer.page_data(unknown_ammo, all_states=True)
+    with pytest.raises(OptionError, match="max_steps: must be an integer >= 1"):
+        explorer.page_data(unknown_ammo, max_steps=0)
+    out = tmp_path / "typed.html"
+    model = str(ROOT / "models" / "unknown-ammo.yaml")
+    assert main(["report", model, "--out", str(out), "--seeds", "1"]) == 0
+    assert "(red's ammo private), 2 plays with blue's belief" in capsys.readouterr().out
+    data = json.loads(DATA.search(out.read_text()).group(1))
+    assert data["bracket"] == list(unknown_ammo.interval())
+    assert [p["seed"] for p in data["plays"]] == [1, 1]

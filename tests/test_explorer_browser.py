@@ -191,3 +191,60 @@ def test_pick_a_state_step_a_play_and_click(browser, ten_nodes, tmp_path) -> Non
         assert sorted(shown) == sorted(str(x) for x in row["positions"])
         assert f"graph {row['graph']}, ammo {row['ammo']}" in status
     assert _console_errors(browser) == []
+
+
+def test_typed_page_shows_the_brackets_and_the_belief_along_a_play(browser, tmp_path) -> None:
+    from selenium.webdriver.support.ui import Select
+
+    from adgt.bayes.play import simulate_typed
+
+    res = adgt.solve(adgt.load_model(ROOT / "models" / "unknown-ammo.yaml"))
+    path = res.to_html(tmp_path / "typed.html", seeds=[0])
+    _open(browser, path)
+    assert _console_errors(browser) == []
+
+    def text(id_: str) -> str:
+        return browser.find_element("id", id_).text
+
+    def bracket(b) -> str:  # as the page writes it (JavaScript's toPrecision(12))
+        return f"[{b[0]:#.12g}, {b[1]:#.12g}]"
+
+    assert text("bayes-bracket").split(":", 1)[1].strip() == bracket(res.interval())
+    assert text("voi").split(":", 1)[1].split("\n")[0].strip() == \
+        bracket(res.value_of_information())
+    assert text("premium").split(":", 1)[1].split("\n")[0].strip() == \
+        bracket(res.worst_type_premium())
+    rows = browser.find_elements("css selector", "#types-table tr[data-type]")
+    assert [r.get_attribute("data-type") for r in rows] == ["unarmed", "armed"]
+    for row, f in zip(rows, res.full_information(), strict=True):
+        assert bracket(f["value_interval"]) in row.text
+
+    def bars() -> list[tuple[str, float]]:
+        return [(b.get_attribute("data-type"), float(b.get_attribute("data-prob")))
+                for b in browser.find_elements("css selector", "#belief-bars .bar")]
+
+    # step the armed type's play: the storm at t = 1 tells blue the type
+    run = simulate_typed(res, seed=0, red_type="armed", max_steps=200)
+    Select(browser.find_element("id", "type-play-pick")).select_by_visible_text(
+        "red armed, seed 0")
+    browser.find_element("id", "type-play-first").click()
+    seen = []
+    for t in range(len(run.graphs)):
+        if t:
+            browser.find_element("id", "type-play-fwd").click()
+        where = browser.find_element("id", "type-play-where")
+        assert where.get_attribute("data-t") == str(t)
+        assert f"graph {run.graphs[t]}, switches {run.switches[t]}" in where.text
+        assert f"cost so far {run.cost[t]:.10g}" in where.text
+        assert bars() == list(run.beliefs[t].items())
+        robot = run.positions[t][0]
+        fill = browser.find_element("css selector", f'#graph g.node[data-node="{robot}"] '
+                                    "ellipse").get_attribute("fill")
+        assert fill in ("#cfe0ff", "#ffd54f")  # the robot's node (gold: the goal)
+        seen.append(bars())
+    assert seen[0] == [("unarmed", 0.75), ("armed", 0.25)]
+    assert seen[1] == [("unarmed", 0.0), ("armed", 1.0)]
+    browser.find_element("id", "type-play-back").click()
+    assert browser.find_element("id", "type-play-where").get_attribute("data-t") == \
+        str(len(run.graphs) - 2)
+    assert _console_errors(browser) == []

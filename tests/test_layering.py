@@ -68,6 +68,7 @@ LAZY_UPWARD: dict[tuple[str, str], str] = {
     ("model", "display"): "Model._repr_html_: the Jupyter view draws with plots",
     ("result", "display"): "SolveResult._repr_html_: the Jupyter view",
     ("result", "explorer"): "SolveResult.to_html: a thin wrapper of explorer.write_html",
+    ("bayes.result", "explorer"): "BayesResult.to_html: a thin wrapper of explorer.write_html",
     ("result", "tables"): "SolveResult.to_frame: a thin wrapper of tables.to_frame",
 }
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -192,6 +194,19 @@ class BayesResult:
         lines.append(f"solver: {s['method']}, {s['iterations']} trials, "
                      f"{s['linear_programs']} LPs, {s['seconds']:.3f} s")
         return "\n".join(lines)
+
+    def to_html(self, path: str | os.PathLike[str], **options: Any) -> Path:
+        """Write the equilibrium explorer of the typed game, one self-contained HTML page, to
+        ``path``: the bracket at the prior, the per-type brackets, the value of information,
+        the worst-type premium and sampled plays with blue's belief.
+
+        A thin wrapper of :func:`adgt.explorer.write_html` (``options``: ``seeds``,
+        ``max_steps``, ``compare`` of :func:`adgt.explorer.typed_page_data`); returns the path
+        written.
+        """
+        from ..explorer import write_html  # the explorer builds on this module
+
+        return write_html(self, path, **options)
 
     def __repr__(self) -> str:
         lo, up = self.interval()
