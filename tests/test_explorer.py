@@ -283,3 +283,33 @@ def test_typed_page_options_and_cli(tmp_path, capsys, unknown_ammo) -> None:
     data = json.loads(DATA.search(out.read_text()).group(1))
     assert data["bracket"] == list(unknown_ammo.interval())
     assert [p["seed"] for p in data["plays"]] == [1, 1]
+
+
+def unclosed_typed():
+    """A typed game stopped before its first search trial (the bracket is proved, not closed),
+    with a third type that has its own moves (it may storm from calm only)."""
+    from adgt.bayes import solve_typed
+
+    spec = adgt.load_model(ROOT / "models" / "unknown-ammo.yaml").to_dict()
+    spec["red"]["types"][0]["probability"] = 0.5
+    spec["red"]["types"].append({"name": "stormy", "probability": 0.25, "ammo": 2,
+                                 "moves": {"calm": ["storm"]}})
+    return solve_typed(adgt.Model.from_dict(spec), time_limit=1e-9)
+
+
+def test_typed_page_of_an_unclosed_bracket(tmp_path, capsys, monkeypatch) -> None:
+    import adgt.cli
+
+    res = unclosed_typed()
+    assert not res.converged
+    data = explorer.page_data(res, seeds=[0])
+    assert not data["converged"] and data["best_reply"] is None  # checked once it closes
+    assert data["bracket"] == list(res.interval())
+    assert [t["moves"] for t in data["types"]][1:] == [[[0, 1], [0, 1]], [[0, 1], [1]]]
+    monkeypatch.setattr(adgt.cli, "solve_from_args", lambda args: res)
+    out = tmp_path / "unclosed.html"
+    model = str(ROOT / "models" / "unknown-ammo.yaml")
+    assert main(["report", model, "--out", str(out)]) == adgt.cli.EXIT_UNCERTIFIED
+    err = capsys.readouterr().err
+    assert "the value bracket did not close" in err and "(the page says so)" in err
+    assert json.loads(DATA.search(out.read_text()).group(1))["converged"] is False

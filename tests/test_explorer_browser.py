@@ -248,3 +248,18 @@ def test_typed_page_shows_the_brackets_and_the_belief_along_a_play(browser, tmp_
     assert browser.find_element("id", "type-play-where").get_attribute("data-t") == \
         str(len(run.graphs) - 2)
     assert _console_errors(browser) == []
+
+
+def test_typed_page_of_an_unclosed_bracket_says_so(browser, tmp_path) -> None:
+    from test_explorer import unclosed_typed
+
+    path = unclosed_typed().to_html(tmp_path / "unclosed.html", seeds=[0])
+    _open(browser, path)
+    assert "NOT CONVERGED" in browser.find_element("id", "meta").text
+    assert browser.find_element("id", "bayes-value").text.endswith("not converged")
+    head = browser.find_element("css selector", "#types-table tr").text
+    assert "moves" in head and "best reply" not in head
+    stormy = browser.find_element("css selector", '#types-table tr[data-type="stormy"]').text
+    assert "calm\u2192storm" in stormy and "storm\u2192calm" not in stormy
+    assert len(browser.find_elements("css selector", "#belief-bars .bar")) == 3
+    assert _console_errors(browser) == []
