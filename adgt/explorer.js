@@ -4,6 +4,7 @@ const D = JSON.parse(document.getElementById("adgt-data").textContent);
 const M = D.model, N = M.nodes.length, K = M.graphs.length, R = M.robots;
 // a typed model (red's ammo private) has its own panels: drop the other kind's
 const TYPED = D.format === "adgt-explorer-typed";
+if (TYPED) document.body.classList.add("typed");
 document.querySelectorAll(TYPED ? ".plain-only" : ".typed-only").forEach(function (e) {
   e.parentNode.removeChild(e);
 });
