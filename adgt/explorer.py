@@ -33,10 +33,11 @@ page, so the default limit keeps a page under about 6 MB (measured sizes:
 Typed models (``red.types``: blue does not know red's ammo; :class:`adgt.bayes.BayesResult`)
 get their own page, :func:`typed_page_data`: the model and the prior, the proved Bayesian
 bracket at the prior, each type's full-information bracket, the value of information and the
-worst-type premium, red's exact best reply to blue's strategy, and sampled plays
-(:func:`adgt.bayes.play.simulate_typed`, chance's draw fixed to each type in turn) with blue's
-belief over the types at every step. Its value lives on the belief simplex, so no per-state
-table is embedded.
+worst-type premium, red's best reply to blue's strategy per type (exact when blue's
+controller is public, an upper bound otherwise: :meth:`~adgt.bayes.BayesResult.check`), and
+sampled plays (:func:`adgt.bayes.play.simulate_typed`, chance's draw fixed to each type in
+turn) with blue's belief over the types at every step. Its value lives on the belief simplex,
+so no per-state table is embedded.
 """
 
 from __future__ import annotations
@@ -208,7 +209,7 @@ def page_data(sol: SolveResult | BayesResult, *, seeds: Iterable[int] = _DEFAULT
         if all_states:
             raise OptionError("all_states: a model with red.types has a value per state and "
                               "belief; its page shows the bracket at the prior and the plays")
-        if max_states is not None:
+        if max_states is not None:  # a bad value is refused, though no state is embedded
             _check_page_options(sol.public.game, max_steps, max_states, False)
         return typed_page_data(sol, seeds=seeds, max_steps=max_steps, compare=compare)
     cap = _check_page_options(sol.game, max_steps, max_states, all_states)
@@ -371,13 +372,14 @@ def typed_page_data(res: BayesResult, *, seeds: Iterable[int] = _DEFAULT_SEEDS,
     max_steps : int
         Cap on the length of each play.
     compare : bool
-        Compute red's exact best reply to blue's strategy, per type
-        (:meth:`~adgt.bayes.BayesResult.check`).
+        Compute red's best reply to blue's strategy, per type
+        (:meth:`~adgt.bayes.BayesResult.check`), once the bracket has closed.
 
     Returns
     -------
     dict
-        ``format`` ``"adgt-explorer-typed"``, the ``model`` (as the plain page's), ``types``
+        ``format`` ``"adgt-explorer-typed"``, the ``model`` (as the plain page's), ``start``
+        (positions as node indices, graph), ``types``
         (name, probability, ammo, moves, ``value_interval``: the full-information bracket),
         ``bracket`` (the proved Bayesian bracket at the prior), ``value_of_information`` and
         ``worst_type_premium`` (proved brackets), ``best_reply`` (or ``None``) and ``plays``:
