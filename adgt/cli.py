@@ -218,6 +218,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             raise OptionError(f"--states: expected a file name ending in .csv or .parquet, "
                               f"got {states!r}")
     sol = solve_from_args(args)
+    if sol.model.is_typed:
+        return _report_typed(sol, args)
     if states is not None:
         from .tables import write_states
 
@@ -253,6 +255,31 @@ def _cmd_solve(args: argparse.Namespace) -> int:
             print(f"goal reached:    probability {check.goal_probability:.12g}")
     if not sol.converged:
         print(f"adgt: error: {_uncertified(sol, args.max_iter)}", file=sys.stderr)
+        return EXIT_UNCERTIFIED
+    return EXIT_OK
+
+
+def _report_typed(sol, args: argparse.Namespace) -> int:
+    """Print the result of a model with red.types (blue does not know red's ammo)."""
+    if getattr(args, "states", None) is not None:
+        raise OptionError("--states: a model with red.types has a value per state and belief; "
+                          "the state table is for full-information models")
+    check = None if not sol.converged or getattr(args, "no_check", False) else sol.check()
+    if args.json:
+        d = sol.to_dict()
+        if check is not None:
+            d["red_best_reply"] = check
+        print(to_json(d))
+    else:
+        print(sol.summary())
+        if check is not None:
+            rows = ", ".join(f"{t} {v!r}" for t, v in check["per_type"].items())
+            print(f"red's best replies to blue's strategy: {rows}; over the prior "
+                  f"{check['expected']!r} ({check['meaning']})")
+    if not sol.converged:
+        lo, up = sol.interval()
+        print(f"adgt: error: the value bracket did not close within --max-iter "
+              f"{args.max_iter} search trials: value in [{lo!r}, {up!r}]", file=sys.stderr)
         return EXIT_UNCERTIFIED
     return EXIT_OK
 
@@ -440,12 +467,68 @@ def _add_evaluate(sub) -> None:
     _add_model_options(p)
     _add_solver_options(p)
     _add_policy_options(p, "security", "best-response")
+    p.add_argument("--assume-ammo", metavar="LIST", default=None,
+                   help="instead: the mis-specification table. Blue plays the equilibrium for "
+                   "each assumed ammo in LIST (comma-separated, or 'all'), red of every true "
+                   "ammo (a typed model: every type) replies best; exact costs at the start")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _parse_ammo_list(text: str) -> list[int] | None:
+    """``--assume-ammo``: 'all' (None) or comma-separated integers >= 0."""
+    if text.strip() == "all":
+        return None
+    try:
+        out = [int(x) for x in text.split(",")]
+    except ValueError:
+        out = [-1]
+    if any(a < 0 for a in out):
+        raise OptionError(f"--assume-ammo: expected 'all' or integers >= 0 separated by "
+                          f"commas, got {text!r}")
+    return out
+
+
+def _cmd_misspecification(args: argparse.Namespace) -> int:
+    """``adgt evaluate --assume-ammo``: blue plans for an assumed ammo, red replies best."""
+    from .bayes.misspecification import best_assumption, misspecification_table
+
+    model = load_with_overrides(args)
+    assumed = _parse_ammo_list(args.assume_ammo)
+    if not model.is_typed and assumed is not None:
+        bad = [a for a in assumed if a > model.ammo]
+        if bad:
+            raise OptionError(f"--assume-ammo: {bad[0]} is above the model's ammo "
+                              f"{model.ammo}")
+    with _as_flag("assumed", "--assume-ammo"):
+        table = misspecification_table(model, assumed=assumed, solver=args.solver,
+                                       tol=args.tol)
+    best = best_assumption(table)
+    if args.json:
+        print(to_json({"model": model.name, "table": table, "best_assumption": best}))
+        return EXIT_OK
+    print(f"model: {model.name}: blue plays the equilibrium for the assumed ammo, red of the "
+          "true ammo replies best (exact cost at the start)")
+    trues = list(dict.fromkeys(e["true"] for e in table))
+    head = ["assumed \\ true", *map(str, trues)] + (["expected"] if best else [])
+    rows = []
+    for a in dict.fromkeys(e["assumed"] for e in table):
+        es = [e for e in table if e["assumed"] == a]
+        rows.append([str(a), *(f"{e['cost']:.10g}" for e in es)]
+                    + ([f"{es[0]['expected']:.10g}"] if best else []))
+    width = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    for r in [head, *rows]:
+        print("  ".join(x.rjust(w) for x, w in zip(r, width, strict=False)))
+    if best:
+        print(f"best single assumption against the prior: {best['assumed']} "
+              f"(expected cost {best['expected']:.10g})")
+    return EXIT_OK
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .evaluation import evaluate
 
+    if args.assume_ammo is not None:
+        return _cmd_misspecification(args)
     try:
         game, blue, red = _policies_from_args(args)
     except _Uncertified as exc:
@@ -486,6 +569,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise OptionError(f"--runs: must be an integer >= 1, got {args.runs}")
     if args.max_steps < 1:
         raise OptionError(f"--max-steps: must be an integer >= 1, got {args.max_steps}")
+    if load_with_overrides(args).is_typed:
+        return _simulate_typed(args)
     try:
         game, blue, red = _policies_from_args(args)
     except _Uncertified as exc:
@@ -501,6 +586,27 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         d["expected_cost_per_robot"] = mc.mean / game.model.robots
         d["goal_probability"] = mc.goal_fraction
         print(to_json(d) if args.json else mc.summary())
+    return EXIT_OK
+
+
+def _simulate_typed(args: argparse.Namespace) -> int:
+    """``adgt simulate`` on a model with red.types: one play with blue's belief."""
+    from .bayes.play import simulate_typed
+
+    if args.runs != 1:
+        raise OptionError("--runs: a model with red.types is simulated one play at a time "
+                          "(its trajectory shows blue's belief)")
+    if args.blue != "equilibrium" or args.red != "equilibrium":
+        raise OptionError("--blue/--red: a model with red.types plays its equilibrium "
+                          "(blue's controller, red's type-dependent strategy)")
+    sol = solve_from_args(args)
+    if not sol.converged:
+        lo, up = sol.interval()
+        print(f"adgt: error: the value bracket did not close: value in [{lo!r}, {up!r}]",
+              file=sys.stderr)
+        return EXIT_UNCERTIFIED
+    run = simulate_typed(sol, seed=args.seed, max_steps=args.max_steps)
+    print(to_json(run.to_dict()) if args.json else run.table())
     return EXIT_OK
 
 
@@ -795,9 +901,20 @@ def _cmd_report(args: argparse.Namespace) -> int:
                      max_states=args.max_states)
     text = page_html(data)
     _write_text(args.out, text)
+    size = f"{len(text.encode()) / 1024:.0f} KiB"
+    if sol.model.is_typed:  # no state table: the bracket at the prior and the plays
+        print(f"{args.out}: explorer of model '{sol.model.name}' (red's ammo private), "
+              f"{len(data['plays'])} plays with blue's belief, {size}")
+        if not sol.converged:
+            lo, up = sol.interval()
+            print(f"adgt: error: the value bracket did not close within --max-iter "
+                  f"{args.max_iter} search trials: value in [{lo!r}, {up!r}] (the page says "
+                  "so)", file=sys.stderr)
+            return EXIT_UNCERTIFIED
+        return EXIT_OK
     c = data["counts"]
     print(f"{args.out}: explorer of model '{sol.model.name}', {c['embedded']} of {c['total']} "
-          f"states embedded, {len(text.encode()) / 1024:.0f} KiB")
+          f"states embedded, {size}")
     if not sol.converged:
         print(f"adgt: error: {_uncertified(sol, None)} (the page says so)", file=sys.stderr)
         return EXIT_UNCERTIFIED

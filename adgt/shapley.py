@@ -570,8 +570,11 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
 
     Returns
     -------
-    SolveResult
-        The bracket is proved by a final verification pass (:mod:`adgt.certify`):
+    SolveResult or BayesResult
+        For a model with ``red.types`` (blue does not know red's ammo), the
+        :class:`~adgt.bayes.BayesResult` of :func:`adgt.bayes.solve_typed`; ``method``,
+        ``reduce``, ``prune``, ``polish`` and ``workers`` apply to its full-information solves.
+        Otherwise the bracket is proved by a final verification pass (:mod:`adgt.certify`):
         ``stage_stats["verified"]``. ``converged`` is True only when it is proved and meets
         ``tol``; otherwise a :class:`~adgt.errors.ConvergenceWarning` is emitted and the
         bracket reached is still valid.
@@ -585,7 +588,12 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
     """
     _check_options(method, solver, tol, max_iter, workers)
     mode = _polish_mode(polish)
-    # refuse before building (issue 7)
+    if model.is_typed:  # red's type is private: the incomplete-information game
+        from .bayes import solve_typed
+
+        return solve_typed(model, solver=solver, tol=tol, max_iter=max_iter, method=method,
+                           reduce=reduce, prune=prune, polish=polish, workers=workers)
+    # refuse before building
     size = check_resources(model, reduce=reduce, game=game, workers=workers)
     check_discount(model)
     # a small game runs the kernels as Python: no numba to load (the same bits, adgt._jit)
