@@ -13,7 +13,7 @@ import pytest
 import adgt
 from adgt.cli import main
 from adgt.generators import random_model
-from adgt.result import relative_gap, value_floor
+from adgt._brackets import relative_gap, value_floor
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 
