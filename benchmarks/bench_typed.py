@@ -6,8 +6,9 @@ cross-evaluations of every type):
 
 * ``models/ten-nodes.yaml`` with two types, ammo 1 and ammo 5 with probability 1/2 each,
   closed to 1e-4 relative: target 60 s;
-* the paper-size class, ``random_model(10, robots=4, ammo=5)`` seeds 0-2, with three types
-  (ammo 1, 3, 5; probabilities 0.3, 0.4, 0.3), closed to 1e-4: target 5 minutes each;
+* the paper-size class, ``random_model(10, robots=4, ammo=5)`` (``--seeds`` of them, default
+  seed 0), with three types (ammo 1, 3, 5; probabilities 0.3, 0.4, 0.3), closed to 1e-4:
+  target 5 minutes each (the search stops there, and the row shows the bracket reached);
 * the acyclic oracle family of ``tests/bayes_games.py`` at the default tolerance: target
   under a second each;
 * the growth with the number of types: ten-nodes with 1..4 types.
@@ -40,9 +41,11 @@ def typed(spec: dict, ammo: list[int], probs: list[float]) -> adgt.Model:
     return adgt.Model.from_dict(spec)
 
 
-def timed(model: adgt.Model, tol: float) -> tuple[float, object]:
+def timed(model: adgt.Model, tol: float, limit: float | None = None) -> tuple[float, object]:
+    from adgt.bayes import solve_typed
+
     t = time.perf_counter()
-    r = adgt.solve(model, tol=tol)
+    r = solve_typed(model, tol=tol, time_limit=limit)
     return time.perf_counter() - t, r
 
 
@@ -56,6 +59,7 @@ def row(name: str, secs: float, r, target: float) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--seeds", type=int, default=1, help="paper-size games (default 1)")
     args = ap.parse_args()
     print(f"machine: {platform.platform()}, {os.cpu_count()} cores, "
           f"{platform.processor() or platform.machine()}, Python {platform.python_version()}")
@@ -76,15 +80,15 @@ def main() -> None:
           f"{'yes' if max(times) <= 1 else 'no'} |")
     if args.quick:
         return
-    for seed in range(3):
-        m = adgt.random_model(10, seed=seed, robots=4, ammo=5)
-        secs, r = timed(typed(m.spec, [1, 3, 5], [0.3, 0.4, 0.3]), 1e-4)
-        row(f"(10, 4, 5) seed {seed}, ammo 1/3/5", secs, r, 300)
     for ammo in ([5], [1, 5], [1, 3, 5], [0, 1, 3, 5]):
         probs = [1 / len(ammo)] * len(ammo)
         probs[-1] = 1 - sum(probs[:-1])
-        secs, r = timed(typed(ten, ammo, probs), 1e-4)
+        secs, r = timed(typed(ten, ammo, probs), 1e-4, 300)
         row(f"ten-nodes, {len(ammo)} type(s) {ammo}", secs, r, 300)
+    for seed in range(args.seeds):
+        m = adgt.random_model(10, seed=seed, robots=4, ammo=5)
+        secs, r = timed(typed(m.spec, [1, 3, 5], [0.3, 0.4, 0.3]), 1e-4, 300)
+        row(f"(10, 4, 5) seed {seed}, ammo 1/3/5", secs, r, 300)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -186,7 +187,9 @@ def test_random_ne_security_upper_bound_and_exploitability(random_solved):
     assert ev.probability() == pytest.approx(1.0, abs=1e-9)  # Theorem 3
 
 
-BUNDLED = sorted(p for p in (ROOT / "models").glob("*.yaml") if ".study." not in p.name)
+#: The bundled full-information models (typed ones, red.types, are checked by test_bayes.py).
+BUNDLED = sorted(p for p in (ROOT / "models").glob("*.yaml") if ".study." not in p.name
+                 and "types" not in (yaml.safe_load(p.read_text()).get("red") or {}))
 
 
 @pytest.mark.parametrize("path", BUNDLED, ids=lambda p: p.stem)
