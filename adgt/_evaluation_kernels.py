@@ -1,13 +1,13 @@
-"""Compiled loops of the block policy iteration of :mod:`adgt.evaluation` (numba).
+"""Compiled loops of the block policy iteration of :mod:`adgt.best_response` (numba).
 
 Compiled on first use and cached on disk (``cache=True``). The choices of an MDP are in CSR
 form (``indptr``, ``indices``, ``data``: the transition probabilities of choice c to the
 block's states), the choices of state s are ``cptr[s]:cptr[s + 1]``. The floating-point
-operations and their order are those of the numpy/scipy expressions they replace
-(``r + gamma * (Tc @ J)``, the segment reductions, the COO assembly of ``I - gamma T``), so
-the values are the same to the bit. :func:`scc_solve` (the linear solves of policy iteration,
-by strongly connected components) replaced SuperLU: a backward-stable direct solve that rounds
-differently.
+operations and their order are those of the numpy/scipy expressions
+``r + gamma * (Tc @ J)``, the segment reductions and the COO assembly of ``I - gamma T``
+(``tests/legacy_best_response.py`` checks it to the bit). :func:`scc_solve` solves the linear
+systems of policy iteration by strongly connected components: a backward-stable direct
+solve, which rounds differently from SuperLU.
 """
 
 from __future__ import annotations

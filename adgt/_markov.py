@@ -100,8 +100,8 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
     probability 1; ``trap`` a choice per state of ``~sure`` realising a positive probability
     of missing the target (-1 elsewhere). A Markov chain is the case of one choice per state.
     ``Tc``: the choices' transition matrix, or its CSR arrays ``(indptr, indices, data)``.
-    Sparse products and segment reductions (a compiled work-list version saved no measurable
-    time on the benchmarks and cost 7.5 s of cold compile, so it was not kept).
+    Sparse products and segment reductions, in NumPy: a compiled work-list version measured no
+    faster on the benchmarks and would add about 7.5 s of cold compile.
     """
     if isinstance(Tc, tuple):
         indptr, indices, data = Tc

@@ -4,8 +4,8 @@ Compiled on first use and cached on disk (``cache=True``). :func:`expand` expand
 joint positions: it enumerates each position's moves from the per-node tables of multisets of
 successors, sorts the next rows (reduced games), keys them, merges the moves to the same next
 position (the cheapest cost per graph kept) and numbers the new positions. Costs are summed
-group after group in the order of the NumPy construction it replaced, so every stage cost is
-the same to the bit. One function of plain loops, no allocations or slice assignments, the
+group after group in a fixed order, so every stage cost is the same to the bit whatever the
+batch or the thread. One function of plain loops, no allocations or slice assignments, the
 output and scratch arrays passed in (the radix sort an inlined helper): numba's compile time
 grows quickly with all of these.
 :func:`number` is the dense numbering of :func:`expand` on its own, for the threaded build

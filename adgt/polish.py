@@ -47,10 +47,9 @@ POLISH_MODES = ("tol", "full")
 #: The rounds of :func:`polish_bracket` after value iteration closed (round 0 skipped): at
 #: most ``POLISH_ROUNDS``; the next runs only while the last shrank the summed relative widths
 #: to at most ``POLISH_PROGRESS`` of what they were (by a tenth) and some state's relative
-#: width is still above ``POLISH_TARGET``. A halving rule stopped too early where a slow round
-#: comes before fast ones (the 14x14 grid's first: 0.81, then 0.43 and 0.33); with these
-#: values every start-state, largest and mean bracket width of the eight benchmark games is
-#: narrower than before issue 11; see docs/performance.md.
+#: width is still above ``POLISH_TARGET``. Progress by a tenth, not a halving, because a slow
+#: round can come before fast ones (on the 14x14 grid the first shrinks the widths to 0.81 of
+#: what they were, the next two to 0.43 and 0.33).
 POLISH_ROUNDS = 10
 POLISH_PROGRESS = 0.9
 POLISH_TARGET = 1e-11
