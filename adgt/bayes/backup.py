@@ -44,6 +44,7 @@ __all__ = ["BACKENDS", "LowerBackup", "UpperBackup", "lower_backup", "upper_back
 #: Linear-program backends of the backups.
 BACKENDS = ("simplex", "clarabel", "highs")
 _HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
+_SIMPLEX_TRIES = (("highs-ds", _HIGHS_OPTIONS), ("highs", {}), ("highs-ipm", {}))
 
 
 @dataclass
@@ -65,15 +66,19 @@ def solve_lp(lp: _LP, backend: str) -> tuple[NDArray[np.float64], NDArray[np.flo
         from scipy.optimize import linprog
 
         bounds = [(None if np.isinf(v) else v, None) for v in lp.lb]
-        res = linprog(lp.c, A_ub=lp.A_ub if lp.A_ub.shape[0] else None,
-                      b_ub=lp.b_ub if lp.A_ub.shape[0] else None,
-                      A_eq=lp.A_eq if lp.A_eq.shape[0] else None,
-                      b_eq=lp.b_eq if lp.A_eq.shape[0] else None, bounds=bounds,
-                      method="highs-ds", options=_HIGHS_OPTIONS)
-        if res.status != 0:
-            return None
-        duals = -res.ineqlin.marginals if lp.A_ub.shape[0] else np.zeros(0)
-        return res.x, np.maximum(duals, 0.0)
+        has_ub, has_eq = lp.A_ub.shape[0] > 0, lp.A_eq.shape[0] > 0
+        # HiGHS's dual simplex with tight tolerances first; where it reports a solve error
+        # (degenerate or badly scaled LPs), its default choice and then its interior point
+        # method: the certificates accept any solution, optimal or not
+        for method, options in _SIMPLEX_TRIES:
+            res = linprog(lp.c, A_ub=lp.A_ub if has_ub else None,
+                          b_ub=lp.b_ub if has_ub else None, A_eq=lp.A_eq if has_eq else None,
+                          b_eq=lp.b_eq if has_eq else None, bounds=bounds, method=method,
+                          options=options)
+            if res.status == 0:
+                duals = -res.ineqlin.marginals if has_ub else np.zeros(0)
+                return res.x, np.maximum(duals, 0.0)
+        return None
     if backend in ("clarabel", "highs"):
         import cvxpy as cp
 
