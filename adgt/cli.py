@@ -152,11 +152,22 @@ def load_with_overrides(args: argparse.Namespace):
     return model.with_(**over) if over else model
 
 
-def solve_from_args(args: argparse.Namespace):
-    """Load, override and solve as ``adgt solve`` does; returns the SolveResult."""
+def _refuse_typed(model, command: str, instead: str) -> None:
+    """A command of the full-information game on a model with red.types: one clear line."""
+    if model.is_typed:
+        raise OptionError(f"{command}: the model has red.types (blue does not know red's "
+                          f"ammo), which this command does not handle; {instead}")
+
+
+def solve_from_args(args: argparse.Namespace, *, full_information: str | None = None):
+    """Load, override and solve as ``adgt solve`` does; returns the SolveResult (or, for a
+    model with red.types, the BayesResult). ``full_information``: the command's name, which
+    refuses a typed model."""
     from .shapley import solve
 
     model = load_with_overrides(args)
+    if full_information is not None:
+        _refuse_typed(model, full_information, "solve a type's model, or run adgt solve")
     workers = getattr(args, "workers", 1) or 1
     with warnings.catch_warnings(), contextlib.ExitStack() as stack:
         warnings.simplefilter("ignore", ConvergenceWarning)
@@ -185,9 +196,11 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     model = load_with_overrides(args)
     check_discount(model)
+    red = (f"ammo {model.ammo}" if not model.is_typed else "red's types " + ", ".join(
+        f"{t.name} (ammo {t.ammo}, p {t.probability:g})" for t in model.red_types))
     print(f"{args.model}: valid model '{model.name}': {model.num_nodes} nodes, "
           f"{len(model.edges)} edges (loops included), {model.num_graphs} graphs, "
-          f"{model.robots} robot(s), ammo {model.ammo}, discount {model.discount!r}")
+          f"{model.robots} robot(s), {red}, discount {model.discount!r}")
     for note in model.load_notes():
         print(f"  {note}")
     return EXIT_OK
@@ -400,6 +413,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     if args.format == "prism":
         model = load_with_overrides(args)
+        _refuse_typed(model, "export", "PRISM-games gets a full-information model (a type's "
+                      "ammo and moves in red.ammo, red.moves)")
         text, props = to_prism(model, reduce=not args.distinguishable)
         if args.out is None:
             if args.props is not None:
@@ -415,7 +430,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
             _write_text(props_path, props)
             print(f"wrote {args.out} and {props_path}", file=sys.stderr)
         return EXIT_OK
-    sol = solve_from_args(args)
+    sol = solve_from_args(args, full_information="export")
     text = solution_to_json(sol, indent=None if args.out is None else 1)
     if args.out is None:
         print(text)
@@ -446,12 +461,13 @@ def _policies_from_args(args: argparse.Namespace):
 
     sol = None
     if "equilibrium" in (args.blue, args.red):
-        sol = solve_from_args(args)
+        sol = solve_from_args(args, full_information="evaluate")
         if not sol.converged:
             raise _Uncertified(_uncertified(sol, args.max_iter))
         game = sol.game
     else:
         model = load_with_overrides(args)
+        _refuse_typed(model, "evaluate", "--assume-ammo evaluates planning for each type")
         game = JointStateGraph.from_model(model, reduce=not args.distinguishable)
     blue, red = named_policies(game, args.blue, args.red, solution=sol)
     return game, blue, red
@@ -785,7 +801,7 @@ def _add_sensitivity(sub) -> None:
 def _cmd_sensitivity(args: argparse.Namespace) -> int:
     from .sensitivities import sensitivity
 
-    sol = solve_from_args(args)
+    sol = solve_from_args(args, full_information="sensitivity")
     if not sol.converged:
         print(f"adgt: error: {_uncertified(sol, args.max_iter)}", file=sys.stderr)
         return EXIT_UNCERTIFIED
@@ -825,7 +841,7 @@ def _cmd_draw(args: argparse.Namespace) -> int:
     if args.what == "model":
         model = load_with_overrides(args)
     else:
-        sol = solve_from_args(args)
+        sol = solve_from_args(args, full_information="draw")
         model = sol.model
         if not sol.converged:
             print(f"adgt: error: {_uncertified(sol, args.max_iter)}; nothing drawn",

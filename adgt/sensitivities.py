@@ -518,6 +518,9 @@ def sensitivity(sol: Any, *, directional: bool | None = None, step: float = 1e-5
         tie_tol = 10.0 * sol.tol
     if not (isinstance(tie_tol, float | int) and 0 <= tie_tol < 1):
         raise OptionError(f"tie_tol: must be a number in [0, 1), got {tie_tol!r}")
+    if sol.model.is_typed:
+        raise OptionError("sensitivity: the model has red.types (blue does not know red's "
+                          "ammo); the derivatives are those of a full-information game")
     game = sol.game
     model = game.model
     grad, d_gamma, ok, ok_gamma, n_loose = _derivatives(sol, float(tie_tol))

@@ -239,3 +239,28 @@ def test_cli_assume_ammo(tmp_path):
                           "--assume-ammo", "7"], capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
     assert "--assume-ammo: no type has ammo 7" in bad.stderr
+
+
+@pytest.mark.parametrize("argv", [
+    ["sensitivity", str(HAND)],
+    ["evaluate", str(HAND)],
+    ["export", str(HAND), "--format", "prism"],
+    ["export", str(HAND), "--format", "json"],
+    ["draw", str(HAND), "--what", "policy", "--out", "x.png"],
+])
+def test_full_information_commands_refuse_typed_models(argv, tmp_path):
+    out = subprocess.run([sys.executable, "-m", "adgt.cli", *argv], capture_output=True,
+                         text=True, cwd=tmp_path)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert f"adgt: error: {argv[0]}: the model has red.types" in out.stderr
+
+
+def test_validate_names_the_types():
+    out = subprocess.run([sys.executable, "-m", "adgt.cli", "validate", str(HAND)],
+                         capture_output=True, text=True, cwd=ROOT, check=True)
+    assert "red's types unarmed (ammo 0, p 0.75), armed (ammo 1, p 0.25)" in out.stdout
+
+
+def test_library_sensitivity_refuses_typed_results():
+    with pytest.raises(adgt.OptionError, match="sensitivity: the model has red.types"):
+        adgt.sensitivity(adgt.solve(adgt.load_model(HAND)))

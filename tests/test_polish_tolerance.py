@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import adgt
+from adgt._brackets import relative_gap, value_floor
 from adgt.cli import main
 from adgt.generators import random_model
-from adgt._brackets import relative_gap, value_floor
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 
