@@ -1098,8 +1098,9 @@ def bounds(Q, ptr, x, y, lower, upper):  # pragma: no cover - compiled
     ``adgt.shapley._step``), in the order of NumPy's formulas (written out in
     ``tests/test_matrix_games_kernels.py``, which compares them bit for bit):
     :math:`x^TQ` row by row, :math:`Qy` as ``np.add.reduceat`` sums (the first product, plus
-    the pairwise sum of the others). Only the non-zero entries of x and y are multiplied: a zero product adds
-    nothing to a sum (:func:`_pairwise_sparse`), so the doubles are the same (for finite Q).
+    the pairwise sum of the others). Only the non-zero entries of x and y are multiplied: a
+    zero product adds nothing to a sum (:func:`_pairwise_sparse`), so the doubles are the
+    same (for finite Q).
     """
     m = Q.shape[0]
     nmax = 1
