@@ -51,14 +51,17 @@ def _uncertified(sol: Any, max_iter: int | None) -> str:
     the bracket could not be proved, or it did not close (within ``--max-iter max_iter``
     when this command ran the solve)."""
     lo, up = sol.interval()
-    if not sol.stage_stats.get("verified", True):
+    stats = getattr(sol, "stage_stats", {})  # a typed model's result has none: always proved
+    if not stats.get("verified", True):
         why = "the bracket could not be proved"
-    elif sol.stage_stats.get("open_reason"):
-        why = sol.stage_stats["open_reason"]
+    elif stats.get("open_reason"):
+        why = stats["open_reason"]
     else:
         why = "the value bracket did not close"
         if max_iter is not None:
             why += f" within --max-iter {max_iter}"
+            if sol.model.is_typed:
+                why += " search trials"
     return f"{why}: value in [{lo!r}, {up!r}]"
 
 
@@ -290,9 +293,7 @@ def _report_typed(sol, args: argparse.Namespace) -> int:
             print(f"red's best replies to blue's strategy: {rows}; over the prior "
                   f"{check['expected']!r} ({check['meaning']})")
     if not sol.converged:
-        lo, up = sol.interval()
-        print(f"adgt: error: the value bracket did not close within --max-iter "
-              f"{args.max_iter} search trials: value in [{lo!r}, {up!r}]", file=sys.stderr)
+        print(f"adgt: error: {_uncertified(sol, args.max_iter)}", file=sys.stderr)
         return EXIT_UNCERTIFIED
     return EXIT_OK
 
@@ -617,9 +618,7 @@ def _simulate_typed(args: argparse.Namespace) -> int:
                           "(blue's controller, red's type-dependent strategy)")
     sol = solve_from_args(args)
     if not sol.converged:
-        lo, up = sol.interval()
-        print(f"adgt: error: the value bracket did not close: value in [{lo!r}, {up!r}]",
-              file=sys.stderr)
+        print(f"adgt: error: {_uncertified(sol, args.max_iter)}", file=sys.stderr)
         return EXIT_UNCERTIFIED
     run = simulate_typed(sol, seed=args.seed, max_steps=args.max_steps)
     print(to_json(run.to_dict()) if args.json else run.table())
@@ -884,7 +883,8 @@ def _add_report(sub) -> None:
     seeds = list(library_default(page_data, "seeds"))
     max_steps = library_default(page_data, "max_steps")
     p.add_argument("--seeds", type=_nonneg_int, nargs="+", default=seeds,
-                   help="seeds of the sampled equilibrium plays embedded (default "
+                   help="seeds of the sampled equilibrium plays embedded (a model with "
+                        "red.types: one play per type and seed; default "
                         f"{' '.join(map(str, seeds))})")
     p.add_argument("--max-steps", type=int, default=max_steps,
                    help=f"cap on the steps of each play (default {max_steps})")
@@ -922,10 +922,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
         print(f"{args.out}: explorer of model '{sol.model.name}' (red's ammo private), "
               f"{len(data['plays'])} plays with blue's belief, {size}")
         if not sol.converged:
-            lo, up = sol.interval()
-            print(f"adgt: error: the value bracket did not close within --max-iter "
-                  f"{args.max_iter} search trials: value in [{lo!r}, {up!r}] (the page says "
-                  "so)", file=sys.stderr)
+            print(f"adgt: error: {_uncertified(sol, args.max_iter)} (the page says so)",
+                  file=sys.stderr)
             return EXIT_UNCERTIFIED
         return EXIT_OK
     c = data["counts"]
