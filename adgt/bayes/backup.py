@@ -289,13 +289,11 @@ def certify_lower(bounds: BeliefBounds, c: int, k: int, p: int, b: NDArray[np.fl
         cont[i] += certified_hull(sol[lam:lam + lv.size], B, lv, w_low[r])
     rest = np.setdiff1d(np.arange(acts.size), use)
     picks = np.flatnonzero(w_low.sum(axis=1) > 0)
-    for i in rest:  # left out of the LP: the corners' interpolation bounds their next states
-        q = int(nxt[i])
-        if pg.is_terminal(q):
-            continue
-        for r in picks:
-            c2, k2, p2 = pg.successor(c, k, q, int(r))
-            cont[i] += float(round_down(w_low[r] @ pg.lower_corner[c2, k2, p2], T + 1))
+    live = rest[~np.isin(nxt[rest], [pg.game.terminal])]
+    for r in picks:  # left out of the LP: the corners' interpolation bounds their next states
+        c2, k2 = pg.successor(c, k, 0, int(r))[:2]
+        corner = pg.lower_corner[c2, k2, nxt[live]]  # (actions, T)
+        cont[live] += round_down(corner @ w_low[r], T + 1)
     sb = float(round_down(b.sum(), T))
     stage = round_down(pg.cost_down[acts, k] * sb, 1)
     future = round_down(gamma * round_down(cont, K + 1), 1)

@@ -139,27 +139,38 @@ class _Search:
             # U - L <= F_U(x_L, y_U) - F_L(x_L, y_U): blue's mixture against the lower bound,
             # red's split against the upper one, tell where the gap lies; the lower bound
             # itself rises only at the posteriors of its own split, so those are backed up too
-            cands = []
+            # every candidate's gap is bounded by U minus the corners' interpolation (no LP);
+            # the exact gaps (one small LP each) are computed in that order, only while the
+            # bound can still reach the BREADTH largest found
+            rough = []
             _, q_of = pg.actions(p)
             x_up = np.zeros(q_of.size)
             x_up[up.acts - pg.game.act_ptr[p]] = up.x
-            xs = [x for x in (lo.blue_x, x_up) if x is not None]
+            xmax = np.max([x for x in (lo.blue_x, x_up) if x is not None], axis=0)
             for split in (up.red_weights, lo.weights):
                 if split is None:
                     continue
                 mass = split.sum(axis=1)
-                for i in np.flatnonzero(np.max(xs, axis=0) > FOLLOW_CUTOFF):
+                for i in np.flatnonzero(xmax > FOLLOW_CUTOFF):
                     q = int(q_of[i])
                     if pg.is_terminal(q):
                         continue
                     for r in np.flatnonzero(mass > FOLLOW_CUTOFF):
                         b2 = split[r] / mass[r]
-                        c2, k2, p2 = pg.successor(c, k, q, int(r))
                         if np.count_nonzero(b2) <= 1:
                             continue
-                        score = float(np.max(xs, axis=0)[i]) * mass[r] * self.gap(c2, k2, p2, b2)
-                        cands.append((score, (c2, k2, p2, b2)))
-            cands.sort(key=lambda e: -e[0])
+                        c2, k2, p2 = pg.successor(c, k, q, int(r))
+                        weight = float(xmax[i]) * mass[r]
+                        up2, _ = self.bounds.upper(c2, k2, p2, b2)
+                        bound = weight * (up2 - float(b2 @ pg.lower_corner[c2, k2, p2]))
+                        rough.append((bound, weight, (c2, k2, p2, b2)))
+            rough.sort(key=lambda e: -e[0])
+            cands = []
+            for bound, weight, nxt in rough:
+                if len(cands) >= BREADTH and bound <= cands[BREADTH - 1][0]:
+                    break
+                cands.append((weight * self.gap(*nxt), nxt))
+                cands.sort(key=lambda e: -e[0])
             for score, (c2, k2, p2, b2) in cands[1:BREADTH]:
                 if score > eps:
                     self.backup(c2, k2, p2, b2)
