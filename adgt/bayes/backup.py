@@ -21,8 +21,8 @@ weights :math:`b` (red's stage strategy :math:`y_\\theta`, the posterior weights
   with probability :math:`z_{jri}/x_j`" costs at most :func:`certify_upper`'s vector against
   every strategy of every type: a new alpha-vector, valid at every belief.
 
-Backends: ``"simplex"`` (default: HiGHS's simplex through :func:`scipy.optimize.linprog`,
-no modelling layer) and the cvxpy forms ``"clarabel"`` and ``"highs"``. All go through the
+Backends: ``"simplex"`` (default: HiGHS's dual simplex through highspy, no modelling
+layer) and the cvxpy forms ``"clarabel"`` and ``"highs"``. All go through the
 same certificates, so they agree to the LP solvers' accuracy and are all proved.
 """
 
@@ -43,8 +43,48 @@ __all__ = ["BACKENDS", "LowerBackup", "UpperBackup", "lower_backup", "upper_back
 
 #: Linear-program backends of the backups.
 BACKENDS = ("simplex", "clarabel", "highs")
-_HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
-_SIMPLEX_TRIES = (("highs-ds", _HIGHS_OPTIONS), ("highs", {}), ("highs-ipm", {}))
+#: HiGHS's dual simplex with tight tolerances first; where it reports an error (degenerate or
+#: badly scaled LPs), its default choice and then its interior point method: the certificates
+#: accept any solution, optimal or not.
+_HIGHS_TRIES = (
+    {"solver": "simplex", "simplex_strategy": 1, "primal_feasibility_tolerance": 1e-10,
+     "dual_feasibility_tolerance": 1e-10},
+    {"solver": "choose"},
+    {"solver": "ipm"},
+)
+
+
+def _highs(lp: _LP) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """``lp`` by HiGHS (highspy, no modelling layer): the primal solution and the
+    multipliers (>= 0) of the inequality rows, or None."""
+    import highspy
+
+    A = sp.vstack([lp.A_ub, lp.A_eq], format="csr")
+    model = highspy.HighsLp()
+    model.num_col_, model.num_row_ = lp.c.size, A.shape[0]
+    model.col_cost_ = lp.c
+    model.col_lower_ = np.where(np.isinf(lp.lb), -highspy.kHighsInf, lp.lb)
+    model.col_upper_ = np.full(lp.c.size, highspy.kHighsInf)
+    m_ub = lp.A_ub.shape[0]
+    model.row_lower_ = np.concatenate([np.full(m_ub, -highspy.kHighsInf), lp.b_eq])
+    model.row_upper_ = np.concatenate([lp.b_ub, lp.b_eq])
+    model.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+    model.a_matrix_.start_ = A.indptr.astype(np.int32)
+    model.a_matrix_.index_ = A.indices.astype(np.int32)
+    model.a_matrix_.value_ = A.data
+    for options in _HIGHS_TRIES:
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        for key, value in options.items():
+            h.setOptionValue(key, value)
+        h.passModel(model)
+        h.run()
+        if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
+            sol = h.getSolution()
+            x = np.asarray(sol.col_value, dtype=np.float64)
+            duals = -np.asarray(sol.row_dual, dtype=np.float64)[:m_ub]
+            return x, np.maximum(duals, 0.0)
+    return None
 
 
 @dataclass
@@ -63,22 +103,7 @@ def solve_lp(lp: _LP, backend: str) -> tuple[NDArray[np.float64], NDArray[np.flo
     """A primal solution of ``lp`` and the multipliers (>= 0) of its inequality rows, with the
     named backend, or None if it failed."""
     if backend == "simplex":
-        from scipy.optimize import linprog
-
-        bounds = [(None if np.isinf(v) else v, None) for v in lp.lb]
-        has_ub, has_eq = lp.A_ub.shape[0] > 0, lp.A_eq.shape[0] > 0
-        # HiGHS's dual simplex with tight tolerances first; where it reports a solve error
-        # (degenerate or badly scaled LPs), its default choice and then its interior point
-        # method: the certificates accept any solution, optimal or not
-        for method, options in _SIMPLEX_TRIES:
-            res = linprog(lp.c, A_ub=lp.A_ub if has_ub else None,
-                          b_ub=lp.b_ub if has_ub else None, A_eq=lp.A_eq if has_eq else None,
-                          b_eq=lp.b_eq if has_eq else None, bounds=bounds, method=method,
-                          options=options)
-            if res.status == 0:
-                duals = -res.ineqlin.marginals if has_ub else np.zeros(0)
-                return res.x, np.maximum(duals, 0.0)
-        return None
+        return _highs(lp)
     if backend in ("clarabel", "highs"):
         import cvxpy as cp
 
