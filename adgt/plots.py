@@ -900,7 +900,7 @@ def trajectory_steps(trajectory: Any) -> list[TrajectoryStep]:
 def _default_times(n: int) -> list[int]:
     if n <= 4:
         return list(range(n))
-    # the first step, the last, and two evenly in between
+    # the first time of the play, the last, and two evenly in between
     idx = np.unique(np.round(np.linspace(1, n - 1, 4)).astype(int))
     return [int(i) for i in idx]
 

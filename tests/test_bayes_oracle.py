@@ -61,7 +61,7 @@ def test_hand_solved_value(q) -> None:
 @pytest.mark.parametrize("q", [Fraction(1, 5), Fraction(2, 3)])
 @pytest.mark.parametrize("gamma", [Fraction(9, 10), 0.5])
 def test_hand_solved_value_discounted(q, gamma) -> None:
-    # the second step's costs are discounted once: V = 1 + gamma (1 + min(10q, 10/3))
+    # the costs of the play's second move are discounted once: V = 1 + gamma (1 + min(10q, 10/3))
     spec = {**with_prior(HAND, [1 - q, q]), "discount": gamma}
     assert sequence_form_value(spec) == 1 + Fraction(gamma) * (1 + min(10 * q, Fraction(10, 3)))
 

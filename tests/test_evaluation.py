@@ -93,7 +93,7 @@ def test_two_branches_hand_values(two):
     # a red that always switches to the other graph: 1->3 (4 on g1) then 3->4 on g2 (8)
     flip = red_from_callable(game, lambda pos, k, a: "g2" if k == "g1" else "g1")
     br = blue_best_response(game, flip)
-    # switching happens at the first step (ammo 1): 1->2 costs 1, then 2->4 on g2 costs 2
+    # switching happens at time 0 (ammo 1): 1->2 costs 1, then 2->4 on g2 costs 2
     assert br.value() == pytest.approx(1 + 2 * g)
     assert br.policy.strategy()[0]["moves"] == [[1, 2]]
 

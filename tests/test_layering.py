@@ -45,7 +45,7 @@ LAYERS: list[list[str]] = [
     ["polish"],                                           # strategy iteration on the bracket
     ["shapley"],                                          # the solver
     ["evaluation", "bayes.misspecification"],             # strategies evaluated; assumed ammo
-    ["bayes.public_game"],                                # the typed game: public states
+    ["bayes.public_game", "bayes.lp"],                    # public states; LPs and backends
     ["bayes.bounds"],                                     # bounds over the belief simplex
     ["bayes.backup"],                                     # point-based backups (LPs)
     ["bayes.controller"],                                 # blue's finite controller

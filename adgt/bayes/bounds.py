@@ -25,9 +25,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..certify import round_down, round_up
+from .lp import LinearProgram, solve_lp
 from .public_game import PublicGame
 
 __all__ = ["StateBounds", "BeliefBounds", "certified_hull"]
@@ -166,9 +168,10 @@ class BeliefBounds:
             lam = np.zeros(lv.size)
             lam[i] = w[t] / B[i, t]
             return certified_hull(lam, B, lv, w)
-        from scipy.optimize import linprog
-
-        res = linprog(-lv, A_ub=B[:, pos].T, b_ub=w[pos], bounds=(0, None), method="highs")
-        if res.status != 0:
+        lp = LinearProgram(c=-lv, A_ub=sp.csr_matrix(B[:, pos].T), b_ub=w[pos],
+                           A_eq=sp.csr_matrix((0, lv.size)), b_eq=np.zeros(0),
+                           lb=np.zeros(lv.size))
+        out = solve_lp(lp, "simplex")
+        if out is None:  # no multipliers: the bound 0 always holds (costs are non-negative)
             return 0.0
-        return certified_hull(res.x, B, lv, w)
+        return certified_hull(out[0], B, lv, w)

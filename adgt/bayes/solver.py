@@ -22,9 +22,10 @@ from ..errors import OptionError
 from ..model import Model
 from ..shapley import solve
 from ..state_space import JointStateGraph
-from .backup import BACKENDS, lower_backup, upper_backup
+from .backup import lower_backup, upper_backup
 from .bounds import BeliefBounds
 from .controller import BlueController
+from .lp import BACKENDS
 from .public_game import PublicGame
 from .result import BayesResult
 
@@ -116,8 +117,7 @@ class _Search:
             self.bounds.add_point(c, k, p, b, lo.value)
         if up is not None and np.isfinite(up.value):
             node = self.controller.add((c, k, p), up)
-            if not self.bounds.add_alpha(c, k, p, up.alpha, node):
-                self.controller.nodes[node] = self.controller.nodes[node]  # kept for reference
+            self.bounds.add_alpha(c, k, p, up.alpha, node)  # the node stays, even if dominated
         return lo, up
 
     def gap(self, c: int, k: int, p: int, b: NDArray[np.float64]) -> float:
