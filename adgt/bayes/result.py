@@ -112,10 +112,9 @@ class BayesResult:
         lows = [f["value_interval"][0] for f in fi]
         ups = [f["value_interval"][1] for f in fi]
         sum_lo = float(round_down(float(np.dot(b, lows)), 2 * T))
-        sum_up = float(round_up(float(np.dot(b, ups)),
-                                2 * T))
-        return max(0.0, float(round_down(lo - sum_up, 1))), max(0.0, float(round_up(up - sum_lo,
-                                                                                     1)))
+        sum_up = float(round_up(float(np.dot(b, ups)), 2 * T))
+        low = max(0.0, float(round_down(lo - sum_up, 1)))
+        return low, max(0.0, float(round_up(up - sum_lo, 1)))
 
     def worst_type_premium(self) -> tuple[float, float]:
         """A proved bracket of :math:`V_{\\theta_{max}} - V \\ge 0`: what planning for the most
