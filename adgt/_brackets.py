@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .model import Model
-from .policy import BluePolicy, RedPolicy
+from .policy import BluePolicy, RedPolicy, blue_policy, red_policy
 from .state_space import JointStateGraph
 
 __all__ = ["value_floor", "relative_gap", "strategy_arrays", "block_strategy_arrays",
@@ -88,12 +88,14 @@ def strategy_policies(game: JointStateGraph, *, red_prob: NDArray[np.float64],
                       blue_prob: NDArray[np.float64]) -> dict[str, BluePolicy | RedPolicy]:
     """The ``blue`` and ``red`` policies (named ``"equilibrium"``) of a result from the
     solver's strategy arrays (those of :func:`strategy_arrays`), for ``SolveResult(...)`` and
-    ``dataclasses.replace``.
+    ``dataclasses.replace``: the LP's strategies clipped at 0 and renormalised per state (they
+    sum to 1 within the LP's tolerance), the one form that is certified, evaluated and
+    returned.
 
     Raises
     ------
     PolicyError
         If the arrays are not strategies of ``game``.
     """
-    return {"blue": BluePolicy(game, blue_ptr, blue_act, blue_prob, name="equilibrium"),
-            "red": RedPolicy(game, red_prob, name="equilibrium")}
+    return {"blue": blue_policy(game, blue_ptr, blue_act, blue_prob, name="equilibrium"),
+            "red": red_policy(game, red_prob, name="equilibrium")}

@@ -677,10 +677,11 @@ def _stay(game: JointStateGraph) -> NDArray[np.float64]:
 
 # ---------------------------------------------------------------------- constructors
 def equilibrium_policies(sol: Any) -> tuple[BluePolicy, RedPolicy]:
-    """Both players' equilibrium strategies of a :class:`~adgt.result.SolveResult`.
+    """Both players' equilibrium strategies of a :class:`~adgt.result.SolveResult`:
+    ``(sol.blue, sol.red)``.
 
-    The solver's LP strategies are clipped at 0 and renormalised (they sum to 1 within the
-    LP tolerance).
+    The solver stores its LP strategies clipped at 0 and renormalised per state (they sum to
+    1 within the LP tolerance before), so these are the strategies its bracket certifies.
 
     Examples
     --------
@@ -690,16 +691,7 @@ def equilibrium_policies(sol: Any) -> tuple[BluePolicy, RedPolicy]:
     >>> [round(e["probability"], 6) for e in blue.strategy()]
     [0.5, 0.5]
     """
-    game = sol.game
-    S = game.num_states
-    prob = np.maximum(np.asarray(sol.blue_prob, dtype=np.float64), 0.0)
-    ptr = np.asarray(sol.blue_ptr, dtype=np.int64)
-    s_of = np.repeat(np.arange(S), np.diff(ptr))
-    sums = np.bincount(s_of, weights=prob, minlength=S)
-    blue = blue_from_entries(game, s_of, sol.blue_act, prob / sums[s_of], name="equilibrium")
-    rp = np.maximum(np.asarray(sol.red_prob, dtype=np.float64), 0.0)
-    rp = rp / rp.sum(axis=3, keepdims=True)
-    return blue, red_policy(game, rp, name="equilibrium")
+    return sol.blue, sol.red
 
 
 def _argmin_kernel(model, W: NDArray[np.float64], d: NDArray[np.float64],

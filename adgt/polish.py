@@ -28,7 +28,6 @@ from .certify import Verification, inflate_lower, inflate_upper, verify_bracket
 from .errors import ConvergenceWarning, SolverError
 from .matrix_games import BlockSolver
 from .matrix_games.exact import undominated_factored
-from .policy import equilibrium_policies
 from .result import SolveResult
 from .stage_games import kept_csr, value_rows
 from .state_space import JointStateGraph
@@ -106,8 +105,9 @@ def _best_responses(res: SolveResult, strategies: dict | None, warm: tuple | Non
     (exact MDP solutions), or None. ``strategies``: None for ``res``'s own (already checked
     when ``res`` was built). ``warm``: the previous round's best-response policies, policy
     iteration's starting point (blue's is made proper per block where needed)."""
-    blue, red = equilibrium_policies(
-        res if strategies is None else replace(res, **strategy_policies(res.game, **strategies)))
+    pol = (strategy_policies(res.game, **strategies) if strategies is not None
+           else {"blue": res.blue, "red": res.red})
+    blue, red = pol["blue"], pol["red"]
     b0, r0 = warm if warm is not None else (None, None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)

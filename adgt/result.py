@@ -40,8 +40,9 @@ class SolveResult:
     bound_lower, bound_upper : ndarray, shape (ammo + 1, K, P)
         The paper's security bounds :math:`\\underline J` and :math:`\\bar J`.
     blue : BluePolicy
-        Blue's mixed strategy :math:`\\sigma_{blue}`, exactly as the solver returned (and
-        certified) it: CSR over flat states ``game.flat_index(alpha, k, p)``.
+        Blue's mixed strategy :math:`\\sigma_{blue}`, the one the bracket certifies and the
+        best responses evaluate (the LP's, clipped at 0 and renormalised per state): CSR over
+        flat states ``game.flat_index(alpha, k, p)``.
     red : RedPolicy
         Red's mixed strategy :math:`\\sigma_{red}`: probability of each next graph.
     red_prob, blue_ptr, blue_act, blue_prob : ndarray (read-only properties)
