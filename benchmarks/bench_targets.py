@@ -1,8 +1,11 @@
 """The speed targets of the solver, measured against each target on this machine.
 
-Run ``python benchmarks/bench_targets.py`` (about a minute on 2 cores): one line per row,
-``row | measured | target | met``, each figure the median of ``--repeat`` runs (fresh
+Run ``python benchmarks/bench_targets.py`` (a few minutes on 2 cores): one line per row,
+``row | measured | target | met``, each timing the median of ``--repeat`` runs (fresh
 processes for the start-up rows), then the machine (platform, CPU count, load average).
+``--large`` adds the 64.6 M-action game (``random_model(20, seed=0, robots=4, ammo=6,
+edge_probability=0.9)``, minutes and several GB), run by ``adgt solve`` in a fresh process,
+with its wall time and peak memory.
 """
 
 from __future__ import annotations
@@ -37,6 +40,39 @@ def _wall(argv: list[str]) -> float:
     subprocess.run([sys.executable, "-m", "adgt.cli", *argv], capture_output=True, check=False,
                    cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
     return time.perf_counter() - t0
+
+
+def _large_row() -> tuple[float, float]:
+    """Wall seconds and peak resident MiB of ``adgt solve`` on the 64.6 M-action game."""
+    import resource
+    import tempfile
+
+    import yaml
+
+    from adgt.generators import random_spec
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "large.yaml"
+        spec = random_spec(20, seed=0, robots=4, ammo=6, edge_probability=0.9)
+        path.write_text(yaml.safe_dump(spec, sort_keys=False))
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "adgt.cli", "solve", str(path), "--quiet"],
+                       check=False, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        wall = time.perf_counter() - t0
+    return wall, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+
+
+def _weight_ratio_family() -> tuple[int, int]:
+    """How many of 15 small games with weights spanning 1e-9 to 2e9 close by default."""
+    import adgt
+    from adgt.generators import random_model
+
+    closed = 0
+    for seed in range(15):
+        model = random_model(5, seed=seed, weights=(1e-9, 1, 1e9, 3e-9, 2e9), num_graphs=3,
+                             ammo=2)
+        closed += adgt.solve(model).converged
+    return closed, 15
 
 
 def _median(f: Callable[[], float], n: int) -> float:
@@ -75,7 +111,10 @@ def _timed(f: Callable[[], object]) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs per row (default 3)")
-    n = ap.parse_args().repeat
+    ap.add_argument("--large", action="store_true",
+                    help="also the 64.6 M-action game (minutes, several GB)")
+    args = ap.parse_args()
+    n = args.repeat
 
     from instances import paper_model
 
@@ -98,12 +137,31 @@ def main() -> None:
     rows.append(("paper (10, 4, 5), in-process, warm, default tol", _in_process(paper, n), 0.3))
     rows.append(("paper (10, 4, 5), in-process, warm, polish='full' (no target: the cost "
                  "of --tight)", _in_process(paper, n, polish="full"), None))
+    sweeps = adgt.solve(paper).num_iter
+    rows.append(("paper (10, 4, 5), value-iteration sweeps (no target)", float(sweeps), None))
+    from adgt.generators import grid_model
+
+    grid = grid_model(10, 10, seed=0, robots=2, ammo=3)
+    rows.append(("10x10 road grid, M = 2, alpha = 3, in-process, warm (no target)",
+                 _in_process(grid, 1), None))
+    rows.append(("10x10 road grid, value-iteration sweeps (no target)",
+                 float(adgt.solve(grid).num_iter), None))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         free = adgt.load_model(TWO).with_(wait_cost=0, discount=1 - 1e-12)
         sol = adgt.solve(free)
-    rows.append((f"wait_cost 0, discount 1 - 1e-12: converged {sol.converged}, "
-                 f"bracket {list(sol.interval())}, sweeps", float(sol.num_iter), None))
+        rows.append((f"wait_cost 0, discount 1 - 1e-12: converged {sol.converged}, "
+                     f"bracket {list(sol.interval())}, sweeps", float(sol.num_iter), None))
+        near = adgt.solve(adgt.load_model(TWO).with_(wait_cost=1e-9, discount=1))
+        rows.append((f"gamma = 1, wait 1e-9: converged {near.converged}, relative gap",
+                     near.gap, None))
+        closed, total = _weight_ratio_family()
+        rows.append((f"weights 1e-9..2e9 (15 games, 5 nodes): closed of {total}",
+                     float(closed), None))
+    if args.large:
+        wall, peak = _large_row()
+        rows.append(("64.6 M-action game, `adgt solve` wall", wall, 150.0))
+        rows.append(("64.6 M-action game, peak resident MiB (target 3 GB)", peak, None))
 
     width = max(len(r[0]) for r in rows)
     for name, got, target in rows:
