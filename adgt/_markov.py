@@ -26,10 +26,9 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from ._segments import first_in_segment as _first_in_segment
@@ -37,6 +36,9 @@ from ._segments import segment_any as _segment_any
 from .errors import PolicyError, SolverError
 from .policy import BluePolicy, RedPolicy
 from .state_space import JointStateGraph
+
+if TYPE_CHECKING:  # scipy is imported where it is used: it takes about 0.25 s to import
+    import scipy.sparse as sp
 
 __all__ = ["markov_chain"]
 
@@ -63,6 +65,8 @@ def _blue_entries(game: JointStateGraph, blue: BluePolicy):
 
 def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
     """Transition matrix (S, S) and expected stage cost (S,) of the induced Markov chain."""
+    import scipy.sparse as sp
+
     S, K = game.num_states, game.num_graphs
     s, a, k, nxt = _blue_entries(game, blue)
     X = red.prob.reshape(S, K)
@@ -109,6 +113,8 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
         indptr, indices, data = Tc.indptr, Tc.indices, Tc.data
     if not np.all((data >= 0) & (data < np.inf)):  # pragma: no cover - not a probability
         if isinstance(Tc, tuple):
+            import scipy.sparse as sp
+
             Tc = sp.csr_matrix((data, indices, indptr), shape=(indptr.size - 1, target.size))
         return _avoid_sets_matvec(Tc, cptr, target)
     # finite non-negative entries: a row's product with a 0/1 vector is > 0 exactly when one
@@ -169,6 +175,8 @@ def _solve_on(T: sp.csr_matrix, c: NDArray[np.float64], free: NDArray[np.bool_],
     ``known``, so no column slicing is needed. Returns the whole vector (``known`` off
     ``free``).
     """
+    import scipy.sparse as sp
+
     n = free.size
     T = T.tocsr()
     rows = np.repeat(np.arange(n), np.diff(T.indptr))
@@ -188,6 +196,8 @@ def _linear_solve(A: sp.csr_matrix, b: NDArray[np.float64], free: NDArray[np.boo
     if n > 1 and A.format == "csr" and A.dtype == np.float64 and b.dtype == np.float64:
         A.sum_duplicates()  # (as spsolve does)
         return _csr_solve(A.data, A.indices, A.indptr, b, free, known)
+    import scipy.sparse.linalg as spla
+
     with warnings.catch_warnings():
         warnings.simplefilter("error", spla.MatrixRankWarning)
         try:
@@ -236,6 +246,9 @@ def _superlu_solve(data: NDArray[np.float64], indices: NDArray, indptr: NDArray,
     """:func:`_csr_solve` by SuperLU: ``scipy.sparse.linalg.spsolve`` of the CSR matrix, with
     SuperLU's COLAMD ordering (scipy's default) and never UMFPACK, so that the bits do not
     depend on whether scikit-umfpack is installed."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     n = free.size
     A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
     with warnings.catch_warnings():

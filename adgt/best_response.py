@@ -42,10 +42,9 @@ import itertools
 import math
 import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ._markov import (
@@ -59,6 +58,9 @@ from ._markov import (
 from .errors import ConvergenceWarning, OptionError, PolicyError, SolverError
 from .policy import BluePolicy, RedPolicy, security_policy
 from .state_space import JointStateGraph
+
+if TYPE_CHECKING:  # scipy is imported where it is used: it takes about 0.25 s to import
+    import scipy.sparse as sp
 
 __all__ = ["BestResponse", "red_best_response", "blue_best_response"]
 
@@ -143,6 +145,8 @@ class _MDP:
     @property
     def Tc(self) -> sp.csr_matrix:
         """The choices' transition matrix, shape (choices, states)."""
+        import scipy.sparse as sp
+
         return sp.csr_matrix((self.data, self.indices, self.indptr),
                              shape=(self.indptr.size - 1, self.num_states))
 
@@ -191,6 +195,8 @@ def _red_block_numpy(game: JointStateGraph, a: int, k: int, p_e: NDArray[np.int6
                      nxt_e: NDArray[np.int64], y_e: NDArray[np.float64],
                      c_e: NDArray[np.float64], J: NDArray[np.float64], gamma: float) -> _MDP:
     """:func:`_red_block` with numpy and scipy (``p_e``: each entry's position)."""
+    import scipy.sparse as sp
+
     P = game.num_positions
     moves = game.red_rows(k, a)
     m = len(moves)
@@ -294,6 +300,8 @@ def _policy_iteration(mdp: _MDP, free: NDArray[np.bool_], J: NDArray[np.float64]
         if n > 1 and canonical:  # (what _linear_solve would do with the csr_matrix of these)
             J[:] = _csr_solve(Adat, Aind, Aptr, b, free, J)
         else:
+            import scipy.sparse as sp
+
             J[:] = _linear_solve(sp.csr_matrix((Adat, Aind, Aptr), shape=(n, n)), b, free, J)
         changed, res = kern.improve(ptr, ind, dat, mdp.r, cptr, J, gamma, free, policy,
                                     maximise, tol)

@@ -22,8 +22,6 @@ import warnings
 
 import networkx as nx
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from ._segments import segment_min
@@ -100,16 +98,10 @@ def discounted_distances(model: Model, k: int, gamma: float | None = None) -> ND
     loop = ~off_goal & (head == goal)
     policy = where[init]  # an edge (in the sorted order) per node
     policy[goal] = np.flatnonzero(loop)[0]
-    rows = np.arange(n)
-    moves = rows != goal  # the goal's row of the system is d_N = 0
     for _ in range(10 * n + 10):
-        # I - gamma P: duplicates add up, so a waiting node's diagonal is 1 - gamma
-        A = sp.csc_matrix((np.r_[np.ones(n), np.full(n - 1, -gamma)],
-                           (np.r_[rows, rows[moves]], np.r_[rows, head[policy][moves]])),
-                          shape=(n, n))
         c = w[policy].copy()
         c[goal] = 0.0
-        d = spla.spsolve(A, c)
+        d = _policy_values(head[policy], c, gamma, goal)
         q = np.where(off_goal, w + gamma * d[head], np.where(loop, 0.0, np.inf))
         best, arg = _first_min(q, tail, n)
         current = q[policy]
@@ -121,6 +113,61 @@ def discounted_distances(model: Model, k: int, gamma: float | None = None) -> ND
             return d
         policy = np.where(improve, arg, policy)
     return d  # round-off cycling between near-equal policies: d is still a fine candidate
+
+
+def _policy_values(nxt: NDArray[np.int64], c: NDArray[np.float64], gamma: float,
+                   goal: int) -> NDArray[np.float64]:
+    """Solve :math:`d_i = c_i + \\gamma d_{nxt(i)}`, :math:`d_{goal} = 0`: the values of a
+    policy that moves node i to ``nxt[i]`` (``gamma < 1``).
+
+    The system :math:`(I - \\gamma P) d = c` of a functional graph. Where its nodes lead to
+    the goal or to a node that waits and that no other node enters (the usual case), it is
+    triangular with a unit diagonal up to the waiting rows (diagonal :math:`1 - \\gamma`),
+    and partial pivoting keeps every diagonal pivot, so the LU solve is the substitution
+    along the policy: :math:`d = c / (1 - \\gamma)` at a waiting node, then
+    :math:`c_i + \\gamma d_{nxt(i)}` back from the ends, the same operations and bits as
+    SuperLU's (the tests compare them), without importing scipy (about 0.25 s). Otherwise (a
+    cycle of two or more nodes, or a node entering a waiting one, where the pivots may
+    change) the system goes to SuperLU (``scipy.sparse.linalg.spsolve``).
+    """
+    n = nxt.size
+    node = np.arange(n)
+    waits = nxt == node
+    waits[goal] = False
+    moves = ~waits & (node != goal)
+    entered = np.zeros(n, dtype=bool)
+    entered[nxt[moves]] = True
+    if not (entered & waits).any():
+        d = np.empty(n)
+        d[goal] = c[goal]
+        d[waits] = c[waits] / (1.0 - gamma)
+        # each moving node once, after its successor: a breadth-first pass back from the ends
+        order = np.flatnonzero(moves)
+        order = order[np.argsort(nxt[order], kind="stable")]
+        first = np.searchsorted(nxt[order], node, side="left")
+        last = np.searchsorted(nxt[order], node, side="right")
+        frontier = np.flatnonzero(~moves)
+        count = frontier.size
+        while frontier.size:
+            lo, hi = first[frontier], last[frontier]
+            sizes = hi - lo
+            if not sizes.any():
+                break
+            frontier = order[np.repeat(lo - np.cumsum(sizes) + sizes, sizes)
+                             + np.arange(sizes.sum())]
+            d[frontier] = c[frontier] + gamma * d[nxt[frontier]]
+            count += frontier.size
+        if count == n:
+            return d
+    import scipy.sparse as sp  # here: scipy takes about 0.25 s to import
+    import scipy.sparse.linalg as spla
+
+    rows = node
+    keep = node != goal  # the goal's row of the system is d_N = 0
+    # I - gamma P: duplicates add up, so a waiting node's diagonal is 1 - gamma
+    A = sp.csc_matrix((np.r_[np.ones(n), np.full(n - 1, -gamma)],
+                       (np.r_[rows, rows[keep]], np.r_[rows, nxt[keep]])), shape=(n, n))
+    return spla.spsolve(A, c)
 
 
 def _first_min(q: NDArray[np.float64], tail: NDArray[np.int64], n: int

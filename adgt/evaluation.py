@@ -36,8 +36,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from ._markov import _avoid_sets, _chain, _check_game, _solve_on, _terminal_mask, markov_chain
@@ -226,6 +224,8 @@ def reach_probabilities(game: JointStateGraph, blue: BluePolicy, red: RedPolicy,
     ndarray, shape (ammo + 1, K, P)
         Values in [0, 1]; 1 at ``state``.
     """
+    import scipy.sparse as sp  # here: scipy takes about 0.25 s to import
+    import scipy.sparse.linalg as spla
     from scipy.sparse.csgraph import connected_components
 
     _check_game(game, blue, red)

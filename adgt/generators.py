@@ -46,9 +46,7 @@ import numbers
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.sparse.csgraph import shortest_path
 
 from .errors import OptionError
 from .model import Model
@@ -65,6 +63,9 @@ MAX_REDRAWS = 1000
 def _hop_distances(adj: NDArray[np.bool_]) -> NDArray[np.int64]:
     """All-pairs unweighted distances (a breadth-first search per source, ``scipy``); -1
     where unreachable."""
+    import scipy.sparse as sp  # here: scipy takes about 0.25 s to import
+    from scipy.sparse.csgraph import shortest_path
+
     d = shortest_path(sp.csr_matrix(adj), method="D", directed=True, unweighted=True)
     return np.where(np.isinf(d), -1, d).astype(np.int64)
 

@@ -112,3 +112,68 @@ def test_discount_condition_lives_in_bounds(two_branches):
     holds, threshold = discount_condition(m)
     assert not hasattr(m, "discount_condition") and not hasattr(m, "check_discount")
     assert not holds and threshold == pytest.approx(1 - 1 / 12)
+
+
+def _superlu_policy_values(nxt, c, gamma, goal):
+    """The policy system solved by SuperLU (the reference of the substitution's bits)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    n = nxt.size
+    rows = np.arange(n)
+    keep = rows != goal
+    A = sp.csc_matrix((np.r_[np.ones(n), np.full(n - 1, -gamma)],
+                       (np.r_[rows, rows[keep]], np.r_[rows, nxt[keep]])), shape=(n, n))
+    return spla.spsolve(A, c)
+
+
+def _successors(shape, n, rng):
+    if shape == "chain":
+        return np.minimum(np.arange(n) + 1, n - 1)
+    if shape == "tree":
+        return np.array([int(rng.integers(i)) if i else 0 for i in range(n)])
+    if shape == "star":
+        return np.zeros(n, dtype=np.int64)
+    if shape == "near-chain":
+        return np.maximum(np.arange(n) - 1 - rng.integers(0, 3, n), 0)
+    return rng.integers(0, n, n)  # anything: cycles, nodes entering waiting ones
+
+
+@pytest.mark.parametrize("shape", ["chain", "tree", "star", "near-chain", "any"])
+def test_policy_values_are_superlus_bits(shape):
+    from adgt.bounds import _policy_values
+
+    rng = np.random.default_rng(["chain", "tree", "star", "near-chain", "any"].index(shape))
+    for trial in range(150):
+        n = int(rng.integers(2, 200))
+        nxt = _successors(shape, n, rng)
+        goal = n - 1 if shape == "chain" else 0
+        perm = rng.permutation(n)  # relabel: the elimination order is not the labels'
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        nxt, goal = inv[nxt[perm]], int(inv[goal])
+        nxt[goal] = goal
+        if trial % 3 == 0:  # some nodes wait (a node entering one goes to SuperLU)
+            waits = np.flatnonzero(rng.random(n) < 0.1)
+            nxt[waits] = waits
+        gamma = float(rng.choice([1 - 1e-9, 0.999, 0.9, 0.5, 0.3, rng.random()]))
+        c = rng.choice([1.0, 2.0, 4.0, 8.0, 0.1, 3.3], n) * rng.choice([1.0, 1e-9, 1e9])
+        c[goal] = 0.0
+        got = _policy_values(nxt, c, gamma, goal)
+        assert np.array_equal(got, _superlu_policy_values(nxt, c, gamma, goal)), trial
+
+
+def test_small_discounted_distances_need_no_scipy():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys, adgt\nfrom adgt.bounds import discounted_distances\n"
+            "m = adgt.load_model('models/two-branches.yaml')\n"
+            "assert m.discount < 1\n"
+            "print([list(discounted_distances(m, k)) for k in range(m.num_graphs)])\n"
+            "assert 'scipy' not in sys.modules\n")
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=root, timeout=120)
+    assert proc.returncode == 0, proc.stderr
