@@ -63,10 +63,9 @@ def _blue_entries(game: JointStateGraph, blue: BluePolicy):
     return s, a, k, game.act_next[blue.act]
 
 
-def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
-    """Transition matrix (S, S) and expected stage cost (S,) of the induced Markov chain."""
-    import scipy.sparse as sp
-
+def _chain_entries(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
+    """The induced chain's transitions as COO arrays ``(rows, cols, vals)`` over the flat
+    states, duplicates not summed, and the expected stage cost (S,)."""
     S, K = game.num_states, game.num_graphs
     s, a, k, nxt = _blue_entries(game, blue)
     X = red.prob.reshape(S, K)
@@ -78,10 +77,47 @@ def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
         rows.append(s[keep])
         cols.append(game.flat_index(ap, kp, nxt[keep]))
         vals.append(w[keep])
-    T = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(S, S))
     c = np.bincount(s, weights=blue.prob * blue.entry_cost, minlength=S)
-    return T, c
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), c
+
+
+def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
+    """Transition matrix (S, S) and expected stage cost (S,) of the induced Markov chain."""
+    import scipy.sparse as sp
+
+    rows, cols, vals, c = _chain_entries(game, blue, red)
+    S = game.num_states
+    return sp.csr_matrix((vals, (rows, cols)), shape=(S, S)), c
+
+
+def _chain_csr(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
+    """:func:`_chain` as the CSR arrays ``(indptr, indices, data)`` of its matrix (the same
+    arrays, without scipy where :func:`_csr_arrays` can) and the stage cost."""
+    rows, cols, vals, c = _chain_entries(game, blue, red)
+    return _csr_arrays(rows, cols, vals, game.num_states), c
+
+
+def _csr_arrays(rows: NDArray, cols: NDArray, vals: NDArray[np.float64], n: int):
+    """The canonical CSR arrays ``(indptr, indices, data)`` of the (n, n) matrix given by COO
+    entries: scipy's ``csr_matrix((vals, (rows, cols)))`` after ``sum_duplicates``.
+
+    In NumPy where no entry occurs more than twice (a sum of two is the same in any order, so
+    the bits are scipy's), else by scipy itself (its order of summing three or more).
+    """
+    order = np.lexsort((cols, rows))
+    r, cl, v = rows[order], cols[order], vals[order]
+    first = np.flatnonzero(np.r_[True, (r[1:] != r[:-1]) | (cl[1:] != cl[:-1])]) \
+        if r.size else np.zeros(0, dtype=np.int64)
+    if np.any(np.diff(np.r_[first, r.size]) > 2):
+        import scipy.sparse as sp
+
+        A = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+        A.sum_duplicates()
+        return A.indptr, A.indices, A.data
+    data = np.add.reduceat(v, first) if r.size else v
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(r[first], minlength=n), out=indptr[1:])
+    return indptr, cl[first], data
 
 
 def markov_chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy
@@ -167,24 +203,29 @@ def _fixpoints(stays: Callable, enters: Callable, cptr: NDArray[np.int64],
     return X, ~Y, trap
 
 
-def _solve_on(T: sp.csr_matrix, c: NDArray[np.float64], free: NDArray[np.bool_],
+def _solve_on(T, c: NDArray[np.float64], free: NDArray[np.bool_],
               known: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
     """Solve ``J = c + gamma T J`` on the states ``free`` given ``known`` (finite) elsewhere.
 
-    ``T`` is square; the other states' rows become identity rows with right-hand side
-    ``known``, so no column slicing is needed. Returns the whole vector (``known`` off
-    ``free``).
+    ``T`` is square: a CSR matrix, or its canonical arrays ``(indptr, indices, data)``; the
+    other states' rows become identity rows with right-hand side ``known``, so no column
+    slicing is needed. Returns the whole vector (``known`` off ``free``).
     """
+    if not isinstance(T, tuple):
+        T = T.tocsr()
+        T = (T.indptr, T.indices, T.data)
+    indptr, indices, data = T
+    n = free.size
+    rows = np.repeat(np.arange(n), np.diff(indptr))
+    diag = np.arange(n)
+    b = np.where(free, c, known)
+    A = _csr_arrays(np.concatenate([rows, diag]), np.concatenate([indices, diag]),
+                    np.concatenate([-gamma * data * free[rows], np.ones(n)]), n)
+    if n > 1 and b.dtype == np.float64:
+        return _csr_solve(A[2], A[1], A[0], b, free, known)
     import scipy.sparse as sp
 
-    n = free.size
-    T = T.tocsr()
-    rows = np.repeat(np.arange(n), np.diff(T.indptr))
-    diag = np.arange(n)
-    A = sp.csr_matrix((np.concatenate([-gamma * T.data * free[rows], np.ones(n)]),
-                       (np.concatenate([rows, diag]), np.concatenate([T.indices, diag]))),
-                      shape=(n, n))
-    return _linear_solve(A, np.where(free, c, known), free, known)
+    return _linear_solve(sp.csr_matrix((A[2], A[1], A[0]), shape=(n, n)), b, free, known)
 
 
 def _linear_solve(A: sp.csr_matrix, b: NDArray[np.float64], free: NDArray[np.bool_],

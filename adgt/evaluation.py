@@ -38,7 +38,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._markov import _avoid_sets, _chain, _check_game, _solve_on, _terminal_mask, markov_chain
+from ._markov import (
+    _avoid_sets,
+    _chain,
+    _chain_csr,
+    _check_game,
+    _solve_on,
+    _terminal_mask,
+    markov_chain,
+)
 from .best_response import _json_float, blue_best_response, red_best_response
 from .errors import ModelWarning, OptionError
 from .policy import (
@@ -189,7 +197,7 @@ def evaluate(game: JointStateGraph, blue: BluePolicy, red: RedPolicy) -> Evaluat
     _check_game(game, blue, red)
     S = game.num_states
     gamma = game.model.discount
-    T, c = _chain(game, blue, red)
+    T, c = _chain_csr(game, blue, red)
     target = _terminal_mask(game)
     cptr = np.arange(S + 1)
     never, sure, _ = _avoid_sets(T, cptr, target)
