@@ -395,11 +395,11 @@ def red_block(seg, nxt_e, y_e, c_e, moves, k, Jprev, gamma, P):  # pragma: no co
     """Red's MDP on one block against blue's entries (``seg``: their CSR pointer over the P
     positions, from 0; ``nxt_e``, ``y_e``, ``c_e``: next position, probability, cost).
 
-    Returns ``(indptr, indices, data, r, dup)``: the canonical CSR rows (by increasing
-    column) and rewards of ``best_response._red_block``, computed with the operations, in the
-    order, of its numpy code (``np.bincount`` sums each position's entries in entry order from
-    0.0); ``dup``: some position has two entries with the same next position (then the
-    canonical rows need a sum of duplicates: the caller uses the numpy code instead).
+    Returns ``(indptr, indices, data, r)``: the canonical CSR rows (by increasing column, no
+    duplicates) and rewards of ``best_response._red_block``. A position's stage cost and
+    continuation are sums of its entries in entry order from 0.0 (as ``np.bincount``); entries
+    of a position with the same next position make one entry of the stay move's row, their
+    probabilities summed in entry order.
     """
     m = moves.size
     n = P * m
@@ -425,9 +425,6 @@ def red_block(seg, nxt_e, y_e, c_e, moves, k, Jprev, gamma, P):  # pragma: no co
                 order[t] = order[t - 1]
                 t -= 1
             order[t] = e
-        for e in range(lo + 1, hi):
-            if nxt_e[order[e]] == nxt_e[order[e - 1]]:
-                return indptr, indices, data, r, True
     t = 0
     indptr[0] = 0
     for p in range(P):
@@ -436,9 +433,13 @@ def red_block(seg, nxt_e, y_e, c_e, moves, k, Jprev, gamma, P):  # pragma: no co
             ch = p * m + i
             if kp == k:
                 for e in range(seg[p], seg[p + 1]):
-                    indices[t] = nxt_e[order[e]]
-                    data[t] = y_e[order[e]]
-                    t += 1
+                    j = nxt_e[order[e]]
+                    if e > seg[p] and j == indices[t - 1]:  # a repeated next position
+                        data[t - 1] += y_e[order[e]]
+                    else:
+                        indices[t] = j
+                        data[t] = y_e[order[e]]
+                        t += 1
                 r[ch] = c[p]
             else:
                 cont = 0.0
@@ -461,7 +462,7 @@ def red_block(seg, nxt_e, y_e, c_e, moves, k, Jprev, gamma, P):  # pragma: no co
         t += 1
         indptr[n + i + 1] = t
         r[n + i] = 0.0
-    return indptr, indices, data, r, False
+    return indptr, indices[:t], data[:t], r
 
 
 @njit(cache=True, nogil=True)

@@ -139,24 +139,22 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
     target surely; ``sure`` the states from which every strategy reaches it with
     probability 1; ``trap`` a choice per state of ``~sure`` realising a positive probability
     of missing the target (-1 elsewhere). A Markov chain is the case of one choice per state.
-    ``Tc``: the choices' transition matrix, or its CSR arrays ``(indptr, indices, data)``.
-    Sparse products and segment reductions, in NumPy: a compiled work-list version measured no
-    faster on the benchmarks and would add about 7.5 s of cold compile.
+    ``Tc``: the choices' transition matrix, or its CSR arrays ``(indptr, indices, data)``, with
+    finite entries. A transition is a positive entry: explicit zeros, and the round-off
+    negatives down to -1e-6 that :class:`~adgt.policy.BluePolicy` accepts, are none (as in
+    :func:`_chain`). Segment reductions over the positive entries, in NumPy: a compiled
+    work-list version measured no faster on the benchmarks and would add about 7.5 s of cold
+    compile.
     """
     if isinstance(Tc, tuple):
         indptr, indices, data = Tc
     else:
         indptr, indices, data = Tc.indptr, Tc.indices, Tc.data
-    if not np.all((data >= 0) & (data < np.inf)):  # pragma: no cover - not a probability
-        if isinstance(Tc, tuple):
-            import scipy.sparse as sp
-
-            Tc = sp.csr_matrix((data, indices, indptr), shape=(indptr.size - 1, target.size))
-        return _avoid_sets_matvec(Tc, cptr, target)
-    # finite non-negative entries: a row's product with a 0/1 vector is > 0 exactly when one
-    # of its positive entries meets a 1 (a sum of non-negative terms, no cancellation), so
-    # the signs of the products are counts of such entries (the same sets, without the
-    # floating-point products)
+    if not np.all(np.isfinite(data)):  # every caller passes probabilities
+        raise SolverError("graph fixpoints: a transition probability is not finite; "
+                          "please report this model")
+    # a row's product with a 0/1 vector would be > 0 exactly when one of its positive
+    # entries meets a 1, so the sets are counts of such entries (no floating-point products)
     pos = data > 0
     col = indices[pos]
     seen = np.zeros(pos.size + 1, dtype=np.int64)
@@ -169,12 +167,6 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
         return run[hi] > run[lo]
 
     return _fixpoints(lambda X: ~meets(~X), meets, cptr, target)
-
-
-def _avoid_sets_matvec(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.bool_]):
-    """:func:`_avoid_sets` by sparse products (any entries)."""
-    return _fixpoints(lambda X: np.asarray(Tc @ (~X).astype(np.float64)) <= 0,
-                      lambda Y: np.asarray(Tc @ Y.astype(np.float64)) > 0, cptr, target)
 
 
 def _fixpoints(stays: Callable, enters: Callable, cptr: NDArray[np.int64],

@@ -132,16 +132,6 @@ class _MDP:
     label: NDArray[np.int64]
     single: bool = False
 
-    @classmethod
-    def from_csr(cls, Tc: sp.csr_matrix, r: NDArray[np.float64], cptr: NDArray[np.int64],
-                 label: NDArray[np.int64]) -> _MDP:
-        """From a (canonical) sparse matrix of shape (choices, states)."""
-        Tc = Tc.tocsr()
-        Tc.sum_duplicates()  # canonical: sorted, no duplicates (a no-op when it is)
-        return cls(Tc.indptr.astype(np.int64), Tc.indices.astype(np.int64),
-                   Tc.data.astype(np.float64), Tc.shape[1], r,
-                   cptr.astype(np.int64, copy=False), label)
-
     @property
     def Tc(self) -> sp.csr_matrix:
         """The choices' transition matrix, shape (choices, states)."""
@@ -172,64 +162,20 @@ def _red_block(game: JointStateGraph, a: int, k: int, seg: NDArray[np.int64],
     folded into the choice's reward) and ``P + 1`` (a switch with positive probability of an
     infinite value of layer a - 1, :math:`\\gamma = 1`: red keeps blue from the goal).
     Choices of position p: ``p * m + i`` for red's i-th move ``game.red_rows(k, a)[i]``.
-    Compiled (:func:`adgt._evaluation_kernels.red_block`, the same bits); the numpy code
-    where a position has two entries with the same next position.
+    Compiled (:func:`adgt._evaluation_kernels.red_block`); two entries of a position with the
+    same next position are one transition, their probabilities summed.
     """
     P = game.num_positions
     moves = np.asarray(game.red_rows(k, a), dtype=np.int64)
     Jprev = J[a - 1] if a > 0 else J[0]
     seg = np.ascontiguousarray(seg, dtype=np.int64)
-    indptr, indices, data, r, dup = _kernels().red_block(
+    indptr, indices, data, r = _kernels().red_block(
         seg, np.ascontiguousarray(nxt_e, dtype=np.int64), np.ascontiguousarray(y_e),
         np.ascontiguousarray(c_e), moves, k, Jprev, gamma, P)
-    if dup:
-        p_e = np.repeat(np.arange(P), np.diff(seg))
-        return _red_block_numpy(game, a, k, p_e, nxt_e, y_e, c_e, J, gamma)
     m = moves.size
     cptr = np.concatenate([np.arange(P) * m, [P * m, P * m + 1, P * m + 2]]).astype(np.int64)
     label = np.concatenate([np.tile(moves, P), [k, k]])
     return _MDP(indptr, indices, data, P + 2, r, cptr, label)
-
-
-def _red_block_numpy(game: JointStateGraph, a: int, k: int, p_e: NDArray[np.int64],
-                     nxt_e: NDArray[np.int64], y_e: NDArray[np.float64],
-                     c_e: NDArray[np.float64], J: NDArray[np.float64], gamma: float) -> _MDP:
-    """:func:`_red_block` with numpy and scipy (``p_e``: each entry's position)."""
-    import scipy.sparse as sp
-
-    P = game.num_positions
-    moves = game.red_rows(k, a)
-    m = len(moves)
-    c = np.bincount(p_e, weights=y_e * c_e, minlength=P)
-    n = P * m
-    r = np.empty(n + 2)
-    rows, cols, vals = [], [], []
-    pos = np.arange(P)
-    for i, kp in enumerate(moves):
-        ch = pos * m + i
-        if kp == k:
-            rows.append(p_e * m + i)
-            cols.append(nxt_e)
-            vals.append(y_e)
-            r[ch] = c
-            continue
-        v = J[a - 1, kp, nxt_e]
-        inf_e = ~np.isfinite(v) & (y_e > 0)
-        cont = np.bincount(p_e, weights=np.where(inf_e, 0.0, y_e * v), minlength=P)
-        bad = np.bincount(p_e, weights=inf_e, minlength=P) > 0
-        rows.append(ch)
-        cols.append(np.where(bad, P + 1, P))
-        vals.append(np.ones(P))
-        r[ch] = np.where(bad, np.inf, c + gamma * cont)
-    rows.append(np.array([n, n + 1]))
-    cols.append(np.array([P, P + 1]))
-    vals.append(np.ones(2))
-    r[n:] = 0.0
-    Tc = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(n + 2, P + 2))
-    cptr = np.concatenate([pos * m, [n, n + 1, n + 2]]).astype(np.int64)
-    label = np.concatenate([np.tile(np.asarray(moves, dtype=np.int64), P), [k, k]])
-    return _MDP.from_csr(Tc, r, cptr, label)
 
 
 def _blue_block(game: JointStateGraph, x: NDArray[np.float64], a: int, k: int,

@@ -15,9 +15,10 @@ import warnings
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from reference.blocks import avoid_sets_by_products, red_block_mdp
 
 from adgt import _evaluation_kernels as kern
-from adgt._markov import _avoid_sets, _check_game
+from adgt._markov import _check_game
 from adgt.best_response import (
     _EXIT_MIN,
     _MDP,
@@ -25,7 +26,6 @@ from adgt.best_response import (
     _blocks,
     _blue_block,
     _check_options,
-    _red_block_numpy,
     _start_choices,
 )
 from adgt.errors import SolverError
@@ -89,7 +89,7 @@ def policy_iteration(mdp: _MDP, free, J, policy, gamma, maximise, tol, max_iter)
 def proper_start(mdp, policy, fallback, exits):
     cptr = np.arange(policy.size + 1)
     for _ in range(2):
-        _, sure, _ = _avoid_sets(mdp.Tc[policy], cptr, exits)
+        _, sure, _ = avoid_sets_by_products(mdp.Tc[policy], cptr, exits)
         if sure.all():
             return policy
         policy = np.where(sure, policy, fallback)
@@ -113,9 +113,9 @@ def red_best_response(game, blue, *, tol=1e-12, max_iter=1000, initial=None):
         s0 = game.flat_index(a, k, 0)
         lo, hi = blue.ptr[s0], blue.ptr[s0 + P]
         p_e = np.repeat(np.arange(P), np.diff(blue.ptr[s0:s0 + P + 1]))
-        mdp = _red_block_numpy(game, a, k, p_e, nxt_all[lo:hi], blue.prob[lo:hi],
+        mdp = red_block_mdp(game, a, k, p_e, nxt_all[lo:hi], blue.prob[lo:hi],
                                cost_all[lo:hi], J, gamma)
-        _, sure, trap = _avoid_sets(mdp.Tc, mdp.cptr, target)
+        _, sure, trap = avoid_sets_by_products(mdp.Tc, mdp.cptr, target)
         moves = np.asarray(game.red_rows(k, a))
         where = np.full(K, -1)
         where[moves] = np.arange(moves.size)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from reference.blocks import mdp_from_csr
 
 from adgt._markov import _avoid_sets, _blue_entries, _first_in_segment, _terminal_mask
 from adgt.best_response import _MDP, _policy_iteration
@@ -43,7 +44,7 @@ def _red_mdp(game: JointStateGraph, blue: BluePolicy) -> _MDP:
             r[ch] = block
     Tc = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(base[-1], game.num_states))
-    return _MDP.from_csr(Tc, r, cptr.astype(np.int64), label)
+    return mdp_from_csr(Tc, r, cptr.astype(np.int64), label)
 
 
 def _blue_choice(game: JointStateGraph, a: Any, k: Any, action: Any) -> Any:
@@ -71,7 +72,7 @@ def _blue_mdp(game: JointStateGraph, red: RedPolicy) -> _MDP:
                            for aa, kk in itertools.product(range(A1), range(K))] + [[n]])
     r = np.concatenate([game.act_cost[:, kk] for _ in range(A1) for kk in range(K)])
     label = np.tile(np.arange(A), A1 * K)
-    return _MDP.from_csr(Tc, r, cptr.astype(np.int64), label)
+    return mdp_from_csr(Tc, r, cptr.astype(np.int64), label)
 
 
 

@@ -14,11 +14,12 @@ import scipy.sparse.linalg as spla
 from legacy_best_response import blue_best_response as legacy_blue
 from legacy_best_response import red_best_response as legacy_red
 from legacy_best_response import solved_by
+from reference.blocks import red_block_mdp
 
 import adgt
 from adgt import _evaluation_kernels as kern
 from adgt._markov import _SCC_LIMIT, _csr_solve, _linear_solve
-from adgt.best_response import _red_block, _red_block_numpy, blue_best_response, red_best_response
+from adgt.best_response import _red_block, blue_best_response, red_best_response
 from adgt.errors import ConvergenceWarning, SolverError
 from adgt.evaluation import evaluate
 from adgt.policy import (
@@ -86,14 +87,13 @@ def test_red_block_kernel_matches_numpy(games):
                     args = (nxt_all[lo:hi], blue.prob[lo:hi], cost_all[lo:hi], J,
                             game.model.discount)
                     new = _red_block(game, a, k, seg, *args)
-                    ref = _red_block_numpy(game, a, k, p_e, *args)
+                    ref = red_block_mdp(game, a, k, p_e, *args)
                     for f in ("indptr", "indices", "data", "r", "cptr", "label"):
                         assert _bits(getattr(new, f), getattr(ref, f)), f
                     assert new.num_states == ref.num_states
 
 
-@pytest.mark.slow
-def test_red_block_with_repeated_next_positions_falls_back():
+def test_red_block_sums_repeated_next_positions():
     game = JointStateGraph.from_model(adgt.load_model("models/two-branches.yaml"))
     P = game.num_positions
     seg = np.concatenate([[0], np.cumsum(np.full(P, 3))])
@@ -104,9 +104,14 @@ def test_red_block_with_repeated_next_positions_falls_back():
     for a in range(game.num_ammo):
         for k in range(game.num_graphs):
             new = _red_block(game, a, k, seg, nxt, y, c, J, 0.5)
-            ref = _red_block_numpy(game, a, k, np.repeat(np.arange(P), 3), nxt, y, c, J, 0.5)
+            ref = red_block_mdp(game, a, k, np.repeat(np.arange(P), 3), nxt, y, c, J, 0.5)
             for f in ("indptr", "indices", "data", "r", "cptr", "label"):
                 assert _bits(getattr(new, f), getattr(ref, f)), f
+            m = len(game.red_rows(k, a))
+            for ch in np.flatnonzero(new.label[:P * m] == k):  # red stays: one row per p
+                lo, hi = new.indptr[ch], new.indptr[ch + 1]
+                assert list(new.indices[lo:hi]) == sorted({0, 1 % P})
+                assert sorted(new.data[lo:hi]) == ([1.0] if P == 1 else [0.25, 0.75])
 
 
 def _same_response(x, y, game=None, opponent=None):

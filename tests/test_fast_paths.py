@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from reference.blocks import avoid_sets_by_products
 
 import adgt
 from adgt import _markov, policy, stage_games
+from adgt.errors import SolverError
 from adgt.matrix_games import BlockSolver
 from adgt.matrix_games.exact import _check_csr
 from adgt.state_space import JointStateGraph
@@ -32,21 +34,29 @@ def test_avoid_sets_counts_equal_products(zeros):
     rng = np.random.default_rng(1)
     for _ in range(200):
         T, cptr, target = _random_mdp(rng, int(rng.integers(2, 30)), zeros)
-        ref = _markov._avoid_sets_matvec(T, cptr, target)
+        ref = avoid_sets_by_products(T, cptr, target)
         for arg in (T, (T.indptr, T.indices, T.data)):
             got = _markov._avoid_sets(arg, cptr, target)
             for r, g in zip(ref, got, strict=True):
                 assert r.dtype == g.dtype and np.array_equal(r, g)
 
 
-def test_avoid_sets_other_entries_take_the_products():
-    # a negative entry cancels a positive one: only the products see that
-    T = sp.csr_matrix(np.array([[1.0, -1.0], [0.0, 1.0], [0.0, 1.0]]))
-    cptr, target = np.array([0, 1, 3]), np.array([False, False])
-    ref = _markov._avoid_sets_matvec(T, cptr, target)
+def test_avoid_sets_take_round_off_negatives_for_no_transition():
+    # -1e-7 (a probability BluePolicy accepts) is no transition, as an explicit zero would be
+    T = sp.csr_matrix(np.array([[1.0, -1e-7], [0.0, 1.0], [0.0, 1.0]]))
+    cptr, target = np.array([0, 1, 3]), np.array([False, True])
+    ref = avoid_sets_by_products(T.maximum(0.0), cptr, target)
     for arg in (T, (T.indptr, T.indices, T.data)):
-        for r, g in zip(ref, _markov._avoid_sets(arg, cptr, target), strict=True):
+        got = _markov._avoid_sets(arg, cptr, target)
+        for r, g in zip(ref, got, strict=True):
             assert np.array_equal(r, g)
+    assert got[0][0] and not got[1][0]  # state 0 stays out of the target surely
+
+
+def test_avoid_sets_reject_non_finite_entries():
+    T = sp.csr_matrix(np.array([[np.nan, 1.0], [0.0, 1.0]]))
+    with pytest.raises(SolverError, match="not finite"):
+        _markov._avoid_sets(T, np.array([0, 1, 2]), np.array([False, True]))
 
 
 def test_value_rows_is_the_stack_of_rows(game):
