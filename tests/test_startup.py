@@ -117,11 +117,12 @@ def test_small_solve_region_is_python_only_before_numba(monkeypatch):
         assert not python
 
 
-def test_fresh_cli_solve_of_a_small_model_never_loads_numba():
+def test_fresh_cli_solve_of_a_small_model_never_loads_numba_or_scipy():
     code = ("import sys, adgt.cli\n"
             f"rc = adgt.cli.main(['solve', {TWO!r}])\n"
             "assert rc == 0, rc\n"
-            "assert 'numba' not in sys.modules, 'numba loaded'\n")
+            "assert 'numba' not in sys.modules, 'numba loaded'\n"
+            "assert 'scipy' not in sys.modules, 'scipy loaded'\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=ROOT, timeout=300)
     assert proc.returncode == 0, proc.stderr
