@@ -36,10 +36,13 @@ __all__ = ["PYTHON_WORK", "PYTHON_BUDGET_S", "njit_for", "kernels", "interpreted
 
 #: Largest region run as Python, in stage-game entries of one sweep
 #: (:func:`adgt.shapley.kernel_work`). As Python a solve costs about 10-20 times the compiled
-#: one's warm time: measured on a loaded 2-core machine, 0.11 s for the 336-state
+#: one's warm time: measured on a loaded 2-core machine, 0.09-0.11 s for the 336-state
 #: bridge-and-road game (6480 entries; compiled 0.011 s warm, but about 0.9 s for the first
 #: solve of a process), 0.10 s for a 189-state paper game (3078), 0.12 s for coordination
-#: (840 entries, 112 states); ten-nodes (1.2e6) takes 24 s as Python.
+#: (840 entries, 112 states); ten-nodes (1.2e6) takes 24 s as Python. Near this size the two
+#: meet: a fresh process solves ``random_model(20, seed=0)`` (420 states, 11718 entries) in
+#: 0.79-0.85 s as Python and 0.69-0.82 s with numba's cached kernels, and larger games
+#: (27090, 49455 entries) take 1.2-1.4 s as Python against 0.5-0.75 s with numba.
 PYTHON_WORK = 10_000
 #: Seconds the regions run as Python may spend in a process before numba takes over.
 PYTHON_BUDGET_S = 0.8
