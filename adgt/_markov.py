@@ -153,8 +153,9 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
     if not np.all(np.isfinite(data)):  # every caller passes probabilities
         raise SolverError("graph fixpoints: a transition probability is not finite; "
                           "please report this model")
-    # a row's product with a 0/1 vector would be > 0 exactly when one of its positive
-    # entries meets a 1, so the sets are counts of such entries (no floating-point products)
+    # a row meets a 0/1 vector when one of its positive entries meets a 1: counts of such
+    # entries (for a row of non-negative entries, the sign of its product with the vector,
+    # without floating-point products)
     pos = data > 0
     col = indices[pos]
     seen = np.zeros(pos.size + 1, dtype=np.int64)

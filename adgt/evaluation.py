@@ -195,25 +195,26 @@ def evaluate(game: JointStateGraph, blue: BluePolicy, red: RedPolicy) -> Evaluat
     9.0
     """
     _check_game(game, blue, red)
-    S = game.num_states
-    gamma = game.model.discount
-    T, c = _chain_csr(game, blue, red)
-    target = _terminal_mask(game)
-    cptr = np.arange(S + 1)
-    never, sure, _ = _avoid_sets(T, cptr, target)
-    J = np.zeros(S)
-    free = sure & ~target
-    J = _solve_on(T, c, free, J, gamma)
-    rest = ~sure
-    if rest.any():
-        J = np.where(rest, np.inf, J) if gamma >= 1.0 else _solve_on(T, c, rest, J, gamma)
-    h = sure.astype(np.float64)
-    transient = rest & ~never
-    if transient.any():
-        h = np.clip(_solve_on(T, np.zeros(S), transient, h, 1.0), 0.0, 1.0)
-    shape = (game.num_ammo, game.num_graphs, game.num_positions)
-    return Evaluation(game=game, values=J.reshape(shape), goal_probability=h.reshape(shape),
-                      blue=blue.name, red=red.name)
+    with _kernels_as_the_solve(game):
+        S = game.num_states
+        gamma = game.model.discount
+        T, c = _chain_csr(game, blue, red)
+        target = _terminal_mask(game)
+        cptr = np.arange(S + 1)
+        never, sure, _ = _avoid_sets(T, cptr, target)
+        J = np.zeros(S)
+        free = sure & ~target
+        J = _solve_on(T, c, free, J, gamma)
+        rest = ~sure
+        if rest.any():
+            J = np.where(rest, np.inf, J) if gamma >= 1.0 else _solve_on(T, c, rest, J, gamma)
+        h = sure.astype(np.float64)
+        transient = rest & ~never
+        if transient.any():
+            h = np.clip(_solve_on(T, np.zeros(S), transient, h, 1.0), 0.0, 1.0)
+        shape = (game.num_ammo, game.num_graphs, game.num_positions)
+        return Evaluation(game=game, values=J.reshape(shape), goal_probability=h.reshape(shape),
+                          blue=blue.name, red=red.name)
 
 
 def reach_probabilities(game: JointStateGraph, blue: BluePolicy, red: RedPolicy,
@@ -296,7 +297,17 @@ def exploitability(sol: Any) -> float:
     """
     blue, red = equilibrium_policies(sol)
     game = sol.game
-    return red_best_response(game, blue).value() - blue_best_response(game, red).value()
+    with _kernels_as_the_solve(game):
+        return red_best_response(game, blue).value() - blue_best_response(game, red).value()
+
+
+def _kernels_as_the_solve(game: JointStateGraph):
+    """The kernels of a small game as Python, as in its solve (:func:`adgt._jit.interpreted`):
+    checking a small game after its solve loads no numba (about 0.8 s)."""
+    from ._jit import interpreted
+    from .shapley import kernel_work
+
+    return interpreted(kernel_work(game))
 
 
 def check_equilibrium(sol: Any) -> EquilibriumCheck:
@@ -309,13 +320,14 @@ def check_equilibrium(sol: Any) -> EquilibriumCheck:
     blue, red = equilibrium_policies(sol)
     game = sol.game
     known = getattr(sol, "best_response_values", None)
-    if known is not None:  # computed by the solver's bracket polish for these strategies
-        a, k, p = game.start_state
-        bbr, rbr = float(known[0][a, k, p]), float(known[1][a, k, p])
-    else:
-        rbr = red_best_response(game, blue).value()
-        bbr = blue_best_response(game, red).value()
-    ev = evaluate(game, blue, red)
+    with _kernels_as_the_solve(game):
+        if known is not None:  # computed by the solver's bracket polish for these strategies
+            a, k, p = game.start_state
+            bbr, rbr = float(known[0][a, k, p]), float(known[1][a, k, p])
+        else:
+            rbr = red_best_response(game, blue).value()
+            bbr = blue_best_response(game, red).value()
+        ev = evaluate(game, blue, red)
     prob = ev.probability()
     if prob < 1.0 - GOAL_PROBABILITY_TOL:
         warnings.warn(f"equilibrium: the goal is reached with probability {prob:.12g} < 1 from "
