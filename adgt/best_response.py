@@ -205,7 +205,11 @@ def _proper_start(mdp: _MDP, policy: NDArray[np.int64], fallback: NDArray[np.int
     """
     cptr = np.arange(policy.size + 1)
     for _ in range(2):
-        _, sure, _ = _avoid_sets(mdp.Tc[policy], cptr, exits)
+        lo, n = mdp.indptr[policy], np.diff(mdp.indptr)[policy]  # the policy's rows of Tc
+        ptr = np.zeros(policy.size + 1, dtype=np.int64)
+        np.cumsum(n, out=ptr[1:])
+        at = np.repeat(lo - ptr[:-1], n) + np.arange(ptr[-1])
+        _, sure, _ = _avoid_sets((ptr, mdp.indices[at], mdp.data[at]), cptr, exits)
         if sure.all():
             return policy
         policy = np.where(sure, policy, fallback)
