@@ -71,9 +71,10 @@ def discounted_distances(model: Model, k: int, gamma: float | None = None) -> ND
     Notes
     -----
     Everything runs over the edges (no (N, N) matrix): a policy is one edge per node, its
-    values solve the sparse system :math:`(I - \\gamma P) d = c` (one sparse LU, ``scipy``),
-    and the improvement step is a minimum per node over its out-edges (ties to the lowest
-    next node, as a row-wise ``argmin`` over a dense matrix would).
+    values solve the system :math:`(I - \\gamma P) d = c` (:func:`_policy_values`: a
+    substitution along the policy, or SuperLU), and the improvement step is a minimum per
+    node over its out-edges (ties to the lowest next node, as a row-wise ``argmin`` over a
+    dense matrix would).
     """
     gamma = model.discount if gamma is None else gamma
     n, goal = model.num_nodes, model.goal
