@@ -124,12 +124,13 @@ def _policy_values(nxt: NDArray[np.int64], c: NDArray[np.float64], gamma: float,
     The system :math:`(I - \\gamma P) d = c` of a functional graph. Where its nodes lead to
     the goal or to a node that waits and that no other node enters (the usual case), it is
     triangular with a unit diagonal up to the waiting rows (diagonal :math:`1 - \\gamma`),
-    and partial pivoting keeps every diagonal pivot, so the LU solve is the substitution
-    along the policy: :math:`d = c / (1 - \\gamma)` at a waiting node, then
-    :math:`c_i + \\gamma d_{nxt(i)}` back from the ends, the same operations and bits as
-    SuperLU's (the tests compare them), without importing scipy (about 0.25 s). Otherwise (a
-    cycle of two or more nodes, or a node entering a waiting one, where the pivots may
-    change) the system goes to SuperLU (``scipy.sparse.linalg.spsolve``).
+    and partial pivoting keeps every diagonal pivot: the substitution along the policy,
+    :math:`d = c / (1 - \\gamma)` at a waiting node, then :math:`c_i + \\gamma d_{nxt(i)}`
+    back from the ends, gives SuperLU's bits (tests/test_bounds.py compares them on chains,
+    trees and stars of up to 200 nodes, relabelled at random, and on the models), without
+    importing scipy (about 0.25 s). Otherwise (a cycle of two or more nodes, or a node
+    entering a waiting one, where the pivots may change) the system goes to SuperLU
+    (``scipy.sparse.linalg.spsolve``).
     """
     n = nxt.size
     node = np.arange(n)

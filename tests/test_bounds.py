@@ -177,3 +177,24 @@ def test_small_discounted_distances_need_no_scipy():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=root, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_discounted_distances_are_superlus_on_the_models(monkeypatch):
+    import warnings
+    from pathlib import Path
+
+    from adgt import bounds
+    from adgt.generators import random_model
+
+    files = sorted((Path(__file__).resolve().parents[1] / "models").glob("*.yaml"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        models = [adgt.load_model(f) for f in files if not f.name.endswith(".study.yaml")]
+    assert len(models) >= 5
+    models += [random_model(n, seed=s, discount=g) for n in (6, 12) for s in range(3)
+               for g in ("auto", 0.9, 0.5)]
+    got = [[bounds.discounted_distances(m, k) for k in range(m.num_graphs)] for m in models]
+    monkeypatch.setattr(bounds, "_policy_values", _superlu_policy_values)
+    for m, ds in zip(models, got, strict=True):
+        for k, d in enumerate(ds):
+            assert np.array_equal(d, bounds.discounted_distances(m, k)), (m.name, k)
