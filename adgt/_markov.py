@@ -26,10 +26,9 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from ._segments import first_in_segment as _first_in_segment
@@ -37,6 +36,9 @@ from ._segments import segment_any as _segment_any
 from .errors import PolicyError, SolverError
 from .policy import BluePolicy, RedPolicy
 from .state_space import JointStateGraph
+
+if TYPE_CHECKING:  # scipy is imported where it is used: it takes about 0.25 s to import
+    import scipy.sparse as sp
 
 __all__ = ["markov_chain"]
 
@@ -61,8 +63,9 @@ def _blue_entries(game: JointStateGraph, blue: BluePolicy):
     return s, a, k, game.act_next[blue.act]
 
 
-def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
-    """Transition matrix (S, S) and expected stage cost (S,) of the induced Markov chain."""
+def _chain_entries(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
+    """The induced chain's transitions as COO arrays ``(rows, cols, vals)`` over the flat
+    states, duplicates not summed, and the expected stage cost (S,)."""
     S, K = game.num_states, game.num_graphs
     s, a, k, nxt = _blue_entries(game, blue)
     X = red.prob.reshape(S, K)
@@ -74,10 +77,47 @@ def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
         rows.append(s[keep])
         cols.append(game.flat_index(ap, kp, nxt[keep]))
         vals.append(w[keep])
-    T = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(S, S))
     c = np.bincount(s, weights=blue.prob * blue.entry_cost, minlength=S)
-    return T, c
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), c
+
+
+def _chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
+    """Transition matrix (S, S) and expected stage cost (S,) of the induced Markov chain."""
+    import scipy.sparse as sp
+
+    rows, cols, vals, c = _chain_entries(game, blue, red)
+    S = game.num_states
+    return sp.csr_matrix((vals, (rows, cols)), shape=(S, S)), c
+
+
+def _chain_csr(game: JointStateGraph, blue: BluePolicy, red: RedPolicy):
+    """:func:`_chain` as the CSR arrays ``(indptr, indices, data)`` of its matrix (the same
+    arrays, without scipy where :func:`_csr_arrays` can) and the stage cost."""
+    rows, cols, vals, c = _chain_entries(game, blue, red)
+    return _csr_arrays(rows, cols, vals, game.num_states), c
+
+
+def _csr_arrays(rows: NDArray, cols: NDArray, vals: NDArray[np.float64], n: int):
+    """The canonical CSR arrays ``(indptr, indices, data)`` of the (n, n) matrix given by COO
+    entries: scipy's ``csr_matrix((vals, (rows, cols)))`` after ``sum_duplicates``.
+
+    In NumPy where no entry occurs more than twice (a sum of two is the same in any order, so
+    the bits are scipy's), else by scipy itself (its order of summing three or more).
+    """
+    order = np.lexsort((cols, rows))
+    r, cl, v = rows[order], cols[order], vals[order]
+    first = np.flatnonzero(np.r_[True, (r[1:] != r[:-1]) | (cl[1:] != cl[:-1])]) \
+        if r.size else np.zeros(0, dtype=np.int64)
+    if np.any(np.diff(np.r_[first, r.size]) > 2):
+        import scipy.sparse as sp
+
+        A = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+        A.sum_duplicates()
+        return A.indptr, A.indices, A.data
+    data = np.add.reduceat(v, first) if r.size else v
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(r[first], minlength=n), out=indptr[1:])
+    return indptr, cl[first], data
 
 
 def markov_chain(game: JointStateGraph, blue: BluePolicy, red: RedPolicy
@@ -99,22 +139,23 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
     target surely; ``sure`` the states from which every strategy reaches it with
     probability 1; ``trap`` a choice per state of ``~sure`` realising a positive probability
     of missing the target (-1 elsewhere). A Markov chain is the case of one choice per state.
-    ``Tc``: the choices' transition matrix, or its CSR arrays ``(indptr, indices, data)``.
-    Sparse products and segment reductions, in NumPy: a compiled work-list version measured no
-    faster on the benchmarks and would add about 7.5 s of cold compile.
+    ``Tc``: the choices' transition matrix, or its CSR arrays ``(indptr, indices, data)``, with
+    finite entries. A transition is a positive entry: explicit zeros, and the round-off
+    negatives down to -1e-6 that :class:`~adgt.policy.BluePolicy` accepts, are none (as in
+    :func:`_chain`). Segment reductions over the positive entries, in NumPy: a compiled
+    work-list version measured no faster on the benchmarks and would add about 7.5 s of cold
+    compile.
     """
     if isinstance(Tc, tuple):
         indptr, indices, data = Tc
     else:
         indptr, indices, data = Tc.indptr, Tc.indices, Tc.data
-    if not np.all((data >= 0) & (data < np.inf)):  # pragma: no cover - not a probability
-        if isinstance(Tc, tuple):
-            Tc = sp.csr_matrix((data, indices, indptr), shape=(indptr.size - 1, target.size))
-        return _avoid_sets_matvec(Tc, cptr, target)
-    # finite non-negative entries: a row's product with a 0/1 vector is > 0 exactly when one
-    # of its positive entries meets a 1 (a sum of non-negative terms, no cancellation), so
-    # the signs of the products are counts of such entries (the same sets, without the
-    # floating-point products)
+    if not np.all(np.isfinite(data)):  # every caller passes probabilities
+        raise SolverError("graph fixpoints: a transition probability is not finite; "
+                          "please report this model")
+    # a row meets a 0/1 vector when one of its positive entries meets a 1: counts of such
+    # entries (for a row of non-negative entries, the sign of its product with the vector,
+    # without floating-point products)
     pos = data > 0
     col = indices[pos]
     seen = np.zeros(pos.size + 1, dtype=np.int64)
@@ -127,12 +168,6 @@ def _avoid_sets(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.b
         return run[hi] > run[lo]
 
     return _fixpoints(lambda X: ~meets(~X), meets, cptr, target)
-
-
-def _avoid_sets_matvec(Tc: sp.csr_matrix, cptr: NDArray[np.int64], target: NDArray[np.bool_]):
-    """:func:`_avoid_sets` by sparse products (any entries)."""
-    return _fixpoints(lambda X: np.asarray(Tc @ (~X).astype(np.float64)) <= 0,
-                      lambda Y: np.asarray(Tc @ Y.astype(np.float64)) > 0, cptr, target)
 
 
 def _fixpoints(stays: Callable, enters: Callable, cptr: NDArray[np.int64],
@@ -161,22 +196,29 @@ def _fixpoints(stays: Callable, enters: Callable, cptr: NDArray[np.int64],
     return X, ~Y, trap
 
 
-def _solve_on(T: sp.csr_matrix, c: NDArray[np.float64], free: NDArray[np.bool_],
+def _solve_on(T, c: NDArray[np.float64], free: NDArray[np.bool_],
               known: NDArray[np.float64], gamma: float) -> NDArray[np.float64]:
     """Solve ``J = c + gamma T J`` on the states ``free`` given ``known`` (finite) elsewhere.
 
-    ``T`` is square; the other states' rows become identity rows with right-hand side
-    ``known``, so no column slicing is needed. Returns the whole vector (``known`` off
-    ``free``).
+    ``T`` is square: a CSR matrix, or its canonical arrays ``(indptr, indices, data)``; the
+    other states' rows become identity rows with right-hand side ``known``, so no column
+    slicing is needed. Returns the whole vector (``known`` off ``free``).
     """
+    if not isinstance(T, tuple):
+        T = T.tocsr()
+        T = (T.indptr, T.indices, T.data)
+    indptr, indices, data = T
     n = free.size
-    T = T.tocsr()
-    rows = np.repeat(np.arange(n), np.diff(T.indptr))
+    rows = np.repeat(np.arange(n), np.diff(indptr))
     diag = np.arange(n)
-    A = sp.csr_matrix((np.concatenate([-gamma * T.data * free[rows], np.ones(n)]),
-                       (np.concatenate([rows, diag]), np.concatenate([T.indices, diag]))),
-                      shape=(n, n))
-    return _linear_solve(A, np.where(free, c, known), free, known)
+    b = np.where(free, c, known)
+    A = _csr_arrays(np.concatenate([rows, diag]), np.concatenate([indices, diag]),
+                    np.concatenate([-gamma * data * free[rows], np.ones(n)]), n)
+    if n > 1 and b.dtype == np.float64:
+        return _csr_solve(A[2], A[1], A[0], b, free, known)
+    import scipy.sparse as sp
+
+    return _linear_solve(sp.csr_matrix((A[2], A[1], A[0]), shape=(n, n)), b, free, known)
 
 
 def _linear_solve(A: sp.csr_matrix, b: NDArray[np.float64], free: NDArray[np.bool_],
@@ -188,6 +230,8 @@ def _linear_solve(A: sp.csr_matrix, b: NDArray[np.float64], free: NDArray[np.boo
     if n > 1 and A.format == "csr" and A.dtype == np.float64 and b.dtype == np.float64:
         A.sum_duplicates()  # (as spsolve does)
         return _csr_solve(A.data, A.indices, A.indptr, b, free, known)
+    import scipy.sparse.linalg as spla
+
     with warnings.catch_warnings():
         warnings.simplefilter("error", spla.MatrixRankWarning)
         try:
@@ -236,6 +280,9 @@ def _superlu_solve(data: NDArray[np.float64], indices: NDArray, indptr: NDArray,
     """:func:`_csr_solve` by SuperLU: ``scipy.sparse.linalg.spsolve`` of the CSR matrix, with
     SuperLU's COLAMD ordering (scipy's default) and never UMFPACK, so that the bits do not
     depend on whether scikit-umfpack is installed."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     n = free.size
     A = sp.csr_matrix((data, indices, indptr), shape=(n, n))
     with warnings.catch_warnings():
