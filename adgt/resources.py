@@ -55,7 +55,7 @@ import networkx as nx
 
 from .errors import OptionError, ResourceError
 from .model import Model
-from .state_space import BATCH_CANDIDATES, count_joint_game
+from .state_space import BATCH_CANDIDATES, JointStateGraph, count_joint_game
 
 __all__ = [
     "GameSize",
@@ -74,6 +74,7 @@ __all__ = [
     "format_bytes",
     "format_count",
     "check_resources",
+    "check_and_build",
     "equilibrium_check_fits",
     "count_memory",
     "count_fits",
@@ -645,8 +646,43 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
     ResourceError
         With the counts, the estimate, the budget and what to change.
     """
+    return _check(model, reduce, game, budget, workers, build=False)[0]
+
+
+def check_and_build(model: Model, *, reduce: bool = True, budget: int | str | None = None,
+                    workers: int = 1) -> tuple[GameSize, JointStateGraph | None]:
+    """:func:`check_resources` before building the game, with the build where the check
+    counts.
+
+    Where the upper bounds fit the budget, or the game is refused on them, nothing is built.
+    Where :func:`check_resources` would count the game exactly, it is built instead
+    (:meth:`~adgt.state_space.JointStateGraph.build_until`): the same breadth-first search,
+    stopped after the same batch as the count, keeping the actions, so the positions are
+    expanded once instead of once by the count and once by the build. The build never holds
+    more than the partial counts' estimate, which is within the budget while it goes on.
+
+    Returns
+    -------
+    size : GameSize
+        The size that was checked, as :func:`check_resources` returns it.
+    game : JointStateGraph or None
+        The game, bit for bit that of :meth:`~adgt.state_space.JointStateGraph.from_model`,
+        when the check built it; None when the caller is to build it.
+
+    Raises
+    ------
+    ResourceError
+        As :func:`check_resources`, with the same message.
+    """
+    return _check(model, reduce, None, budget, workers, build=True)
+
+
+def _check(model: Model, reduce: bool, game, budget: int | str | None, workers: int,
+           build: bool) -> tuple[GameSize, JointStateGraph | None]:
+    """The body of :func:`check_resources` and :func:`check_and_build`: ``(size, built)``,
+    ``built`` the game when ``build`` and the check counted by building it."""
     limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
-    stopped = ""
+    stopped, built = "", None
     if game is not None:
         size = _size(model, game.num_positions, game.num_actions,
                      reachable=len(set(game.positions.ravel().tolist())),
@@ -662,8 +698,12 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
                 return _size(model, P, A, reachable=size.reachable_nodes, reduced=reduce,
                              exact=True).memory_bytes > limit
 
-            P, A = count_joint_game(model, reduce=reduce, stop=over, workers=workers)
-            if not over(P, A):
+            if build:
+                built, P, A = JointStateGraph.build_until(model, over, reduce=reduce,
+                                                          workers=workers)
+            else:
+                P, A = count_joint_game(model, reduce=reduce, stop=over, workers=workers)
+            if built is not None or not over(P, A):
                 size = _size(model, P, A, reachable=size.reachable_nodes, reduced=reduce,
                              exact=True)
             else:
@@ -696,7 +736,7 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
             f"joint actions{stopped} "
             f"and needs {need}, more than the memory budget of "
             f"{format_bytes(limit)}; " + ", ".join(hints))
-    return size
+    return size, built
 
 
 _PHASE_NAMES = {"build": "building the game", "solve": "value iteration",

@@ -83,7 +83,13 @@ from .polish import (
     polish_bracket,
     take_proof,
 )
-from .resources import CHUNK_ACTIONS, POLISH_MAX_CHOICES, check_resources, polish_fits
+from .resources import (
+    CHUNK_ACTIONS,
+    POLISH_MAX_CHOICES,
+    check_and_build,
+    check_resources,
+    polish_fits,
+)
 from .result import SolveResult
 from .stage_games import kept_csr, undominated_columns, value_rows
 from .state_space import JointStateGraph, check_workers
@@ -593,13 +599,18 @@ def solve(model: Model, *, method: str = "layered", solver: str = "exact",
 
         return solve_typed(model, solver=solver, tol=tol, max_iter=max_iter, method=method,
                            reduce=reduce, prune=prune, polish=polish, workers=workers)
-    # refuse before building
-    size = check_resources(model, reduce=reduce, game=game, workers=workers)
+    # refuse before building; where the guard must count the game exactly it builds it
+    t0, t_guard = time.perf_counter(), 0.0
+    if game is None:
+        size, game = check_and_build(model, reduce=reduce, workers=workers)
+        t_guard = time.perf_counter() - t0 if game is not None else 0.0
+    else:
+        size = check_resources(model, reduce=reduce, game=game, workers=workers)
     check_discount(model)
     # a small game runs the kernels as Python: no numba to load (the same bits, adgt._jit)
     with interpreted(kernel_work(size)):
         return _solve(model, method, solver, tol, max_iter, reduce, game, prune, polish, mode,
-                      executor, workers)
+                      executor, workers, t_guard)
 
 
 def kernel_work(size) -> int:
@@ -612,12 +623,13 @@ def kernel_work(size) -> int:
 
 def _solve(model: Model, method: str, solver: str, tol: float, max_iter: int, reduce: bool,
            game: JointStateGraph | None, prune: bool, polish: bool | None, mode: str,
-           executor: Executor | None, workers: int) -> SolveResult:
-    """The body of :func:`solve` after its checks."""
+           executor: Executor | None, workers: int, t_guard: float = 0.0) -> SolveResult:
+    """The body of :func:`solve` after its checks (``t_guard``: seconds of the memory guard,
+    the build when it built the game)."""
     t0 = time.perf_counter()
     if game is None:
         game = JointStateGraph.from_model(model, reduce=reduce, workers=workers)
-    t_build = time.perf_counter() - t0
+    t_build = time.perf_counter() - t0 + t_guard
     start = _start(game, method, solver)
     if polish is None:
         polish = game.num_actions * game.num_graphs * game.num_ammo <= POLISH_MAX_CHOICES

@@ -512,11 +512,31 @@ class JointStateGraph:
         return cls._explore(model, reduce, keep_actions=True, workers=workers)
 
     @classmethod
+    def build_until(cls, model: Model, stop: Callable[[int, int], bool], *,
+                    reduce: bool = True, workers: int = 1
+                    ) -> tuple[JointStateGraph | None, int, int]:
+        """:meth:`from_model` that counts as it builds and gives up when ``stop`` says so.
+
+        ``stop(P, A)`` is called with the positions found and the actions built so far
+        (lower bounds of the final counts) after each batch, exactly as by
+        :func:`count_joint_game` (the same batches, so the same calls): the memory guard
+        builds a game it must count instead of counting it first, so the positions are
+        expanded once. Returns ``(game, P, A)``, the game that of :meth:`from_model` bit for
+        bit; ``(None, P, A)`` with the partial counts when ``stop`` returned true (after the
+        last batch too), the arrays built so far dropped.
+        """
+        out = cls._explore(model, reduce, keep_actions=True, stop=stop, workers=workers)
+        if isinstance(out, tuple):
+            return None, *out
+        return out, out.num_positions, out.num_actions
+
+    @classmethod
     def _explore(cls, model: Model, reduce: bool, keep_actions: bool,
                  stop: Callable[[int, int], bool] | None = None, workers: int = 1):
         """The breadth-first search of :meth:`from_model`; without ``keep_actions`` it only
-        counts, returning ``(P, A)`` and keeping no action arrays (stopping once the count
-        ``stop`` says so, see :func:`count_joint_game`).
+        counts, returning ``(P, A)`` and keeping no action arrays. Either way it returns the
+        partial ``(P, A)`` once ``stop`` says so (:func:`count_joint_game`,
+        :meth:`build_until`).
 
         Positions are expanded in batches (:func:`_batch_moves`, at most
         :data:`BATCH_CANDIDATES` candidate moves each) in queue order, and the new positions
@@ -592,7 +612,7 @@ class JointStateGraph:
                 costs.append(cost)
             counts.append(cnt)
             q += b
-            if stop is not None and not keep_actions:
+            if stop is not None:
                 total += int(cnt.sum())
                 if stop(num_pos, total):
                     return num_pos, total

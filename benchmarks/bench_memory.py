@@ -150,7 +150,9 @@ def run_cli(inst: tuple, argv: list[str]) -> int:
     line to standard error when it ends (``{"phase": ..., "peak": ..., "wall_s": ...}``: the
     exact resident high-water mark while it ran, including everything resident before),
     so a long run shows how far it got. Phases: ``count`` (the exact count of
-    :func:`adgt.resources.check_resources`), ``build``, ``solve`` (value iteration), ``polish``,
+    :func:`adgt.resources.check_resources`), ``build``, ``count+build`` (the memory guard's
+    build where it must count, :func:`adgt.resources.check_and_build`), ``solve`` (value
+    iteration), ``polish``,
     ``verify`` (the final verification) and ``check`` (the equilibrium check). The budget is
     the default one unless ``ADGT_MEMORY_BUDGET`` is set.
     """
@@ -175,6 +177,7 @@ def run_cli(inst: tuple, argv: list[str]) -> int:
 
     wrap(resources, "count_joint_game", "count")
     wrap(JointStateGraph, "from_model", "build", static=True)
+    wrap(JointStateGraph, "build_until", "count+build", static=True)
     wrap(shapley, "_layered", "solve")
     wrap(shapley, "_full", "solve")
     wrap(shapley, "polish_bracket", "polish")

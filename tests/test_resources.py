@@ -248,6 +248,25 @@ def test_refusal_counts_exactly_and_stops_once_nothing_fits(monkeypatch):
     assert not seen
 
 
+def test_solve_builds_once_where_the_guard_counts(monkeypatch):
+    """``adgt.solve`` of a game whose bounds do not fit builds it in the guard (no separate
+    count, no second build): the same certified result as a solve that never counted."""
+    model = adgt.random_model(12, seed=2, robots=3, ammo=2)
+    bound, exact = resources.game_size(model), resources.game_size(model, exact=True)
+    with memory_budget(None):
+        plain = adgt.solve(model)
+    calls = []
+    monkeypatch.setattr(resources, "count_joint_game", lambda *a, **k: calls.append("count"))
+    monkeypatch.setattr(JointStateGraph, "from_model",
+                        classmethod(lambda cls, *a, **k: calls.append("from_model")))
+    with memory_budget((exact.memory_bytes + bound.memory_bytes) // 2):
+        fused = adgt.solve(model)
+    assert not calls
+    for name in ("v_lower", "v_upper", "bound_lower", "bound_upper"):
+        assert getattr(fused, name).tobytes() == getattr(plain, name).tobytes(), name
+    assert fused.build_time_s > 0
+
+
 def test_exact_count_refused_only_when_the_count_does_not_fit():
     model = adgt.random_model(12, seed=2, robots=3, ammo=2)
     bound = resources.game_size(model)

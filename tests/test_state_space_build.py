@@ -108,7 +108,23 @@ def _assert_same(model: Model, reduce: bool) -> JointStateGraph:
     assert game.terminal == terminal and game.start == 0
     assert count_joint_game(model, reduce=reduce) == (pos.shape[0], nxt.size)
     assert np.array_equal(game.position_indices(pos), np.arange(pos.shape[0]))
+    _assert_same_game(JointStateGraph.build_until(model, lambda p, a: False, reduce=reduce),
+                      game)
     return game
+
+
+def _assert_same_game(built, game: JointStateGraph) -> None:
+    """``built`` (``build_until``'s ``(game, P, A)``) holds ``game``'s arrays, to the byte."""
+    other, P, A = built
+    assert (game.num_positions, game.num_actions) == (P, A)
+    for name in ("positions", "act_ptr", "act_next", "act_cost"):
+        a, b = getattr(other, name), getattr(game, name)
+        assert a.dtype == b.dtype and a.shape == b.shape and a.strides == b.strides, name
+        assert a.tobytes(order="A") == b.tobytes(order="A"), name
+    assert (other.terminal, other.start, other.reduced) == (game.terminal, game.start,
+                                                            game.reduced)
+    assert np.array_equal(other._index["keys"], game._index["keys"])
+    assert np.array_equal(other._index["index"], game._index["index"])
 
 
 def _float_weights(model: Model, seed: int) -> Model:
@@ -192,3 +208,54 @@ def test_position_indices_names_the_unreachable_row():
     if missing:
         with pytest.raises(adgt.StateError, match="is not reachable"):
             game.position_indices(np.full((1, 2), missing[0]))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_build_until_stops_where_the_count_stops(monkeypatch, workers):
+    """The build that counts calls ``stop`` with the count's partial numbers, batch after
+    batch, and gives up at the same one; never stopped it is ``from_model``'s game."""
+    monkeypatch.setattr(state_space, "BATCH_CANDIDATES", 64)
+    model = random_model(8, seed=3, robots=3, ammo=1)
+    game = JointStateGraph.from_model(model, workers=workers)
+    seen_count, seen_build = [], []
+    count_joint_game(model, stop=lambda p, a: seen_count.append((p, a)) or False,
+                     workers=workers)
+    built = JointStateGraph.build_until(model, lambda p, a: seen_build.append((p, a)) or False,
+                                        workers=workers)
+    assert len(seen_count) > 3 and seen_build == seen_count
+    assert seen_count[-1] == (game.num_positions, game.num_actions)
+    _assert_same_game(built, game)
+    limit = seen_count[len(seen_count) // 2][1]
+    assert JointStateGraph.build_until(model, lambda p, a: a >= limit, workers=workers) == \
+        (None, *count_joint_game(model, stop=lambda p, a: a >= limit, workers=workers))
+    # stopped after the last batch: refused on the full counts
+    last = seen_count[-1]
+    assert JointStateGraph.build_until(model, lambda p, a: (p, a) == last) == (None, *last)
+
+
+@pytest.mark.parametrize(("n", "robots", "seed", "reduce"),
+                         [(8, 3, 0, True), (9, 2, 4, True), (10, 3, 1, True)])
+def test_guard_builds_the_game_it_counts(n, robots, seed, reduce):
+    """Where the memory guard must count, ``check_and_build`` builds instead: the same size
+    and refusals as ``check_resources``, and ``from_model``'s arrays."""
+    from adgt import resources
+
+    model = random_model(n, seed=seed, robots=robots, ammo=2)
+    bound = resources.game_size(model, reduce=reduce)
+    exact = resources.game_size(model, reduce=reduce, exact=True)
+    size, built = resources.check_and_build(model, reduce=reduce, budget=bound.memory_bytes)
+    assert built is None and size == resources.check_resources(model, reduce=reduce,
+                                                               budget=bound.memory_bytes)
+    assert exact.memory_bytes < bound.memory_bytes
+    between = (exact.memory_bytes + bound.memory_bytes) // 2
+    size, built = resources.check_and_build(model, reduce=reduce, budget=between)
+    assert size == resources.check_resources(model, reduce=reduce, budget=between)
+    assert size.exact and size == exact
+    game = JointStateGraph.from_model(model, reduce=reduce)
+    _assert_same_game((built, size.num_positions, size.num_actions), game)
+    for budget in (exact.memory_bytes - 1, exact.memory_bytes // 2):
+        with pytest.raises(adgt.ResourceError) as refused:
+            resources.check_resources(model, reduce=reduce, budget=budget)
+        with pytest.raises(adgt.ResourceError) as built_refused:
+            resources.check_and_build(model, reduce=reduce, budget=budget)
+        assert str(built_refused.value) == str(refused.value)
