@@ -255,7 +255,8 @@ def _kernels():
 
 def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: bool,
                  with_cost: bool, budget: int, table: NDArray[np.int32] | None, num_pos: int,
-                 work: dict, pool: ThreadPoolExecutor | None = None, workers: int = 1
+                 work: dict, pool: ThreadPoolExecutor | None = None, workers: int = 1,
+                 store: _ActionStore | None = None
                  ) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
                             NDArray[np.float64] | None, NDArray[np.int64]]:
     """Blue's moves from the first b of ``rows`` (b >= 1, at most ``budget`` candidates).
@@ -270,7 +271,10 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     ``next_rows`` is empty; without one ``out`` holds the next positions' keys. The loop is
     compiled (:func:`adgt._state_space_kernels.expand`); here the tables of every group of
     ``rows`` are built first. ``work`` keeps the kernel's output and scratch arrays from one
-    batch to the next (grown when a batch needs more).
+    batch to the next (grown when a batch needs more): ``counts``, ``next_rows`` and
+    ``fresh`` are views of them, valid until the next batch. With a ``store`` (``with_cost``)
+    ``out`` and ``costs`` are the store's views of the batch's actions
+    (:meth:`_ActionStore.take`), else ``out`` too is the workspace's.
 
     With a ``pool`` of ``workers`` threads a batch of at least :data:`THREAD_MIN_CANDIDATES`
     candidates is expanded by :func:`_threaded_moves` instead: the same batch, the same
@@ -301,7 +305,7 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     if pool is not None and b > 1 and int(total[b - 1]) >= THREAD_MIN_CANDIDATES:
         return _threaded_moves(pool, workers, rows[:b], starts, sizes[:b], count[:b], tgt, cost,
                                reduce, base, with_cost, table, num_pos, work, total[:b],
-                               per_row[:b])
+                               per_row[:b], store)
     w = _workspace(work, int(total[b - 1]), max(int(per_row[:b].max()), M), M,
                    cost.shape[1], table is not None, with_cost)
     out, nxt, acost, fresh = w[:4]
@@ -310,8 +314,12 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
         rows[:b], starts, sizes[:b], count[:b], tgt, cost,
         reduce, base.positional, base.base, with_cost,
         _NO_TABLE if table is None else table, num_pos, counts, *w)
-    return (b, counts, out[:A].copy(), nxt[:A].copy(),
-            acost[:, :A].copy() if with_cost else None, fresh[:nf].copy())
+    if store is None:
+        return b, counts, out[:A], nxt[:A], acost[:, :A] if with_cost else None, fresh[:nf]
+    put_next, put_cost = store.take(A)
+    put_next[:] = out[:A]
+    put_cost[:] = acost[:, :A]
+    return b, counts, put_next, nxt[:A], put_cost, fresh[:nf]
 
 
 _NO_TABLE = np.empty(0, dtype=np.int32)
@@ -325,7 +333,8 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
                     count: NDArray[np.int64], tgt: NDArray[np.int64], cost: NDArray[np.float64],
                     reduce: bool, base: _Keyer, with_cost: bool,
                     table: NDArray[np.int32] | None, num_pos: int, work: dict,
-                    total: NDArray[np.int64], per_row: NDArray[np.int64]
+                    total: NDArray[np.int64], per_row: NDArray[np.int64],
+                    store: _ActionStore | None = None
                     ) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
                                NDArray[np.float64] | None, NDArray[np.int64]]:
     """:func:`_batch_moves` of the b positions ``rows`` with ``workers`` threads.
@@ -338,7 +347,8 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
     caller's dictionary without a dense ``table``) while the threads copy their runs' costs
     out: the order of first appearance of the serial loop, so the same arrays to the bit.
     Memory: each thread's workspace holds its run's candidates, the batch's in all, plus
-    this thread's ``fresh`` rows (as the serial dense loop).
+    this thread's ``fresh`` rows (as the serial dense loop). With a ``store`` the moves are
+    numbered and their costs copied straight into it.
     """
     _state_space_kernels = _kernels()
 
@@ -366,9 +376,11 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
     sizes_a = [f.result() for f in [pool.submit(expand, t) for t in range(len(runs))]]
     at = np.concatenate([[0], np.cumsum(sizes_a)]).tolist()
     A = at[-1]
-    out = np.empty(A, dtype=np.int64)
+    if store is not None:  # straight into the store
+        out, acost = store.take(A)
+    else:
+        out, acost = np.empty(A, dtype=np.int64), np.empty((K, A)) if with_cost else None
     nxt = np.empty((0 if dense else A, M), dtype=np.int64)
-    acost = np.empty((K, A)) if with_cost else None
 
     def copy(t: int) -> None:
         w, lo, hi = spaces[t]["arrays"], at[t], at[t + 1]
@@ -419,27 +431,67 @@ def _workspace(work: dict, moves: int, one: int, M: int, K: int, dense: bool,
     return work["arrays"]
 
 
-def _columns(chunks: list[NDArray[np.float64]], K: int,
-             pool: ThreadPoolExecutor | None = None, workers: int = 1) -> NDArray[np.float64]:
-    """The (A, K) stage costs of the batches' (K, A_b) costs, column-major: each graph's
-    column filled by contiguous copies (with a ``pool``, ``workers`` threads copying runs of
-    chunks: NumPy's copies release the GIL)."""
-    out = np.empty((sum(c.shape[1] for c in chunks), K), order="F")
-    at = np.concatenate([[0], np.cumsum([c.shape[1] for c in chunks], dtype=np.int64)])
+#: Bytes of one block of :class:`_ActionStore`: above glibc's largest threshold for serving an
+#: allocation by its own mapping (32 MiB), so that every block is returned to the system as
+#: soon as it is moved into the game's arrays (smaller pieces freed amid the heap stay
+#: resident).
+STORE_BLOCK_BYTES = 64 << 20
 
-    def fill(lo: int, hi: int) -> None:
-        for i in range(lo, hi):
-            out[at[i]:at[i + 1]] = chunks[i].T
 
-    if pool is None:
-        fill(0, len(chunks))
-    else:
-        cuts = np.searchsorted(at[1:], at[-1] * np.arange(1, workers) / workers, side="right")
-        bounds = sorted({0, len(chunks), *cuts.tolist()})
-        for f in [pool.submit(fill, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:],
-                                                               strict=True)]:
-            f.result()
-    return out
+class _ActionStore:
+    """The actions' next positions and K costs, batch after batch, in blocks of
+    :data:`STORE_BLOCK_BYTES` (one allocation each: the next positions, then the costs
+    graph after graph), then moved into the game's two arrays block after block, each block
+    dropped once moved: the build's peak is the game plus one block, where pieces per batch
+    concatenated at the end would hold the actions twice."""
+
+    def __init__(self, K: int) -> None:
+        self.K = K
+        self.cap = max(1, STORE_BLOCK_BYTES // (8 * (K + 1)))  # actions per block
+        self.blocks: list[tuple[NDArray[np.int64], NDArray[np.float64], int] | None] = []
+        self.size = 0
+
+    def take(self, n: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Storage for the next ``n`` actions: views ``(next (n,), costs (K, n))`` to fill.
+        A batch that does not fit the last block starts a new one (of ``n`` if larger): its
+        pages never written stay unallocated."""
+        last = self.blocks[-1] if self.blocks else None
+        if last is None or last[2] + n > last[0].size:
+            cap = max(self.cap, n)
+            raw = np.empty((self.K + 1) * cap, dtype=np.float64)
+            last = (raw[:cap].view(np.int64), raw[cap:].reshape(self.K, cap), 0)
+            self.blocks.append(last)
+        nxt, cost, used = last
+        self.blocks[-1] = (nxt, cost, used + n)
+        self.size += n
+        return nxt[used:used + n], cost[:, used:used + n]
+
+    def move(self, pool: ThreadPoolExecutor | None = None, workers: int = 1
+             ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """The (A,) next positions and (A, K) column-major costs (each graph's column
+        contiguous), filled block after block (with a ``pool``, ``workers`` threads moving
+        runs of blocks: NumPy's copies release the GIL), each block dropped once copied."""
+        A, K = self.size, self.K
+        nxt, cost = np.empty(A, dtype=np.int64), np.empty((A, K), order="F")
+        at = np.concatenate([[0], np.cumsum([b[2] for b in self.blocks], dtype=np.int64)])
+
+        def fill(lo: int, hi: int) -> None:
+            for i in range(lo, hi):
+                bn, bc, used = self.blocks[i]
+                nxt[at[i]:at[i + 1]] = bn[:used]
+                cost[at[i]:at[i + 1]] = bc[:, :used].T
+                self.blocks[i] = None  # the block's mapping goes back to the system
+
+        if pool is None:
+            fill(0, len(self.blocks))
+        else:
+            cuts = np.searchsorted(at[1:], A * np.arange(1, workers) / workers, side="right")
+            bounds = sorted({0, len(self.blocks), *cuts.tolist()})
+            for f in [pool.submit(fill, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:],
+                                                                   strict=True)]:
+                f.result()
+        self.blocks = []
+        return nxt, cost
 
 
 @lru_cache(maxsize=4096)
@@ -580,13 +632,12 @@ class JointStateGraph:
             index[start_key] = 0
         num_pos, q, window, total = 1, 0, 64, 0
         counts: list[NDArray[np.int64]] = []
-        nexts: list[NDArray[np.int64]] = []
-        costs: list[NDArray[np.float64]] = []
+        store = _ActionStore(model.num_graphs) if keep_actions else None
         while q < num_pos:
             rows = buf[q:min(num_pos, q + window)]
             b, cnt, idx, nxt, cost, fresh_rows = _batch_moves(
                 rows, moves, base, reduce, keep_actions, budget, table, num_pos, work, pool,
-                workers)
+                workers, store)
             window = min(1 << 14, max(64, 2 * b))
             if table is None:
                 keys = idx
@@ -600,16 +651,13 @@ class JointStateGraph:
                         j = index[key] = num_pos + len(fresh_list)
                         fresh_list.append(int(first[u]))
                     found[u] = j
-                idx = found[inv.reshape(-1)]
+                idx[:] = found[inv.reshape(-1)]  # in place: in the store, keys to indices
                 fresh_rows = nxt[np.array(fresh_list, dtype=np.int64)]
             if fresh_rows.shape[0]:
                 while num_pos + fresh_rows.shape[0] > buf.shape[0]:
                     buf = np.concatenate([buf, np.empty_like(buf)])
                 buf[num_pos:num_pos + fresh_rows.shape[0]] = fresh_rows
                 num_pos += fresh_rows.shape[0]
-            if keep_actions:
-                nexts.append(idx)
-                costs.append(cost)
             counts.append(cnt)
             q += b
             if stop is not None:
@@ -619,6 +667,7 @@ class JointStateGraph:
         counts_all = np.concatenate(counts)
         if not keep_actions:
             return num_pos, int(counts_all.sum())
+        act_next, act_cost = store.move(pool, workers)
         pos = buf[:num_pos].copy()
         keys = base(pos)
         order = np.argsort(keys, kind="stable")
@@ -628,8 +677,8 @@ class JointStateGraph:
             reduced=reduce,
             positions=pos,
             act_ptr=np.concatenate([[0], np.cumsum(counts_all)]).astype(np.int64),
-            act_next=np.concatenate(nexts),
-            act_cost=_columns(costs, model.num_graphs, pool, workers),
+            act_next=act_next,
+            act_cost=act_cost,
             terminal=-1,
             start=0,
             _index=lookup,
