@@ -38,8 +38,10 @@ and a cgroup limit): the estimates are upper bounds of the measured peaks, so an
 leaves a quarter to the system and other processes (and never more than is available when
 the check runs, :func:`available_memory`); set ``ADGT_MEMORY_BUDGET`` (e.g. ``8G``,
 ``500M``, ``0`` for no limit) or use :func:`memory_budget` as a context manager.
-:func:`check_resources` is called by :func:`adgt.solve` before it builds anything and raises
-:class:`~adgt.errors.ResourceError`.
+:func:`check_resources` refuses a game with a :class:`~adgt.errors.ResourceError`;
+:func:`adgt.solve` calls it as :func:`check_and_build`, which builds the game where the check
+must count it exactly (the count and the build are one breadth-first search), so that the
+positions are expanded once.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ import networkx as nx
 
 from .errors import OptionError, ResourceError
 from .model import Model
-from .state_space import BATCH_CANDIDATES, JointStateGraph, count_joint_game
+from .state_space import BATCH_CANDIDATES, STORE_BLOCK_BYTES, JointStateGraph, count_joint_game
 
 __all__ = [
     "GameSize",
@@ -219,8 +221,9 @@ def phase_terms(num_positions: int, num_actions: int, *, num_graphs: int, num_ro
         ``base`` (interpreter, imports and the builder's key table), ``graph`` (the joint
         state graph: positions, CSR pointers, next positions, K costs per action, the position
         index) and ``result`` (values, bounds and strategies of the solution), which stay
-        resident; and each phase's own transient arrays: ``build`` (the graph and the
-        builder's per-position pieces concatenated into it), ``solve`` (value iteration: red's
+        resident; and each phase's own transient arrays: ``build`` (the graph, the
+        builder's per-position pieces and the last block of actions moved into the graph's
+        arrays), ``solve`` (value iteration: red's
         dense and blue's sparse strategies per (ammo, graph) block, each block's kept-column
         mask over all actions, the value and bound arrays, the stage payoffs of one chunk of
         at most :data:`CHUNK_ACTIONS` actions), ``polish`` (the larger of both best responses,
@@ -253,9 +256,11 @@ def phase_terms(num_positions: int, num_actions: int, *, num_graphs: int, num_ro
     # (m, A) payoffs and the exact solver's temporaries (a few per action and red move)
     stage = STAGE_PER_ACTION_MOVE * m * A + 4 * chunk * m * f
     return {"base": OVERHEAD_BYTES + table, "graph": graph, "result": 10 * S * f + 2 * S * m * f,
-            # the builder's pieces: a few arrays per position (1024) and per action, and the
+            # the builder's pieces: a few arrays per position (1024), the block of actions
+            # being moved into the graph's arrays (the whole store in a small game) and the
             # candidate moves of one batch of positions
-            "build": graph + A * (2 * f + K * f) + 1024 * P + _batch_bytes(M, K),
+            "build": graph + min(A * (f + K * f), STORE_BLOCK_BYTES) + 1024 * P
+            + _batch_bytes(M, K),
             "solve": solve,
             "polish": max(br, stage) + 2 * E * 3 * f, "check": max(br, chain),
             "check_known": chain}

@@ -439,11 +439,12 @@ STORE_BLOCK_BYTES = 64 << 20
 
 
 class _ActionStore:
-    """The actions' next positions and K costs, batch after batch, in blocks of
-    :data:`STORE_BLOCK_BYTES` (one allocation each: the next positions, then the costs
-    graph after graph), then moved into the game's two arrays block after block, each block
-    dropped once moved: the build's peak is the game plus one block, where pieces per batch
-    concatenated at the end would hold the actions twice."""
+    """The actions' next positions and K costs, batch after batch, in blocks of up to
+    :data:`STORE_BLOCK_BYTES` (one allocation each: the next positions, then the costs graph
+    after graph; each block as large as all before it, so a small game takes little), then
+    moved into the game's two arrays block after block, each block dropped once moved: the
+    build's peak is the game plus one block, where pieces per batch concatenated at the end
+    would hold the actions twice."""
 
     def __init__(self, K: int) -> None:
         self.K = K
@@ -457,7 +458,7 @@ class _ActionStore:
         pages never written stay unallocated."""
         last = self.blocks[-1] if self.blocks else None
         if last is None or last[2] + n > last[0].size:
-            cap = max(self.cap, n)
+            cap = max(min(self.cap, max(self.size, 1 << 16)), n)  # doubling up to a full block
             raw = np.empty((self.K + 1) * cap, dtype=np.float64)
             last = (raw[:cap].view(np.int64), raw[cap:].reshape(self.K, cap), 0)
             self.blocks.append(last)
