@@ -59,7 +59,7 @@ def _radix_sort(ckey, order, s, skey, tkey, torder, bucket):  # pragma: no cover
 @njit(cache=True, nogil=True)
 def expand(rows, start, size, count, tgt, cost, reduce, positional, base, with_cost, table,
            num_pos, counts, out, nxt, acost, fresh, work, crow, ccost, bucket, prow,
-           pcost):  # pragma: no cover
+           pcost, slot):  # pragma: no cover
     """Blue's moves from the positions ``rows`` (b, M); returns ``(A_b, nf)``, having written
     ``counts`` (moves per position), the first ``A_b`` entries of ``out``, ``nxt`` (rows) and
     ``acost`` (K rows) and the first ``nf`` rows of ``fresh``.
@@ -81,10 +81,18 @@ def expand(rows, start, size, count, tgt, cost, reduce, positional, base, with_c
     ``ccost`` (S, K) (S at least M and one position's candidates; ``ccost`` and ``acost``
     may be empty without ``with_cost``), ``bucket`` (2049), ``prow`` (M) and ``pcost``
     (M, K) are scratch.
+
+    Reduced, with a ``slot`` table over the keys (every entry -1; size 0 for none) the
+    candidates are merged as they are enumerated instead: the first of a key takes the next
+    row of ``crow``/``ccost`` (``slot[key]``), a later one is merged into it by the same rule
+    in the same order (the candidates' order, which the stable sort keeps within a key), and
+    only the distinct keys are sorted; ``slot`` is reset to -1 before the next position. The
+    same moves and costs to the bit, without writing every candidate and sorting them all.
     """
     b, M = rows.shape
     K = cost.shape[1]
     dense = table.size > 0
+    merge = reduce and slot.size > 0
     ckey, order, torder, skey, tkey, digit = work[0], work[1], work[2], work[3], work[4], work[5]
     at, nfresh = 0, 0
     for i in range(b):
@@ -94,6 +102,7 @@ def expand(rows, start, size, count, tgt, cost, reduce, positional, base, with_c
         for j in range(M):
             digit[j] = 0
         level = 0  # the first slot whose multiset changed
+        nd = 0  # distinct keys so far (merge)
         for t in range(s):
             for j in range(level, M):
                 c = count[i, j]
@@ -108,26 +117,48 @@ def expand(rows, start, size, count, tgt, cost, reduce, positional, base, with_c
                             pcost[j, k] = pcost[j - 1, k]
                         else:
                             pcost[j, k] = pcost[j - 1, k] + cost[r, k]
+            u = nd if merge else t  # the row of crow the candidate is sorted into
             key = 0
             for j in range(M):
                 v = prow[j]
                 h = j - 1
-                while reduce and h >= 0 and crow[t, h] > v:  # insertion sort of the row
-                    crow[t, h + 1] = crow[t, h]
+                while reduce and h >= 0 and crow[u, h] > v:  # insertion sort of the row
+                    crow[u, h + 1] = crow[u, h]
                     h -= 1
-                crow[t, h + 1] = v
+                crow[u, h + 1] = v
             for j in range(M):
-                key += crow[t, j] * base[j] if positional else base[crow[t, j]]
-            ckey[t] = key
-            order[t] = t
-            if with_cost:
-                for k in range(K):
-                    ccost[t, k] = pcost[M - 1, k]
+                key += crow[u, j] * base[j] if positional else base[crow[u, j]]
+            e = u
+            if merge:
+                e = np.int64(slot[key])
+                if e < 0:  # the key's first candidate: the next distinct row
+                    e = nd
+                    slot[key] = nd
+                    ckey[nd] = key
+                    order[nd] = nd
+                    nd += 1
+                    for k in range(K if with_cost else 0):
+                        ccost[e, k] = pcost[M - 1, k]
+                else:  # merged as the sorted loop below merges a later equal key
+                    for k in range(K if with_cost else 0):
+                        a = ccost[e, k]
+                        if not (a < pcost[M - 1, k] or a != a):
+                            ccost[e, k] = pcost[M - 1, k]
+            else:
+                ckey[t] = key
+                order[t] = t
+                if with_cost:
+                    for k in range(K):
+                        ccost[t, k] = pcost[M - 1, k]
             level = M - 1  # the next candidate: carry from the last slot
             while level > 0 and digit[level] + 1 == size[i, level]:
                 digit[level] = 0
                 level -= 1
             digit[level] += 1
+        if merge:
+            for t in range(nd):
+                slot[ckey[t]] = -1
+            s = nd
         if reduce and s > 1:
             _radix_sort(ckey, order, s, skey, tkey, torder, bucket)
         first = at

@@ -307,7 +307,7 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
                                reduce, base, with_cost, table, num_pos, work, total[:b],
                                per_row[:b], store)
     w = _workspace(work, int(total[b - 1]), max(int(per_row[:b].max()), M), M,
-                   cost.shape[1], table is not None, with_cost)
+                   cost.shape[1], table is not None, with_cost, _merge_slots(base, reduce))
     out, nxt, acost, fresh = w[:4]
     counts = np.empty(b, dtype=np.int64)
     A, nf = _state_space_kernels.expand(
@@ -323,6 +323,17 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
 
 
 _NO_TABLE = np.empty(0, dtype=np.int32)
+
+#: Largest key range :math:`N^M` over which the reduced build merges a position's candidate
+#: moves through a table (int32, 16 MiB at most, per thread) as it enumerates them; above
+#: it, and for the one-hot keys, it sorts all the candidates first (the same moves).
+MERGE_TABLE_MAX = 1 << 22
+
+
+def _merge_slots(base: _Keyer, reduce: bool) -> int:
+    """Size of :func:`adgt._state_space_kernels.expand`'s ``slot`` table (0: none)."""
+    keys = base.n ** base.M
+    return keys if reduce and base.positional and keys <= MERGE_TABLE_MAX else 0
 
 #: Fewest candidate moves of a batch that the threaded build splits among its threads.
 THREAD_MIN_CANDIDATES = 1 << 13
@@ -362,12 +373,13 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
     while len(spaces) < len(runs):
         spaces.append({})
     counts = np.empty(b, dtype=np.int64)
+    slots = _merge_slots(base, reduce)
 
     def expand(t: int) -> int:
         lo, hi = runs[t]
         cand = int(total[hi - 1] - (total[lo - 1] if lo else 0))
         w = _workspace(spaces[t], cand, max(int(per_row[lo:hi].max()), M), M, K, False,
-                       with_cost)
+                       with_cost, slots)
         A, _ = _state_space_kernels.expand(
             rows[lo:hi], starts[lo:hi], sizes[lo:hi], count[lo:hi], tgt, cost, reduce,
             base.positional, base.base, with_cost, _NO_TABLE, num_pos, counts[lo:hi], *w)
@@ -411,10 +423,19 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
 
 
 def _workspace(work: dict, moves: int, one: int, M: int, K: int, dense: bool,
-               with_cost: bool) -> tuple[NDArray[Any], ...]:
+               with_cost: bool, slots: int = 0) -> tuple[NDArray[Any], ...]:
     """The output and scratch arrays of :func:`adgt._state_space_kernels.expand` for up to
     ``moves`` candidates in a batch and ``one`` (>= M) of one position: kept in ``work`` from
-    batch to batch, grown (at least doubled) when too small."""
+    batch to batch, grown (at least doubled) when too small; the last, the kernel's ``slot``
+    table of ``slots`` keys (all -1 between calls: the kernel resets what it used)."""
+    if work.get("slot") is None or work["slot"].size != slots:
+        work["slot"] = np.full(slots, -1, dtype=np.int32)
+    return (*_arrays(work, moves, one, M, K, dense, with_cost), work["slot"])
+
+
+def _arrays(work: dict, moves: int, one: int, M: int, K: int, dense: bool,
+            with_cost: bool) -> tuple[NDArray[Any], ...]:
+    """The arrays of :func:`_workspace` but the slot table."""
     have = work.get("size", (0, 0))
     if have[0] < moves or have[1] < one:
         n, s = max(moves, 2 * have[0]), max(one, 2 * have[1])

@@ -185,6 +185,20 @@ def test_many_robots_on_one_node():
     assert not game._index["_base"].positional
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_merge_table_and_sort_give_the_same_bits(monkeypatch, seed):
+    """Candidates merged through the slot table as they are enumerated, or all sorted first
+    (key ranges above ``MERGE_TABLE_MAX``): the reference's arrays either way, float
+    weights included (the cheapest of equal keys kept in the same order)."""
+    model = random_model(7, seed=seed, robots=3, ammo=1, edge_probability=0.6)
+    for m in (model, _float_weights(model, seed)):
+        assert state_space._merge_slots(_Keyer(m.num_nodes, 3, True), True) > 0
+        _assert_same(m, True)
+    monkeypatch.setattr(state_space, "MERGE_TABLE_MAX", 0)
+    for m in (model, _float_weights(model, seed)):
+        _assert_same(m, True)
+
+
 def test_batches_and_dictionary_path(monkeypatch):
     """Tiny batches and the dictionary look-up (no dense table) give the same arrays."""
     model = random_model(7, seed=2, robots=3, ammo=1)
@@ -193,6 +207,8 @@ def test_batches_and_dictionary_path(monkeypatch):
     monkeypatch.setattr(state_space, "DENSE_TABLE_MAX", 1)
     _assert_same(model, True)
     _assert_same(model, False)
+    monkeypatch.setattr(state_space, "MERGE_TABLE_MAX", 0)
+    _assert_same(model, True)
     monkeypatch.setattr(state_space, "BATCH_CANDIDATES", 1 << 18)
     _assert_same(random_model(8, seed=5, robots=2, ammo=1), True)
 
