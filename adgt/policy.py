@@ -95,23 +95,13 @@ def state_labels(game: JointStateGraph, a: int, k: int, p: int) -> tuple[tuple, 
     return game.state_labels(a, k, p)
 
 
-def _action_lookup(game: JointStateGraph) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """Sorted keys ``p * P + next`` of every action and the matching global action indices."""
-    P = game.num_positions
-    pos_of = np.repeat(np.arange(P), np.diff(game.act_ptr))
-    keys = pos_of * P + game.act_next
-    order = np.argsort(keys, kind="stable")
-    return keys[order], order
-
-
-def _find_actions(lookup, P: int, p: int, q: NDArray[np.int64]) -> NDArray[np.int64]:
-    keys, order = lookup
-    want = p * P + np.asarray(q, dtype=np.int64)
-    i = np.searchsorted(keys, want)
-    ok = (i < keys.size) & (keys[np.minimum(i, keys.size - 1)] == want)
-    if not ok.all():
+def _find_actions(game: JointStateGraph, p: Any, q: NDArray[np.int64]) -> NDArray[np.int64]:
+    """The global actions from positions ``p`` to ``q`` (:meth:`JointStateGraph.action_indices`:
+    no array over all the actions), as a policy error if one is not an action."""
+    acts = game.action_indices(p, q)
+    if np.any(acts < 0):
         raise PolicyError("blue policy: a move is not an action of the joint state graph")
-    return order[i]
+    return acts
 
 
 def _position_of(game: JointStateGraph, nodes: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -362,8 +352,6 @@ def blue_from_robot_kernel(game: JointStateGraph, kernel: NDArray[np.float64], *
     K, P, M = model.num_graphs, game.num_positions, model.robots
     kern = _check_kernel(game, kernel)
     W = model.W
-    lookup = _action_lookup(game)
-    pos_of_act = np.repeat(np.arange(P), np.diff(game.act_ptr))
     pos = game.positions
     st, ac, pr, co = [], [], [], []
     for k in range(K):
@@ -382,12 +370,13 @@ def blue_from_robot_kernel(game: JointStateGraph, kernel: NDArray[np.float64], *
         nodes = pos[p_rep]
         q = np.prod(kern[k, nodes, combos], axis=1)
         c = W[k, nodes, combos].sum(axis=1)
-        acts = _find_actions(lookup, P, p_rep, _position_of(game, combos))
+        acts = _find_actions(game, p_rep, _position_of(game, combos))
         uniq, inv = np.unique(acts, return_inverse=True)  # global actions: one position each
         qs = np.bincount(inv, weights=q, minlength=uniq.size)
         cs = np.bincount(inv, weights=q * c, minlength=uniq.size) / qs
+        of = np.searchsorted(game.act_ptr, uniq, side="right") - 1  # each action's position
         for a in range(game.num_ammo):
-            st.append(game.flat_index(a, k, pos_of_act[uniq]))
+            st.append(game.flat_index(a, k, of))
             ac.append(uniq)
             pr.append(qs)
             co.append(cs)
@@ -442,7 +431,7 @@ def blue_from_robot_table(game: JointStateGraph, table: Mapping, *,
     return blue_from_robot_kernel(game, kern, name=name)
 
 
-def _joint_entry(game: JointStateGraph, lookup, a: int, k: int, p: int, nxt_labels: Any
+def _joint_entry(game: JointStateGraph, a: int, k: int, p: int, nxt_labels: Any
                  ) -> tuple[int, float]:
     """The global action and its stage cost of robots' next nodes given as labels."""
     model = game.model
@@ -457,7 +446,7 @@ def _joint_entry(game: JointStateGraph, lookup, a: int, k: int, p: int, nxt_labe
     if not np.all(np.isfinite(c)) or np.any((nodes == model.goal) & (nxt != model.goal)):
         raise PolicyError(f"blue policy at {labels}: moves to {list(nxt_labels)} are not "
                           "edges")
-    j = _find_actions(lookup, game.num_positions, p, _position_of(game, nxt[None, :]))[0]
+    j = _find_actions(game, p, _position_of(game, nxt[None, :]))[0]
     return int(j), float(c.sum())
 
 
@@ -476,7 +465,6 @@ def blue_from_callable(game: JointStateGraph, f: Callable[..., Any], *,
     PolicyError
         If a move is not an edge or the probabilities do not sum to 1 (names the state).
     """
-    lookup = _action_lookup(game)
     st, ac, pr, co = [], [], [], []
     for a in range(game.num_ammo):
         for k in range(game.num_graphs):
@@ -487,7 +475,7 @@ def blue_from_callable(game: JointStateGraph, f: Callable[..., Any], *,
                 dist = out if isinstance(out, Mapping) else {tuple(out): 1.0}
                 s = game.flat_index(a, k, p)
                 for nxt_labels, q in dist.items():
-                    j, c = _joint_entry(game, lookup, a, k, p, nxt_labels)
+                    j, c = _joint_entry(game, a, k, p, nxt_labels)
                     st.append(s)
                     ac.append(j)
                     pr.append(float(q))

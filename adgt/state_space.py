@@ -238,6 +238,9 @@ class _GroupTable:
         return self.parts[0]
 
 
+#: Actions sorted at a time by :meth:`JointStateGraph.action_indices` with distinguishable
+#: robots (its memory: a few arrays of this many).
+LOOKUP_CHUNK = 1 << 20
 #: Largest key range :math:`N^M` looked up through a dense table (int32, 128 MiB at most).
 DENSE_TABLE_MAX = 1 << 25
 #: Candidate moves enumerated per batch of joint positions (bounds the batch's memory); with
@@ -541,7 +544,8 @@ class JointStateGraph:
     act_ptr : ndarray, shape (P + 1,)
         CSR pointer: actions of position ``p`` are ``act_ptr[p]:act_ptr[p+1]``.
     act_next : ndarray, shape (A,)
-        Next joint position of each action.
+        Next joint position of each action; in a reduced game a position's actions are in
+        increasing key order of their next positions (:meth:`action_indices` relies on it).
     act_cost : ndarray, shape (A, K)
         Stage cost of each action in each graph, column-major (Fortran order), so that one
         graph's costs ``act_cost[:, k]`` are contiguous: every sweep reads them graph by graph.
@@ -793,6 +797,60 @@ class JointStateGraph:
         known, index = self._index["keys"], self._index["index"]
         at = np.minimum(np.searchsorted(known, keys), known.size - 1)
         return np.where(known[at] == keys, index[at], -1)
+
+    def action_indices(self, p: Any, q: Any) -> NDArray[np.int64]:
+        """Global indices of the actions from joint positions ``p`` to next positions ``q``.
+
+        ``p`` and ``q`` are position indices (integer arrays, broadcast together); -1 where
+        no action of ``p`` leads to ``q`` (or an index is out of range). No array over all
+        the actions is made: in a reduced game the actions of a position are in increasing
+        key order of their next positions (the builder's order), so each query is a binary
+        search in its position's actions, vectorised over the queries; with distinguishable
+        robots the positions' actions are sorted a chunk of about :data:`LOOKUP_CHUNK` at a
+        time.
+        """
+        p, q = np.broadcast_arrays(np.asarray(p, dtype=np.int64), np.asarray(q, dtype=np.int64))
+        shape, p, q = p.shape, p.ravel(), q.ravel()
+        P, A, ptr, nxt = self.num_positions, self.num_actions, self.act_ptr, self.act_next
+        ok = (p >= 0) & (p < P) & (q >= 0) & (q < P)
+        p, q = np.where(ok, p, 0), np.where(ok, q, 0)
+        if A == 0:
+            return np.full(shape, -1, dtype=np.int64)
+        if self.reduced:
+            rank = np.empty(P, dtype=np.int64)  # each position's place in key order
+            rank[self._index["index"]] = np.arange(P)
+            want, lo, end = rank[q], ptr[p], ptr[p + 1]
+            hi = end.copy()
+            while True:  # lo: the first action of p whose next position's key is >= q's
+                live = np.flatnonzero(lo < hi)
+                if not live.size:
+                    break
+                mid = (lo[live] + hi[live]) // 2
+                below = rank[nxt[mid]] < want[live]
+                lo[live[below]] = mid[below] + 1
+                hi[live[~below]] = mid[~below]
+            at = np.minimum(lo, A - 1)
+            found = ok & (lo < end) & (nxt[at] == q)
+            return np.where(found, at, -1).reshape(shape)
+        out = np.full(p.size, -1, dtype=np.int64)
+        order = np.argsort(p, kind="stable")
+        ps = p[order]
+        cuts = np.searchsorted(ptr, np.arange(LOOKUP_CHUNK, A, LOOKUP_CHUNK))
+        bounds = np.unique(np.concatenate([[0], cuts, [P]]))
+        for p0, p1 in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+            q0, q1 = np.searchsorted(ps, [p0, p1])
+            if q0 == q1:
+                continue
+            lo, hi = int(ptr[p0]), int(ptr[p1])
+            keys = np.repeat(np.arange(p0, p1), np.diff(ptr[p0:p1 + 1])) * P + nxt[lo:hi]
+            srt = np.argsort(keys, kind="stable")
+            keys = keys[srt]
+            sel = order[q0:q1]
+            want = p[sel] * P + q[sel]
+            i = np.minimum(np.searchsorted(keys, want), max(keys.size - 1, 0))
+            hit = (keys[i] == want) if keys.size else np.zeros(sel.size, dtype=bool)
+            out[sel] = np.where(hit & ok[sel], lo + srt[i] if keys.size else -1, -1)
+        return out.reshape(shape)
 
     def position_keys(self, rows: NDArray[np.int64]) -> NDArray[np.int64]:
         """Integer keys of joint positions (rows of node indices, sorted if reduced)."""

@@ -275,3 +275,26 @@ def test_guard_builds_the_game_it_counts(n, robots, seed, reduce):
         with pytest.raises(adgt.ResourceError) as built_refused:
             resources.check_and_build(model, reduce=reduce, budget=budget)
         assert str(built_refused.value) == str(refused.value)
+
+
+@pytest.mark.parametrize("reduce", [True, False])
+def test_action_indices_find_every_action_and_only_those(monkeypatch, reduce):
+    """``action_indices(p, q)``: each action's index from its position and next position
+    (a binary search in a reduced game, chunked sorts otherwise), -1 for any other pair."""
+    monkeypatch.setattr(state_space, "LOOKUP_CHUNK", 97)  # several chunks
+    game = JointStateGraph.from_model(random_model(7, seed=4, robots=3, ammo=1), reduce=reduce)
+    P, ptr = game.num_positions, game.act_ptr
+    pos_of = np.repeat(np.arange(P), np.diff(ptr))
+    rng = np.random.default_rng(0)
+    perm = rng.permutation(game.num_actions)  # queries in any order
+    assert np.array_equal(game.action_indices(pos_of[perm], game.act_next[perm]), perm)
+    p, q = rng.integers(-1, P + 1, size=(2, 4000))
+    got = game.action_indices(p, q)
+    want = np.full(p.size, -1)
+    for i, (a, b) in enumerate(zip(p.tolist(), q.tolist(), strict=True)):
+        if 0 <= a < P:
+            hit = np.flatnonzero(game.act_next[ptr[a]:ptr[a + 1]] == b)
+            want[i] = ptr[a] + hit[0] if hit.size else -1
+    assert (want >= 0).any() and (want < 0).any()
+    assert np.array_equal(got, want)
+    assert game.action_indices(np.int64(0), game.act_next[:1]).shape == (1,)
