@@ -4,7 +4,9 @@ For road grids of N = rows * cols nodes (``adgt.generators.grid_spec``, K = 3 we
 and M robots, one fresh subprocess per (N, M) times each phase in order: generating the
 specification, validating it into a model (``Model.from_dict``), the dense weights
 ``Model.W``, the discount condition, the joint state graph (``JointStateGraph.from_model``),
-its count-only twin (``count_joint_game``), the bounds (blue's, red's, the ammo-0 values),
+its count-only twin (``count_joint_game``), the memory guard's build that counts as it
+goes (``JointStateGraph.build_until``, what ``adgt.solve`` runs instead of a count and a build
+when the bounds do not fit), the bounds (blue's, red's, the ammo-0 values),
 ``position_indices`` on every position, ``adgt.from_networkx`` and the paper's random
 generator on N nodes at a sparse edge probability (6 / N). Each phase reports wall and CPU
 seconds and how much it raised the process's peak resident memory (``ru_maxrss``).
@@ -77,6 +79,8 @@ def run_one(rows: int, cols: int, robots: int, ammo: int, workers: int = 1) -> N
     game = state["game"] = phase("build", lambda: JointStateGraph.from_model(
         model, workers=workers))
     phase("count", lambda: count_joint_game(model, workers=workers))
+    phase("build_until", lambda: JointStateGraph.build_until(model, lambda p, a: False,
+                                                             workers=workers))
     phase("upper", lambda: bounds.upper_bound(game))
     phase("lower", lambda: bounds.lower_bound(game))
     phase("ammo0", lambda: bounds.ammo_zero_values(game))
