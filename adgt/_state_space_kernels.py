@@ -3,7 +3,8 @@
 Compiled on first use and cached on disk (``cache=True``). :func:`expand` expands a batch of
 joint positions: it enumerates each position's moves from the per-node tables of multisets of
 successors, sorts the next rows (reduced games), keys them, merges the moves to the same next
-position (the cheapest cost per graph kept) and numbers the new positions. Costs are summed
+position (the cheapest cost per graph kept; through a table over the keys as they are
+enumerated, or by sorting all of them) and numbers the new positions. Costs are summed
 group after group in a fixed order, so every stage cost is the same to the bit whatever the
 batch or the thread. One function of plain loops, no allocations or slice assignments, the
 output and scratch arrays passed in (the radix sort an inlined helper): numba's compile time

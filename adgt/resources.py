@@ -57,7 +57,13 @@ import networkx as nx
 
 from .errors import OptionError, ResourceError
 from .model import Model
-from .state_space import BATCH_CANDIDATES, STORE_BLOCK_BYTES, JointStateGraph, count_joint_game
+from .state_space import (
+    BATCH_CANDIDATES,
+    MERGE_TABLE_MAX,
+    STORE_BLOCK_BYTES,
+    JointStateGraph,
+    count_joint_game,
+)
 
 __all__ = [
     "GameSize",
@@ -260,7 +266,7 @@ def phase_terms(num_positions: int, num_actions: int, *, num_graphs: int, num_ro
             # being moved into the graph's arrays (the whole store in a small game) and the
             # candidate moves of one batch of positions
             "build": graph + min(A * (f + K * f), STORE_BLOCK_BYTES) + 1024 * P
-            + _batch_bytes(M, K),
+            + _batch_bytes(M, K, num_nodes),
             "solve": solve,
             "polish": max(br, stage) + 2 * E * 3 * f, "check": max(br, chain),
             "check_known": chain}
@@ -443,13 +449,16 @@ def count_memory(model: Model, num_positions: int) -> int:
     M, n = model.robots, model.num_nodes
     table = 4 * n**M if n**M <= 2**25 else 0  # the builder's dense int32 key table
     return OVERHEAD_BYTES + table + num_positions * (4 * M * 8 + 200) \
-        + _batch_bytes(M, model.num_graphs)
+        + _batch_bytes(M, model.num_graphs, n)
 
 
-def _batch_bytes(M: int, K: int) -> int:
+def _batch_bytes(M: int, K: int, num_nodes: int | None = None) -> int:
     """The state graph builder's candidate moves of one batch (:data:`BATCH_CANDIDATES`):
-    next positions, keys and K costs each, with a few temporaries."""
-    return BATCH_CANDIDATES * (M + K + 8) * 8 * 4
+    next positions, keys and K costs each, with a few temporaries; and the table through
+    which it merges a position's candidates (int32 over the :math:`N^M` keys, up to
+    :data:`~adgt.state_space.MERGE_TABLE_MAX`)."""
+    keys = num_nodes**M if num_nodes is not None else MERGE_TABLE_MAX + 1
+    return BATCH_CANDIDATES * (M + K + 8) * 8 * 4 + (4 * keys if keys <= MERGE_TABLE_MAX else 0)
 
 
 def count_fits(model: Model, num_positions: int, budget: int | str | None = None) -> str | None:
