@@ -38,8 +38,10 @@ and a cgroup limit): the estimates are upper bounds of the measured peaks, so an
 leaves a quarter to the system and other processes (and never more than is available when
 the check runs, :func:`available_memory`); set ``ADGT_MEMORY_BUDGET`` (e.g. ``8G``,
 ``500M``, ``0`` for no limit) or use :func:`memory_budget` as a context manager.
-:func:`check_resources` is called by :func:`adgt.solve` before it builds anything and raises
-:class:`~adgt.errors.ResourceError`.
+:func:`check_resources` refuses a game with a :class:`~adgt.errors.ResourceError`;
+:func:`adgt.solve` calls it as :func:`check_and_build`, which builds the game where the check
+must count it exactly (the count and the build are one breadth-first search), so that the
+positions are expanded once.
 """
 
 from __future__ import annotations
@@ -55,7 +57,13 @@ import networkx as nx
 
 from .errors import OptionError, ResourceError
 from .model import Model
-from .state_space import BATCH_CANDIDATES, count_joint_game
+from .state_space import (
+    BATCH_CANDIDATES,
+    MERGE_TABLE_MAX,
+    STORE_BLOCK_BYTES,
+    JointStateGraph,
+    count_joint_game,
+)
 
 __all__ = [
     "GameSize",
@@ -74,6 +82,7 @@ __all__ = [
     "format_bytes",
     "format_count",
     "check_resources",
+    "check_and_build",
     "equilibrium_check_fits",
     "count_memory",
     "count_fits",
@@ -218,8 +227,9 @@ def phase_terms(num_positions: int, num_actions: int, *, num_graphs: int, num_ro
         ``base`` (interpreter, imports and the builder's key table), ``graph`` (the joint
         state graph: positions, CSR pointers, next positions, K costs per action, the position
         index) and ``result`` (values, bounds and strategies of the solution), which stay
-        resident; and each phase's own transient arrays: ``build`` (the graph and the
-        builder's per-position pieces concatenated into it), ``solve`` (value iteration: red's
+        resident; and each phase's own transient arrays: ``build`` (the graph, the
+        builder's per-position pieces and the last block of actions moved into the graph's
+        arrays), ``solve`` (value iteration: red's
         dense and blue's sparse strategies per (ammo, graph) block, each block's kept-column
         mask over all actions, the value and bound arrays, the stage payoffs of one chunk of
         at most :data:`CHUNK_ACTIONS` actions), ``polish`` (the larger of both best responses,
@@ -252,9 +262,11 @@ def phase_terms(num_positions: int, num_actions: int, *, num_graphs: int, num_ro
     # (m, A) payoffs and the exact solver's temporaries (a few per action and red move)
     stage = STAGE_PER_ACTION_MOVE * m * A + 4 * chunk * m * f
     return {"base": OVERHEAD_BYTES + table, "graph": graph, "result": 10 * S * f + 2 * S * m * f,
-            # the builder's pieces: a few arrays per position (1024) and per action, and the
+            # the builder's pieces: a few arrays per position (1024), the block of actions
+            # being moved into the graph's arrays (the whole store in a small game) and the
             # candidate moves of one batch of positions
-            "build": graph + A * (2 * f + K * f) + 1024 * P + _batch_bytes(M, K),
+            "build": graph + min(A * (f + K * f), STORE_BLOCK_BYTES) + 1024 * P
+            + _batch_bytes(M, K, num_nodes),
             "solve": solve,
             "polish": max(br, stage) + 2 * E * 3 * f, "check": max(br, chain),
             "check_known": chain}
@@ -437,13 +449,16 @@ def count_memory(model: Model, num_positions: int) -> int:
     M, n = model.robots, model.num_nodes
     table = 4 * n**M if n**M <= 2**25 else 0  # the builder's dense int32 key table
     return OVERHEAD_BYTES + table + num_positions * (4 * M * 8 + 200) \
-        + _batch_bytes(M, model.num_graphs)
+        + _batch_bytes(M, model.num_graphs, n)
 
 
-def _batch_bytes(M: int, K: int) -> int:
+def _batch_bytes(M: int, K: int, num_nodes: int | None = None) -> int:
     """The state graph builder's candidate moves of one batch (:data:`BATCH_CANDIDATES`):
-    next positions, keys and K costs each, with a few temporaries."""
-    return BATCH_CANDIDATES * (M + K + 8) * 8 * 4
+    next positions, keys and K costs each, with a few temporaries; and the table through
+    which it merges a position's candidates (int32 over the :math:`N^M` keys, up to
+    :data:`~adgt.state_space.MERGE_TABLE_MAX`)."""
+    keys = num_nodes**M if num_nodes is not None else MERGE_TABLE_MAX + 1
+    return BATCH_CANDIDATES * (M + K + 8) * 8 * 4 + (4 * keys if keys <= MERGE_TABLE_MAX else 0)
 
 
 def count_fits(model: Model, num_positions: int, budget: int | str | None = None) -> str | None:
@@ -645,8 +660,43 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
     ResourceError
         With the counts, the estimate, the budget and what to change.
     """
+    return _check(model, reduce, game, budget, workers, build=False)[0]
+
+
+def check_and_build(model: Model, *, reduce: bool = True, budget: int | str | None = None,
+                    workers: int = 1) -> tuple[GameSize, JointStateGraph | None]:
+    """:func:`check_resources` before building the game, with the build where the check
+    counts.
+
+    Where the upper bounds fit the budget, or the game is refused on them, nothing is built.
+    Where :func:`check_resources` would count the game exactly, it is built instead
+    (:meth:`~adgt.state_space.JointStateGraph.build_until`): the same breadth-first search,
+    stopped after the same batch as the count, keeping the actions, so the positions are
+    expanded once instead of once by the count and once by the build. The build never holds
+    more than the partial counts' estimate, which is within the budget while it goes on.
+
+    Returns
+    -------
+    size : GameSize
+        The size that was checked, as :func:`check_resources` returns it.
+    game : JointStateGraph or None
+        The game, bit for bit that of :meth:`~adgt.state_space.JointStateGraph.from_model`,
+        when the check built it; None when the caller is to build it.
+
+    Raises
+    ------
+    ResourceError
+        As :func:`check_resources`, with the same message.
+    """
+    return _check(model, reduce, None, budget, workers, build=True)
+
+
+def _check(model: Model, reduce: bool, game, budget: int | str | None, workers: int,
+           build: bool) -> tuple[GameSize, JointStateGraph | None]:
+    """The body of :func:`check_resources` and :func:`check_and_build`: ``(size, built)``,
+    ``built`` the game when ``build`` and the check counted by building it."""
     limit = get_memory_budget() if budget is None else (parse_bytes(budget) or None)
-    stopped = ""
+    stopped, built = "", None
     if game is not None:
         size = _size(model, game.num_positions, game.num_actions,
                      reachable=len(set(game.positions.ravel().tolist())),
@@ -662,8 +712,12 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
                 return _size(model, P, A, reachable=size.reachable_nodes, reduced=reduce,
                              exact=True).memory_bytes > limit
 
-            P, A = count_joint_game(model, reduce=reduce, stop=over, workers=workers)
-            if not over(P, A):
+            if build:
+                built, P, A = JointStateGraph.build_until(model, over, reduce=reduce,
+                                                          workers=workers)
+            else:
+                P, A = count_joint_game(model, reduce=reduce, stop=over, workers=workers)
+            if built is not None or not over(P, A):
                 size = _size(model, P, A, reachable=size.reachable_nodes, reduced=reduce,
                              exact=True)
             else:
@@ -696,7 +750,7 @@ def check_resources(model: Model, *, reduce: bool = True, game=None,
             f"joint actions{stopped} "
             f"and needs {need}, more than the memory budget of "
             f"{format_bytes(limit)}; " + ", ".join(hints))
-    return size
+    return size, built
 
 
 _PHASE_NAMES = {"build": "building the game", "solve": "value iteration",

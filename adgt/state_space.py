@@ -238,6 +238,9 @@ class _GroupTable:
         return self.parts[0]
 
 
+#: Actions sorted at a time by :meth:`JointStateGraph.action_indices` with distinguishable
+#: robots (its memory: a few arrays of this many).
+LOOKUP_CHUNK = 1 << 20
 #: Largest key range :math:`N^M` looked up through a dense table (int32, 128 MiB at most).
 DENSE_TABLE_MAX = 1 << 25
 #: Candidate moves enumerated per batch of joint positions (bounds the batch's memory); with
@@ -255,7 +258,8 @@ def _kernels():
 
 def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: bool,
                  with_cost: bool, budget: int, table: NDArray[np.int32] | None, num_pos: int,
-                 work: dict, pool: ThreadPoolExecutor | None = None, workers: int = 1
+                 work: dict, pool: ThreadPoolExecutor | None = None, workers: int = 1,
+                 store: _ActionStore | None = None
                  ) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
                             NDArray[np.float64] | None, NDArray[np.int64]]:
     """Blue's moves from the first b of ``rows`` (b >= 1, at most ``budget`` candidates).
@@ -270,7 +274,10 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     ``next_rows`` is empty; without one ``out`` holds the next positions' keys. The loop is
     compiled (:func:`adgt._state_space_kernels.expand`); here the tables of every group of
     ``rows`` are built first. ``work`` keeps the kernel's output and scratch arrays from one
-    batch to the next (grown when a batch needs more).
+    batch to the next (grown when a batch needs more): ``counts``, ``next_rows`` and
+    ``fresh`` are views of them, valid until the next batch. With a ``store`` (``with_cost``)
+    ``out`` and ``costs`` are the store's views of the batch's actions
+    (:meth:`_ActionStore.take`), else ``out`` too is the workspace's.
 
     With a ``pool`` of ``workers`` threads a batch of at least :data:`THREAD_MIN_CANDIDATES`
     candidates is expanded by :func:`_threaded_moves` instead: the same batch, the same
@@ -301,20 +308,35 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
     if pool is not None and b > 1 and int(total[b - 1]) >= THREAD_MIN_CANDIDATES:
         return _threaded_moves(pool, workers, rows[:b], starts, sizes[:b], count[:b], tgt, cost,
                                reduce, base, with_cost, table, num_pos, work, total[:b],
-                               per_row[:b])
+                               per_row[:b], store)
     w = _workspace(work, int(total[b - 1]), max(int(per_row[:b].max()), M), M,
-                   cost.shape[1], table is not None, with_cost)
+                   cost.shape[1], table is not None, with_cost, _merge_slots(base, reduce))
     out, nxt, acost, fresh = w[:4]
     counts = np.empty(b, dtype=np.int64)
     A, nf = _state_space_kernels.expand(
         rows[:b], starts, sizes[:b], count[:b], tgt, cost,
         reduce, base.positional, base.base, with_cost,
         _NO_TABLE if table is None else table, num_pos, counts, *w)
-    return (b, counts, out[:A].copy(), nxt[:A].copy(),
-            acost[:, :A].copy() if with_cost else None, fresh[:nf].copy())
+    if store is None:
+        return b, counts, out[:A], nxt[:A], acost[:, :A] if with_cost else None, fresh[:nf]
+    put_next, put_cost = store.take(A)
+    put_next[:] = out[:A]
+    put_cost[:] = acost[:, :A]
+    return b, counts, put_next, nxt[:A], put_cost, fresh[:nf]
 
 
 _NO_TABLE = np.empty(0, dtype=np.int32)
+
+#: Largest key range :math:`N^M` over which the reduced build merges a position's candidate
+#: moves through a table (int32, 16 MiB at most, per thread) as it enumerates them; above
+#: it, and for the one-hot keys, it sorts all the candidates first (the same moves).
+MERGE_TABLE_MAX = 1 << 22
+
+
+def _merge_slots(base: _Keyer, reduce: bool) -> int:
+    """Size of :func:`adgt._state_space_kernels.expand`'s ``slot`` table (0: none)."""
+    keys = base.n ** base.M
+    return keys if reduce and base.positional and keys <= MERGE_TABLE_MAX else 0
 
 #: Fewest candidate moves of a batch that the threaded build splits among its threads.
 THREAD_MIN_CANDIDATES = 1 << 13
@@ -325,7 +347,8 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
                     count: NDArray[np.int64], tgt: NDArray[np.int64], cost: NDArray[np.float64],
                     reduce: bool, base: _Keyer, with_cost: bool,
                     table: NDArray[np.int32] | None, num_pos: int, work: dict,
-                    total: NDArray[np.int64], per_row: NDArray[np.int64]
+                    total: NDArray[np.int64], per_row: NDArray[np.int64],
+                    store: _ActionStore | None = None
                     ) -> tuple[int, NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
                                NDArray[np.float64] | None, NDArray[np.int64]]:
     """:func:`_batch_moves` of the b positions ``rows`` with ``workers`` threads.
@@ -338,7 +361,8 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
     caller's dictionary without a dense ``table``) while the threads copy their runs' costs
     out: the order of first appearance of the serial loop, so the same arrays to the bit.
     Memory: each thread's workspace holds its run's candidates, the batch's in all, plus
-    this thread's ``fresh`` rows (as the serial dense loop).
+    this thread's ``fresh`` rows (as the serial dense loop). With a ``store`` the moves are
+    numbered and their costs copied straight into it.
     """
     _state_space_kernels = _kernels()
 
@@ -352,12 +376,13 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
     while len(spaces) < len(runs):
         spaces.append({})
     counts = np.empty(b, dtype=np.int64)
+    slots = _merge_slots(base, reduce)
 
     def expand(t: int) -> int:
         lo, hi = runs[t]
         cand = int(total[hi - 1] - (total[lo - 1] if lo else 0))
         w = _workspace(spaces[t], cand, max(int(per_row[lo:hi].max()), M), M, K, False,
-                       with_cost)
+                       with_cost, slots)
         A, _ = _state_space_kernels.expand(
             rows[lo:hi], starts[lo:hi], sizes[lo:hi], count[lo:hi], tgt, cost, reduce,
             base.positional, base.base, with_cost, _NO_TABLE, num_pos, counts[lo:hi], *w)
@@ -366,9 +391,11 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
     sizes_a = [f.result() for f in [pool.submit(expand, t) for t in range(len(runs))]]
     at = np.concatenate([[0], np.cumsum(sizes_a)]).tolist()
     A = at[-1]
-    out = np.empty(A, dtype=np.int64)
+    if store is not None:  # straight into the store
+        out, acost = store.take(A)
+    else:
+        out, acost = np.empty(A, dtype=np.int64), np.empty((K, A)) if with_cost else None
     nxt = np.empty((0 if dense else A, M), dtype=np.int64)
-    acost = np.empty((K, A)) if with_cost else None
 
     def copy(t: int) -> None:
         w, lo, hi = spaces[t]["arrays"], at[t], at[t + 1]
@@ -399,10 +426,19 @@ def _threaded_moves(pool: ThreadPoolExecutor, workers: int, rows: NDArray[np.int
 
 
 def _workspace(work: dict, moves: int, one: int, M: int, K: int, dense: bool,
-               with_cost: bool) -> tuple[NDArray[Any], ...]:
+               with_cost: bool, slots: int = 0) -> tuple[NDArray[Any], ...]:
     """The output and scratch arrays of :func:`adgt._state_space_kernels.expand` for up to
     ``moves`` candidates in a batch and ``one`` (>= M) of one position: kept in ``work`` from
-    batch to batch, grown (at least doubled) when too small."""
+    batch to batch, grown (at least doubled) when too small; the last, the kernel's ``slot``
+    table of ``slots`` keys (all -1 between calls: the kernel resets what it used)."""
+    if work.get("slot") is None or work["slot"].size != slots:
+        work["slot"] = np.full(slots, -1, dtype=np.int32)
+    return (*_arrays(work, moves, one, M, K, dense, with_cost), work["slot"])
+
+
+def _arrays(work: dict, moves: int, one: int, M: int, K: int, dense: bool,
+            with_cost: bool) -> tuple[NDArray[Any], ...]:
+    """The arrays of :func:`_workspace` but the slot table."""
     have = work.get("size", (0, 0))
     if have[0] < moves or have[1] < one:
         n, s = max(moves, 2 * have[0]), max(one, 2 * have[1])
@@ -419,27 +455,68 @@ def _workspace(work: dict, moves: int, one: int, M: int, K: int, dense: bool,
     return work["arrays"]
 
 
-def _columns(chunks: list[NDArray[np.float64]], K: int,
-             pool: ThreadPoolExecutor | None = None, workers: int = 1) -> NDArray[np.float64]:
-    """The (A, K) stage costs of the batches' (K, A_b) costs, column-major: each graph's
-    column filled by contiguous copies (with a ``pool``, ``workers`` threads copying runs of
-    chunks: NumPy's copies release the GIL)."""
-    out = np.empty((sum(c.shape[1] for c in chunks), K), order="F")
-    at = np.concatenate([[0], np.cumsum([c.shape[1] for c in chunks], dtype=np.int64)])
+#: Bytes of one block of :class:`_ActionStore`: above glibc's largest threshold for serving an
+#: allocation by its own mapping (32 MiB), so that every block is returned to the system as
+#: soon as it is moved into the game's arrays (smaller pieces freed amid the heap stay
+#: resident).
+STORE_BLOCK_BYTES = 64 << 20
 
-    def fill(lo: int, hi: int) -> None:
-        for i in range(lo, hi):
-            out[at[i]:at[i + 1]] = chunks[i].T
 
-    if pool is None:
-        fill(0, len(chunks))
-    else:
-        cuts = np.searchsorted(at[1:], at[-1] * np.arange(1, workers) / workers, side="right")
-        bounds = sorted({0, len(chunks), *cuts.tolist()})
-        for f in [pool.submit(fill, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:],
-                                                               strict=True)]:
-            f.result()
-    return out
+class _ActionStore:
+    """The actions' next positions and K costs, batch after batch, in blocks of up to
+    :data:`STORE_BLOCK_BYTES` (one allocation each: the next positions, then the costs graph
+    after graph; each block as large as all before it, so a small game takes little), then
+    moved into the game's two arrays block after block, each block dropped once moved: the
+    build's peak is the game plus one block, where pieces per batch concatenated at the end
+    would hold the actions twice."""
+
+    def __init__(self, K: int) -> None:
+        self.K = K
+        self.cap = max(1, STORE_BLOCK_BYTES // (8 * (K + 1)))  # actions per block
+        self.blocks: list[tuple[NDArray[np.int64], NDArray[np.float64], int] | None] = []
+        self.size = 0
+
+    def take(self, n: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Storage for the next ``n`` actions: views ``(next (n,), costs (K, n))`` to fill.
+        A batch that does not fit the last block starts a new one (of ``n`` if larger): its
+        pages never written stay unallocated."""
+        last = self.blocks[-1] if self.blocks else None
+        if last is None or last[2] + n > last[0].size:
+            cap = max(min(self.cap, max(self.size, 1 << 16)), n)  # doubling up to a full block
+            raw = np.empty((self.K + 1) * cap, dtype=np.float64)
+            last = (raw[:cap].view(np.int64), raw[cap:].reshape(self.K, cap), 0)
+            self.blocks.append(last)
+        nxt, cost, used = last
+        self.blocks[-1] = (nxt, cost, used + n)
+        self.size += n
+        return nxt[used:used + n], cost[:, used:used + n]
+
+    def move(self, pool: ThreadPoolExecutor | None = None, workers: int = 1
+             ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """The (A,) next positions and (A, K) column-major costs (each graph's column
+        contiguous), filled block after block (with a ``pool``, ``workers`` threads moving
+        runs of blocks: NumPy's copies release the GIL), each block dropped once copied."""
+        A, K = self.size, self.K
+        nxt, cost = np.empty(A, dtype=np.int64), np.empty((A, K), order="F")
+        at = np.concatenate([[0], np.cumsum([b[2] for b in self.blocks], dtype=np.int64)])
+
+        def fill(lo: int, hi: int) -> None:
+            for i in range(lo, hi):
+                bn, bc, used = self.blocks[i]
+                nxt[at[i]:at[i + 1]] = bn[:used]
+                cost[at[i]:at[i + 1]] = bc[:, :used].T
+                self.blocks[i] = None  # the block's mapping goes back to the system
+
+        if pool is None:
+            fill(0, len(self.blocks))
+        else:
+            cuts = np.searchsorted(at[1:], A * np.arange(1, workers) / workers, side="right")
+            bounds = sorted({0, len(self.blocks), *cuts.tolist()})
+            for f in [pool.submit(fill, lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:],
+                                                                   strict=True)]:
+                f.result()
+        self.blocks = []
+        return nxt, cost
 
 
 @lru_cache(maxsize=4096)
@@ -467,7 +544,8 @@ class JointStateGraph:
     act_ptr : ndarray, shape (P + 1,)
         CSR pointer: actions of position ``p`` are ``act_ptr[p]:act_ptr[p+1]``.
     act_next : ndarray, shape (A,)
-        Next joint position of each action.
+        Next joint position of each action; in a reduced game a position's actions are in
+        increasing key order of their next positions (:meth:`action_indices` relies on it).
     act_cost : ndarray, shape (A, K)
         Stage cost of each action in each graph, column-major (Fortran order), so that one
         graph's costs ``act_cost[:, k]`` are contiguous: every sweep reads them graph by graph.
@@ -512,11 +590,31 @@ class JointStateGraph:
         return cls._explore(model, reduce, keep_actions=True, workers=workers)
 
     @classmethod
+    def build_until(cls, model: Model, stop: Callable[[int, int], bool], *,
+                    reduce: bool = True, workers: int = 1
+                    ) -> tuple[JointStateGraph | None, int, int]:
+        """:meth:`from_model` that counts as it builds and gives up when ``stop`` says so.
+
+        ``stop(P, A)`` is called with the positions found and the actions built so far
+        (lower bounds of the final counts) after each batch, exactly as by
+        :func:`count_joint_game` (the same batches, so the same calls): the memory guard
+        builds a game it must count instead of counting it first, so the positions are
+        expanded once. Returns ``(game, P, A)``, the game that of :meth:`from_model` bit for
+        bit; ``(None, P, A)`` with the partial counts when ``stop`` returned true (after the
+        last batch too), the arrays built so far dropped.
+        """
+        out = cls._explore(model, reduce, keep_actions=True, stop=stop, workers=workers)
+        if isinstance(out, tuple):
+            return None, *out
+        return out, out.num_positions, out.num_actions
+
+    @classmethod
     def _explore(cls, model: Model, reduce: bool, keep_actions: bool,
                  stop: Callable[[int, int], bool] | None = None, workers: int = 1):
         """The breadth-first search of :meth:`from_model`; without ``keep_actions`` it only
-        counts, returning ``(P, A)`` and keeping no action arrays (stopping once the count
-        ``stop`` says so, see :func:`count_joint_game`).
+        counts, returning ``(P, A)`` and keeping no action arrays. Either way it returns the
+        partial ``(P, A)`` once ``stop`` says so (:func:`count_joint_game`,
+        :meth:`build_until`).
 
         Positions are expanded in batches (:func:`_batch_moves`, at most
         :data:`BATCH_CANDIDATES` candidate moves each) in queue order, and the new positions
@@ -560,13 +658,12 @@ class JointStateGraph:
             index[start_key] = 0
         num_pos, q, window, total = 1, 0, 64, 0
         counts: list[NDArray[np.int64]] = []
-        nexts: list[NDArray[np.int64]] = []
-        costs: list[NDArray[np.float64]] = []
+        store = _ActionStore(model.num_graphs) if keep_actions else None
         while q < num_pos:
             rows = buf[q:min(num_pos, q + window)]
             b, cnt, idx, nxt, cost, fresh_rows = _batch_moves(
                 rows, moves, base, reduce, keep_actions, budget, table, num_pos, work, pool,
-                workers)
+                workers, store)
             window = min(1 << 14, max(64, 2 * b))
             if table is None:
                 keys = idx
@@ -580,25 +677,23 @@ class JointStateGraph:
                         j = index[key] = num_pos + len(fresh_list)
                         fresh_list.append(int(first[u]))
                     found[u] = j
-                idx = found[inv.reshape(-1)]
+                idx[:] = found[inv.reshape(-1)]  # in place: in the store, keys to indices
                 fresh_rows = nxt[np.array(fresh_list, dtype=np.int64)]
             if fresh_rows.shape[0]:
                 while num_pos + fresh_rows.shape[0] > buf.shape[0]:
                     buf = np.concatenate([buf, np.empty_like(buf)])
                 buf[num_pos:num_pos + fresh_rows.shape[0]] = fresh_rows
                 num_pos += fresh_rows.shape[0]
-            if keep_actions:
-                nexts.append(idx)
-                costs.append(cost)
             counts.append(cnt)
             q += b
-            if stop is not None and not keep_actions:
+            if stop is not None:
                 total += int(cnt.sum())
                 if stop(num_pos, total):
                     return num_pos, total
         counts_all = np.concatenate(counts)
         if not keep_actions:
             return num_pos, int(counts_all.sum())
+        act_next, act_cost = store.move(pool, workers)
         pos = buf[:num_pos].copy()
         keys = base(pos)
         order = np.argsort(keys, kind="stable")
@@ -608,8 +703,8 @@ class JointStateGraph:
             reduced=reduce,
             positions=pos,
             act_ptr=np.concatenate([[0], np.cumsum(counts_all)]).astype(np.int64),
-            act_next=np.concatenate(nexts),
-            act_cost=_columns(costs, model.num_graphs, pool, workers),
+            act_next=act_next,
+            act_cost=act_cost,
             terminal=-1,
             start=0,
             _index=lookup,
@@ -702,6 +797,60 @@ class JointStateGraph:
         known, index = self._index["keys"], self._index["index"]
         at = np.minimum(np.searchsorted(known, keys), known.size - 1)
         return np.where(known[at] == keys, index[at], -1)
+
+    def action_indices(self, p: Any, q: Any) -> NDArray[np.int64]:
+        """Global indices of the actions from joint positions ``p`` to next positions ``q``.
+
+        ``p`` and ``q`` are position indices (integer arrays, broadcast together); -1 where
+        no action of ``p`` leads to ``q`` (or an index is out of range). No array over all
+        the actions is made: in a reduced game the actions of a position are in increasing
+        key order of their next positions (the builder's order), so each query is a binary
+        search in its position's actions, vectorised over the queries; with distinguishable
+        robots the positions' actions are sorted a chunk of about :data:`LOOKUP_CHUNK` at a
+        time.
+        """
+        p, q = np.broadcast_arrays(np.asarray(p, dtype=np.int64), np.asarray(q, dtype=np.int64))
+        shape, p, q = p.shape, p.ravel(), q.ravel()
+        P, A, ptr, nxt = self.num_positions, self.num_actions, self.act_ptr, self.act_next
+        ok = (p >= 0) & (p < P) & (q >= 0) & (q < P)
+        p, q = np.where(ok, p, 0), np.where(ok, q, 0)
+        if A == 0:
+            return np.full(shape, -1, dtype=np.int64)
+        if self.reduced:
+            rank = np.empty(P, dtype=np.int64)  # each position's place in key order
+            rank[self._index["index"]] = np.arange(P)
+            want, lo, end = rank[q], ptr[p], ptr[p + 1]
+            hi = end.copy()
+            while True:  # lo: the first action of p whose next position's key is >= q's
+                live = np.flatnonzero(lo < hi)
+                if not live.size:
+                    break
+                mid = (lo[live] + hi[live]) // 2
+                below = rank[nxt[mid]] < want[live]
+                lo[live[below]] = mid[below] + 1
+                hi[live[~below]] = mid[~below]
+            at = np.minimum(lo, A - 1)
+            found = ok & (lo < end) & (nxt[at] == q)
+            return np.where(found, at, -1).reshape(shape)
+        out = np.full(p.size, -1, dtype=np.int64)
+        order = np.argsort(p, kind="stable")
+        ps = p[order]
+        cuts = np.searchsorted(ptr, np.arange(LOOKUP_CHUNK, A, LOOKUP_CHUNK))
+        bounds = np.unique(np.concatenate([[0], cuts, [P]]))
+        for p0, p1 in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+            q0, q1 = np.searchsorted(ps, [p0, p1])
+            if q0 == q1:
+                continue
+            lo, hi = int(ptr[p0]), int(ptr[p1])
+            keys = np.repeat(np.arange(p0, p1), np.diff(ptr[p0:p1 + 1])) * P + nxt[lo:hi]
+            srt = np.argsort(keys, kind="stable")
+            keys = keys[srt]
+            sel = order[q0:q1]
+            want = p[sel] * P + q[sel]
+            i = np.minimum(np.searchsorted(keys, want), max(keys.size - 1, 0))
+            hit = (keys[i] == want) if keys.size else np.zeros(sel.size, dtype=bool)
+            out[sel] = np.where(hit & ok[sel], lo + srt[i] if keys.size else -1, -1)
+        return out.reshape(shape)
 
     def position_keys(self, rows: NDArray[np.int64]) -> NDArray[np.int64]:
         """Integer keys of joint positions (rows of node indices, sorted if reduced)."""

@@ -108,7 +108,23 @@ def _assert_same(model: Model, reduce: bool) -> JointStateGraph:
     assert game.terminal == terminal and game.start == 0
     assert count_joint_game(model, reduce=reduce) == (pos.shape[0], nxt.size)
     assert np.array_equal(game.position_indices(pos), np.arange(pos.shape[0]))
+    _assert_same_game(JointStateGraph.build_until(model, lambda p, a: False, reduce=reduce),
+                      game)
     return game
+
+
+def _assert_same_game(built, game: JointStateGraph) -> None:
+    """``built`` (``build_until``'s ``(game, P, A)``) holds ``game``'s arrays, to the byte."""
+    other, P, A = built
+    assert (game.num_positions, game.num_actions) == (P, A)
+    for name in ("positions", "act_ptr", "act_next", "act_cost"):
+        a, b = getattr(other, name), getattr(game, name)
+        assert a.dtype == b.dtype and a.shape == b.shape and a.strides == b.strides, name
+        assert a.tobytes(order="A") == b.tobytes(order="A"), name
+    assert (other.terminal, other.start, other.reduced) == (game.terminal, game.start,
+                                                            game.reduced)
+    assert np.array_equal(other._index["keys"], game._index["keys"])
+    assert np.array_equal(other._index["index"], game._index["index"])
 
 
 def _float_weights(model: Model, seed: int) -> Model:
@@ -169,6 +185,20 @@ def test_many_robots_on_one_node():
     assert not game._index["_base"].positional
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_merge_table_and_sort_give_the_same_bits(monkeypatch, seed):
+    """Candidates merged through the slot table as they are enumerated, or all sorted first
+    (key ranges above ``MERGE_TABLE_MAX``): the reference's arrays either way, float
+    weights included (the cheapest of equal keys kept in the same order)."""
+    model = random_model(7, seed=seed, robots=3, ammo=1, edge_probability=0.6)
+    for m in (model, _float_weights(model, seed)):
+        assert state_space._merge_slots(_Keyer(m.num_nodes, 3, True), True) > 0
+        _assert_same(m, True)
+    monkeypatch.setattr(state_space, "MERGE_TABLE_MAX", 0)
+    for m in (model, _float_weights(model, seed)):
+        _assert_same(m, True)
+
+
 def test_batches_and_dictionary_path(monkeypatch):
     """Tiny batches and the dictionary look-up (no dense table) give the same arrays."""
     model = random_model(7, seed=2, robots=3, ammo=1)
@@ -177,6 +207,8 @@ def test_batches_and_dictionary_path(monkeypatch):
     monkeypatch.setattr(state_space, "DENSE_TABLE_MAX", 1)
     _assert_same(model, True)
     _assert_same(model, False)
+    monkeypatch.setattr(state_space, "MERGE_TABLE_MAX", 0)
+    _assert_same(model, True)
     monkeypatch.setattr(state_space, "BATCH_CANDIDATES", 1 << 18)
     _assert_same(random_model(8, seed=5, robots=2, ammo=1), True)
 
@@ -192,3 +224,77 @@ def test_position_indices_names_the_unreachable_row():
     if missing:
         with pytest.raises(adgt.StateError, match="is not reachable"):
             game.position_indices(np.full((1, 2), missing[0]))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_build_until_stops_where_the_count_stops(monkeypatch, workers):
+    """The build that counts calls ``stop`` with the count's partial numbers, batch after
+    batch, and gives up at the same one; never stopped it is ``from_model``'s game."""
+    monkeypatch.setattr(state_space, "BATCH_CANDIDATES", 64)
+    model = random_model(8, seed=3, robots=3, ammo=1)
+    game = JointStateGraph.from_model(model, workers=workers)
+    seen_count, seen_build = [], []
+    count_joint_game(model, stop=lambda p, a: seen_count.append((p, a)) or False,
+                     workers=workers)
+    built = JointStateGraph.build_until(model, lambda p, a: seen_build.append((p, a)) or False,
+                                        workers=workers)
+    assert len(seen_count) > 3 and seen_build == seen_count
+    assert seen_count[-1] == (game.num_positions, game.num_actions)
+    _assert_same_game(built, game)
+    limit = seen_count[len(seen_count) // 2][1]
+    assert JointStateGraph.build_until(model, lambda p, a: a >= limit, workers=workers) == \
+        (None, *count_joint_game(model, stop=lambda p, a: a >= limit, workers=workers))
+    # stopped after the last batch: refused on the full counts
+    last = seen_count[-1]
+    assert JointStateGraph.build_until(model, lambda p, a: (p, a) == last) == (None, *last)
+
+
+@pytest.mark.parametrize(("n", "robots", "seed", "reduce"),
+                         [(8, 3, 0, True), (9, 2, 4, True), (10, 3, 1, True)])
+def test_guard_builds_the_game_it_counts(n, robots, seed, reduce):
+    """Where the memory guard must count, ``check_and_build`` builds instead: the same size
+    and refusals as ``check_resources``, and ``from_model``'s arrays."""
+    from adgt import resources
+
+    model = random_model(n, seed=seed, robots=robots, ammo=2)
+    bound = resources.game_size(model, reduce=reduce)
+    exact = resources.game_size(model, reduce=reduce, exact=True)
+    size, built = resources.check_and_build(model, reduce=reduce, budget=bound.memory_bytes)
+    assert built is None and size == resources.check_resources(model, reduce=reduce,
+                                                               budget=bound.memory_bytes)
+    assert exact.memory_bytes < bound.memory_bytes
+    between = (exact.memory_bytes + bound.memory_bytes) // 2
+    size, built = resources.check_and_build(model, reduce=reduce, budget=between)
+    assert size == resources.check_resources(model, reduce=reduce, budget=between)
+    assert size.exact and size == exact
+    game = JointStateGraph.from_model(model, reduce=reduce)
+    _assert_same_game((built, size.num_positions, size.num_actions), game)
+    for budget in (exact.memory_bytes - 1, exact.memory_bytes // 2):
+        with pytest.raises(adgt.ResourceError) as refused:
+            resources.check_resources(model, reduce=reduce, budget=budget)
+        with pytest.raises(adgt.ResourceError) as built_refused:
+            resources.check_and_build(model, reduce=reduce, budget=budget)
+        assert str(built_refused.value) == str(refused.value)
+
+
+@pytest.mark.parametrize("reduce", [True, False])
+def test_action_indices_find_every_action_and_only_those(monkeypatch, reduce):
+    """``action_indices(p, q)``: each action's index from its position and next position
+    (a binary search in a reduced game, chunked sorts otherwise), -1 for any other pair."""
+    monkeypatch.setattr(state_space, "LOOKUP_CHUNK", 97)  # several chunks
+    game = JointStateGraph.from_model(random_model(7, seed=4, robots=3, ammo=1), reduce=reduce)
+    P, ptr = game.num_positions, game.act_ptr
+    pos_of = np.repeat(np.arange(P), np.diff(ptr))
+    rng = np.random.default_rng(0)
+    perm = rng.permutation(game.num_actions)  # queries in any order
+    assert np.array_equal(game.action_indices(pos_of[perm], game.act_next[perm]), perm)
+    p, q = rng.integers(-1, P + 1, size=(2, 4000))
+    got = game.action_indices(p, q)
+    want = np.full(p.size, -1)
+    for i, (a, b) in enumerate(zip(p.tolist(), q.tolist(), strict=True)):
+        if 0 <= a < P:
+            hit = np.flatnonzero(game.act_next[ptr[a]:ptr[a + 1]] == b)
+            want[i] = ptr[a] + hit[0] if hit.size else -1
+    assert (want >= 0).any() and (want < 0).any()
+    assert np.array_equal(got, want)
+    assert game.action_indices(np.int64(0), game.act_next[:1]).shape == (1,)
