@@ -174,8 +174,9 @@ class _Moves:
         tab = self._tables.get(c)
         if tab is None:
             tab = self._tables[c] = _GroupTable(self.n, c, self.K)
-        missing = np.unique(nodes[tab.off[nodes] < 0])
-        for d in np.unique(self.deg[missing]).tolist():
+        # sorted distinct values by counting (np.unique would import numpy.ma at start-up)
+        missing = np.flatnonzero(np.bincount(nodes[tab.off[nodes] < 0], minlength=self.n))
+        for d in np.flatnonzero(np.bincount(self.deg[missing])).tolist():
             vs = missing[self.deg[missing] == d]
             mc = _multichoose(d, c)  # (g, c) slots of v's successors
             slots = self.ptr[vs][:, None, None] + mc[None]  # (nv, g, c)
@@ -294,7 +295,7 @@ def _batch_moves(rows: NDArray[np.int64], moves: _Moves, base: _Keyer, reduce: b
         for j in range(M - 1, -1, -1):
             count[:, j] = np.where(first[:, j], nxt - j, 0)
             nxt = np.where(first[:, j], j, nxt)
-        for c in np.unique(count[first]).tolist():
+        for c in np.flatnonzero(np.bincount(count[first])).tolist():
             moves.group(c, rows[count == c])
     else:
         count = np.ones(rows.shape, dtype=np.int64)
