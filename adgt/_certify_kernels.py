@@ -30,7 +30,7 @@ from ._jit import njit_for
 
 njit = njit_for(__name__)  # numba's, or the identity in the Python copy (adgt._jit)
 
-__all__ = ["lower", "upper", "CHUNK"]
+__all__ = ["lower", "lower_slack", "upper", "CHUNK"]
 
 #: Blue actions screened together by :func:`lower` before any of them is checked exactly.
 CHUNK = 16
@@ -55,6 +55,33 @@ def _clears(S, E, nz, coef, up1, absolute1):  # pragma: no cover - compiled
         e = E * coef
         return (e >= 0.0) & (_bound(e, up1, absolute1) <= S)
     return S >= 0.0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _lower_sums(C, j, vs, X, p, Vrows, m, omg):  # pragma: no cover - compiled
+    """``(S, E, nz)`` of blue's action (cost C, next position j) at position p: the residual
+    sum ``sum_r x_r R_rj``, its bound ``sum_r x_r B_rj`` and whether a term is positive."""
+    S = 0.0
+    E = 0.0
+    nz = False
+    for i in range(m):
+        xr = X[p, i]
+        vn = Vrows[i, j]
+        t2 = omg * vn
+        t3 = vn - vs
+        R = (C - t2) + t3
+        B = C + t2 + abs(t3)
+        S += xr * R
+        E += xr * B
+        if xr > 0 and B > 0:
+            nz = True
+    return S, E, nz
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _margin(E, nz, coef, absolute):  # pragma: no cover - compiled
+    """The rounding margin of a term sum with bound E (0 where no term is positive)."""
+    return np.nextafter(E * coef, np.inf) + absolute if nz else 0.0
 
 
 @njit(cache=True, nogil=True)
@@ -123,24 +150,10 @@ def lower(ptr, nxt, cost, Vs, Vrows, X, omg, n, u, tiny, miss_out,
                 continue
             for c in range(lo, top):  # the plain check
                 C = cost[c]
-                j = nxt[c]
-                S = 0.0
-                E = 0.0
-                nz = False
-                for i in range(m):
-                    xr = X[p, i]
-                    vn = Vrows[i, j]
-                    t2 = omg * vn
-                    t3 = vn - vs
-                    R = (C - t2) + t3
-                    B = C + t2 + abs(t3)
-                    S += xr * R
-                    E += xr * B
-                    if xr > 0 and B > 0:
-                        nz = True
+                S, E, nz = _lower_sums(C, nxt[c], vs, X, p, Vrows, m, omg)
                 if _clears(S, E, nz, coef, up1, absolute1):
                     continue  # (the exact margin below is not smaller)
-                margin = np.nextafter(E * coef, np.inf) + absolute if nz else 0.0
+                margin = _margin(E, nz, coef, absolute)
                 if not margin <= S:  # (a NaN fails too)
                     d = margin - S if margin > S else np.inf
                     worst = max(worst, d)
@@ -150,9 +163,39 @@ def lower(ptr, nxt, cost, Vs, Vrows, X, omg, n, u, tiny, miss_out,
 
 
 @njit(cache=True, nogil=True)
+def lower_slack(ptr, nxt, cost, Vs, Vrows, X, omg, n, u, tiny, out):  # pragma: no cover
+    """Per blue action c: ``out[c] = (margin - S, margin)`` of :func:`lower`'s plain check
+    (``margin - S > 0``: the deficit; ``inf`` where it is NaN), every action, no screen.
+
+    The widening by propagation of :func:`adgt.certify.inflate_lower` needs each action's
+    shortfall, not only each position's worst one.
+    """
+    P = ptr.size - 1
+    m = Vrows.shape[0]
+    coef = (2 * n + 4) * u
+    absolute = (n + 4) * 16 * tiny
+    for p in range(P):
+        vs = Vs[p]
+        for c in range(ptr[p], ptr[p + 1]):
+            S, E, nz = _lower_sums(cost[c], nxt[c], vs, X, p, Vrows, m, omg)
+            margin = _margin(E, nz, coef, absolute)
+            if margin <= S:  # it passes, by S - margin (0 where both are inf)
+                d = margin - S
+                out[c, 0] = d if d == d else 0.0
+            else:  # the deficit (inf where it is NaN)
+                out[c, 0] = margin - S if margin > S else np.inf
+            out[c, 1] = margin
+
+
+@njit(cache=True, nogil=True)
 def upper(seg, act, q, pos_of, nxt, cost, Vs, Vrows, omg, n0, u, tiny, miss_out,
-          need_out):  # pragma: no cover
-    """Per position with a blue strategy: worst excess of ``sum_j y_j R_rj`` over the rows."""
+          need_out, keep_rows, rows_out):  # pragma: no cover
+    """Per position with a blue strategy: worst excess of ``sum_j y_j R_rj`` over the rows.
+
+    With ``keep_rows``, ``rows_out[p, i]`` (shape (P, m, 2)) receives ``(S + margin, margin)``
+    of red's i-th move (``S + margin > 0``: the excess; ``inf`` where it is NaN), for the
+    widening by propagation of :func:`adgt.certify.inflate_upper` (else it is not touched).
+    """
     P = seg.size - 1
     m = Vrows.shape[0]
     absolute_base = 16 * tiny
@@ -182,9 +225,12 @@ def upper(seg, act, q, pos_of, nxt, cost, Vs, Vrows, omg, n0, u, tiny, miss_out,
                 E += q[e] * B
                 if q[e] > 0 and B > 0:
                     nz = True
-            margin = np.nextafter(E * coef, np.inf) + (n + 4) * absolute_base if nz else 0.0
+            margin = _margin(E, nz, coef, (n + 4) * absolute_base)
             t = S + margin
             worst = max(worst, t) if t == t else np.inf  # (a NaN fails)
+            if keep_rows:
+                rows_out[p, i, 0] = t if t == t else np.inf
+                rows_out[p, i, 1] = margin
         if worst > 0:
             miss_out[p] = worst
             need_out[p] = worst / paid if paid > 0 else np.inf

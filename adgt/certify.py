@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ._segments import segment_sum
+from ._segments import segment_max, segment_sum
 from .state_space import JointStateGraph
 
 __all__ = [
@@ -62,6 +62,7 @@ __all__ = [
 #: Unit roundoff u of IEEE-754 double precision (round to nearest).
 UNIT_ROUNDOFF = 2.0**-53
 _TINY = 2.0**-1074  # smallest subnormal
+_NO_ROWS = np.zeros((1, 1, 2))  # the upper kernel's row output when it is not kept
 
 
 def round_down(v: NDArray[np.float64] | float, n: int) -> NDArray[np.float64]:
@@ -166,14 +167,37 @@ def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArra
     return (ok, deficit, need) if with_need else (ok, deficit)
 
 
+def _lower_shortfalls(game: JointStateGraph, L: NDArray[np.float64],
+                      red_prob: NDArray[np.float64], layers: range) -> dict:
+    """Per block ``(alpha, k)`` of ``layers``: each blue action's ``(margin - S, margin)`` in
+    :func:`verify_lower`'s check of L (positive first entry: that action's deficit)."""
+    omg, r_omg = _one_minus_gamma(game.model.discount)
+    cost = np.ascontiguousarray(game.act_cost.T)
+    out = {}
+    for a in layers:
+        for k in range(game.num_graphs):
+            rows = game.red_rows(k, a)
+            n = cost_roundings(game) + r_omg + 4 + len(rows)
+            X = np.ascontiguousarray(red_prob[a, k][:, list(rows)])
+            res = np.zeros((game.num_actions, 2))
+            _kernels().lower_slack(game.act_ptr, game.act_next, cost[k], L[a, k],
+                                   L[game.red_row_index(k, a)], X, omg, n, UNIT_ROUNDOFF,
+                                   _TINY, res)
+            out[(a, k)] = res
+    return out
+
+
 def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArray[np.int64],
                  blue_act: NDArray[np.int64], blue_prob: NDArray[np.float64], *,
-                 layers: range | None = None, with_need: bool = False) -> tuple:
+                 layers: range | None = None, with_need: bool = False,
+                 rows: dict | None = None) -> tuple:
     """Prove :math:`T_y U \\le U` state by state, against every red move.
 
     Blue's strategy is in CSR form over flat states ``(alpha * K + k) * P + p`` (as in
     :class:`~adgt.result.SolveResult`). Returns ``(ok, excess)`` of shape (ammo + 1, K, P),
     with ``with_need`` also the relative raise :math:`{\\rm excess}_r / \\sum_j y_j C_j`.
+    ``rows``, a dict, receives per block ``(alpha, k)`` the array (P, m, 2) of each red move's
+    ``(S + margin, margin)`` (positive first entry: that move's excess).
     """
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
     gamma = game.model.discount
@@ -191,9 +215,14 @@ def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArra
             miss = np.zeros(P)
             per = np.zeros(P)
             Vrows = U[game.red_row_index(k, a)]
+            keep = rows is not None
+            out = np.zeros((P, Vrows.shape[0], 2)) if keep else _NO_ROWS
             _kernels().upper(seg, blue_act, blue_prob, pos_of, game.act_next, cost_all[k],
                              U[a, k], Vrows, omg,
-                             cost_roundings(game) + r_omg + 4, UNIT_ROUNDOFF, _TINY, miss, per)
+                             cost_roundings(game) + r_omg + 4, UNIT_ROUNDOFF, _TINY, miss, per,
+                             keep, out)
+            if keep:
+                rows[(a, k)] = out
             ok[a, k] = miss <= 0
             excess[a, k] = miss
             need[a, k] = per
@@ -270,7 +299,7 @@ def inflate_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArr
     stay = red_prob[:, np.arange(K), :, np.arange(K)].transpose(1, 0, 2)  # (A1, K, P)
     switch = np.maximum(red_prob.sum(axis=-1) - stay, 0.0)
     level = (np.arange(game.num_ammo, dtype=np.float64) + 1.0)[:, None, None]
-    cur = L
+    cur, short = L, None
     for t in range(tries):
         if ok.all():
             break
@@ -290,7 +319,33 @@ def inflate_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArr
         ok, d2, n2 = verify_lower(game, cand, red_prob, layers=layers, with_need=True)
         cur = cand
         deficit, need = np.maximum(deficit, d2), np.maximum(need, n2)
+        if _too_wide(L, cand):
+            short = _lower_shortfalls(game, L, red_prob, layers) if short is None else short
+            better = _better_lower(game, L, red_prob, short, scale, layers, cand, ok)
+            if better is not None:
+                return better
     return cur, ok
+
+
+def _better_lower(game: JointStateGraph, L, red_prob, short: dict, scale: float,
+                  layers: range, cand, cand_ok) -> tuple | None:
+    """The lowering by propagation (:func:`_propagated_lower`) where it is proved, combined
+    with the proved candidate ``cand`` (the larger of two sub-solutions of the same x is
+    one), or None."""
+    D = _propagated_lower(game, L, red_prob, short, scale, layers)
+    if D is None:
+        return None
+    prop = np.where(D > 0, np.maximum(np.nextafter(L - D, -np.inf), 0.0), L)
+    prop[:, :, game.terminal] = 0.0
+    ok = verify_lower(game, prop, red_prob, layers=layers)[0]
+    if not ok.all():
+        return None
+    if cand_ok.all():
+        both = np.maximum(prop, cand)
+        both_ok = verify_lower(game, both, red_prob, layers=layers)[0]
+        if both_ok.all():
+            return both, both_ok
+    return prop, ok
 
 
 def inflate_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_act, blue_prob,
@@ -309,8 +364,7 @@ def inflate_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_
     layers = range(game.num_ammo) if layers is None else layers
     ok, excess, need = verify_upper(game, U, blue_ptr, blue_act, blue_prob, layers=layers,
                                     with_need=True)
-    cur = U
-    H = None
+    cur, H, rows = U, None, None
     for t in range(tries):
         if ok.all():
             break
@@ -327,7 +381,36 @@ def inflate_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_
                                   with_need=True)
         cur = cand
         excess, need = np.maximum(excess, e2), np.maximum(need, n2)
+        if _too_wide(U, cand):
+            if rows is None:
+                rows = {}
+                verify_upper(game, U, blue_ptr, blue_act, blue_prob, layers=layers, rows=rows)
+            better = _better_upper(game, U, (blue_ptr, blue_act, blue_prob), rows, scale,
+                                   layers, cand, ok)
+            if better is not None:
+                return better
     return cur, ok
+
+
+def _better_upper(game: JointStateGraph, U, blue: tuple, rows: dict, scale: float,
+                  layers: range, cand, cand_ok) -> tuple | None:
+    """The raise by propagation (:func:`_propagated_upper`) where it is proved, combined with
+    the proved candidate ``cand`` (the smaller of two super-solutions of the same y is one),
+    or None."""
+    D = _propagated_upper(game, U, *blue, rows, scale, layers)
+    if D is None:
+        return None
+    prop = np.where(D > 0, np.nextafter(U + D, np.inf), U)
+    prop[:, :, game.terminal] = 0.0
+    ok = verify_upper(game, prop, *blue, layers=layers)[0]
+    if not ok.all():
+        return None
+    if cand_ok.all():
+        both = np.minimum(prop, cand)
+        both_ok = verify_upper(game, both, *blue, layers=layers)[0]
+        if both_ok.all():
+            return both, both_ok
+    return prop, ok
 
 
 def steps_to_goal(game: JointStateGraph, blue_ptr, blue_act, blue_prob, *,
@@ -361,6 +444,161 @@ def steps_to_goal(game: JointStateGraph, blue_ptr, blue_act, blue_prob, *,
             return new
         H = new
     return np.full((A1, K, P), np.inf)
+
+
+#: A relative, ammo or constant widening (:func:`inflate_lower`, :func:`inflate_upper`) that
+#: moves some value by more than this (relative) is compared with the widening by propagation
+#: (:func:`_propagated_lower`, :func:`_propagated_upper`). On ordinary games those widenings
+#: stay below 1e-13, so they are kept as they are; above, a cheap action (a step of 1e-9
+#: next to values of 1e9) makes them lose far more than round-off.
+PROPAGATE_ABOVE = 1e-12
+#: Jacobi sweeps of one block's propagation before it gives up (a cycle that a strategy
+#: keeps with probability near 1).
+PROPAGATE_SWEEPS = 2000
+
+
+def _too_wide(V: NDArray[np.float64], cand: NDArray[np.float64]) -> bool:
+    """Whether a widened ``cand`` moved some value of V by more than :data:`PROPAGATE_ABOVE`
+    (relative, beyond a few units in the last place)."""
+    a = np.abs(V)
+    with np.errstate(invalid="ignore"):
+        move = np.abs(cand - V)
+        return bool(np.any(~(move <= PROPAGATE_ABOVE * a + 8 * np.spacing(a))))
+
+
+def _settle(fixed: NDArray[np.float64], sweep, terminal) -> NDArray[np.float64] | None:
+    """The least fixed point of ``d = max(0, fixed, sweep(d))`` by Jacobi sweeps from 0 (a
+    monotone map), or None when it is not finite or has not settled in
+    :data:`PROPAGATE_SWEEPS` sweeps."""
+    d = np.zeros(fixed.size)
+    for _ in range(PROPAGATE_SWEEPS):
+        new = np.maximum(np.maximum(fixed, sweep(d)), 0.0)
+        new[terminal] = 0.0
+        if not np.all(np.isfinite(new)):
+            return None
+        if np.all(new <= d):
+            return d
+        d = np.maximum(new, d)
+    return None
+
+
+def _self_loop(b: NDArray[np.float64], rho: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The least d with ``d >= b + rho d`` (``rho <= 1``): ``b / (1 - rho)``; where
+    ``rho = 1``, -inf (no constraint) if ``b <= 0`` and inf (none exists) otherwise."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(rho < 1.0, b / (1.0 - rho), np.where(b > 0, np.inf, -np.inf))
+
+
+def _propagated_lower(game: JointStateGraph, L: NDArray[np.float64],
+                      red_prob: NDArray[np.float64], short: dict, scale: float,
+                      layers: range) -> NDArray[np.float64] | None:
+    """The least lowering D >= 0 that absorbs each action's own shortfall.
+
+    Lowering L by D changes the residual sum of blue's action j at s by
+    :math:`D(s) - \\gamma \\sum_r \\hat x_r D(n_{rj})`, so D must satisfy
+    :math:`D(s) \\ge t_j(s) + \\gamma \\sum_r \\hat x_r D(n_{rj})` for every j, with
+    :math:`t_j = ({\\rm margin}_j - S_j + {\\rm scale} \\cdot {\\rm margin}_j) / \\sum_r x_r`
+    (negative where the action passes with room to spare), plus four units in the last place
+    of the successors' values (the lowered values are rounded; a wait's own rounding
+    cancels): the value of the MDP in which
+    blue maximises the shortfalls against red's x, block by block from ammo 0 (blue's
+    waiting in closed form). Unlike a relative lowering, it moves a state only as far as its
+    own shortfall and its successors' need, however small the failing action's cost. None
+    where it has no finite solution or does not settle; the check that follows decides.
+    """
+    gamma = game.model.discount
+    P = game.num_positions
+    ptr, nxt = game.act_ptr, game.act_next
+    pos = np.repeat(np.arange(P), np.diff(ptr))
+    loop = nxt == pos
+    D = np.zeros(red_prob.shape[:3])
+    for a in layers:
+        for k in range(game.num_graphs):
+            rows = list(game.red_rows(k, a))
+            X = red_prob[a, k][:, rows]
+            tot = X.sum(axis=1)
+            if not np.all(tot > 0):
+                return None
+            xh = (X / tot[:, None])[pos]
+            base = (short[(a, k)][:, 0] + scale * short[(a, k)][:, 1]) / tot[pos]
+            stay = np.zeros(base.size)
+            for i, r in enumerate(rows):
+                ulp = np.spacing(L[a - 1 if r != k else a, r, nxt])
+                if r == k:
+                    stay = gamma * xh[:, i]
+                    base += np.where(loop, 0.0, 4.0 * xh[:, i] * ulp)
+                else:  # (layer a - 1 is moved only if it is in ``layers``)
+                    base += gamma * xh[:, i] * D[a - 1, r, nxt] + 4.0 * xh[:, i] * ulp
+            looped = _self_loop(base, stay)
+
+            def sweep(d, base=base, stay=stay, looped=looped):
+                val = np.where(loop, looped, base + stay * d[nxt])
+                return segment_max(val, ptr)
+
+            d = _settle(np.zeros(P), sweep, game.terminal)
+            if d is None:
+                return None
+            D[a, k] = d
+    return D
+
+
+def _propagated_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_act,
+                      blue_prob, rows: dict, scale: float,
+                      layers: range) -> NDArray[np.float64] | None:
+    """The least raise D >= 0 that absorbs each red move's own excess.
+
+    Raising U by D changes the residual sum of red's move r at s by
+    :math:`\\gamma \\sum_j \\hat y_j D(n_{rj}) - D(s)`, so D must satisfy
+    :math:`D(s) \\ge t_r(s) + \\gamma \\sum_j \\hat y_j D(n_{rj})` for every r, with
+    :math:`t_r = (S_r + {\\rm margin}_r (1 + {\\rm scale})) / \\sum_j y_j` plus four units
+    in the last place of the successors' values (the raised values are rounded; a wait's own
+    rounding cancels): the value of
+    red's optimal-stopping problem against blue's y with the excesses as rewards, block by
+    block from ammo 0 (blue's waiting in closed form). It generalises the relative raise
+    (rewards proportional to the stage costs) and the raise along the steps to the goal
+    (rewards of 1), and it moves a state only as far as its own excess and its successors'
+    need. None where it has no finite solution or does not settle.
+    """
+    gamma = game.model.discount
+    P = game.num_positions
+    D = np.zeros((game.num_ammo, game.num_graphs, P))
+    for a in layers:
+        for k in range(game.num_graphs):
+            s0 = game.flat_index(a, k, 0)
+            lo, hi = int(blue_ptr[s0]), int(blue_ptr[s0 + P])
+            seg = blue_ptr[s0:s0 + P + 1] - lo
+            act, q = blue_act[lo:hi], blue_prob[lo:hi]
+            pe = np.repeat(np.arange(P), np.diff(seg))
+            qn = game.act_next[act]
+            tot = segment_sum(q, seg)
+            if not np.all(tot > 0):
+                return None
+            yh = q / tot[pe]
+            R = rows[(a, k)]
+            t = (R[:, :, 0] + scale * R[:, :, 1]) / tot[:, None]
+            moves = list(game.red_rows(k, a))
+            own = qn == pe
+            fixed = np.zeros(P)
+            for i, r in enumerate(moves):
+                ulp = 4.0 * yh * np.spacing(U[a - 1 if r != k else a, r, qn])
+                if r != k:
+                    below = D[a - 1, r, qn]  # (moved only if layer a - 1 is in ``layers``)
+                    fixed = np.maximum(fixed, t[:, i] + segment_sum(gamma * yh * below + ulp,
+                                                                    seg))
+                else:
+                    t[:, i] += segment_sum(np.where(own, 0.0, ulp), seg)
+            ik = moves.index(k)
+            rho = gamma * segment_sum(np.where(own, yh, 0.0), seg)
+
+            def sweep(d, tk=t[:, ik], own=own, yh=yh, qn=qn, seg=seg, rho=rho):
+                rest = tk + gamma * segment_sum(np.where(own, 0.0, yh * d[qn]), seg)
+                return _self_loop(rest, rho)
+
+            d = _settle(fixed, sweep, game.terminal)
+            if d is None:
+                return None
+            D[a, k] = d
+    return D
 
 
 def _amounts(game: JointStateGraph, miss: NDArray, need: NDArray, scale: float

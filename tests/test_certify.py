@@ -208,6 +208,12 @@ def test_lower_kernel_is_the_plain_residual_check_bit_for_bit(m):
                       certify._TINY, miss, need)
         assert np.array_equal(miss.view(np.int64), want[0].view(np.int64)), case
         assert np.array_equal(need.view(np.int64), want[1].view(np.int64)), case
+        # every action's (margin - S, margin): the positions' worst positive shortfalls
+        short = np.zeros((ptr[-1], 2))
+        kernels.lower_slack(ptr, nxt, cost, Vs, Vrows, X, omg, n, certify.UNIT_ROUNDOFF,
+                            certify._TINY, short)
+        worst = np.maximum.reduceat(np.maximum(short[:, 0], 0.0), ptr[:-1])
+        assert np.array_equal(worst, want[0]), case
         kinds += [(want[0] > 0).sum(), (want[0] == 0).sum()]
     assert kinds.min() > 20  # failing and passing positions both
 
@@ -238,9 +244,13 @@ def test_upper_kernel_is_the_plain_residual_check_bit_for_bit(m):
                 certify.UNIT_ROUNDOFF, certify._TINY)
         want = _upper_reference(*args)
         miss, need = np.zeros(9), np.zeros(9)
-        kernels.upper(*args, miss, need)
+        kernels.upper(*args, miss, need, False, np.zeros((1, 1, 2)))
         assert np.array_equal(miss.view(np.int64), want[0].view(np.int64)), case
         assert np.array_equal(need.view(np.int64), want[1].view(np.int64)), case
+        rows = np.zeros((9, m, 2))  # each move's (S + margin, margin): the worst is the miss
+        kernels.upper(*args, np.zeros(9), np.zeros(9), True, rows)
+        worst = np.where(rows[:, :, 0].max(axis=1) > 0, rows[:, :, 0].max(axis=1), 0.0)
+        assert np.array_equal(np.where(seg[1:] > seg[:-1], worst, 0.0), miss), case
         failing += int((want[0] > 0).sum())
     assert failing > 0
 
