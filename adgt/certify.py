@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ._segments import segment_max, segment_sum
+from ._segments import segment_sum
 from .state_space import JointStateGraph
 
 __all__ = [
@@ -452,9 +452,6 @@ def steps_to_goal(game: JointStateGraph, blue_ptr, blue_act, blue_prob, *,
 #: stay below 1e-13, so they are kept as they are; above, a cheap action (a step of 1e-9
 #: next to values of 1e9) makes them lose far more than round-off.
 PROPAGATE_ABOVE = 1e-12
-#: Jacobi sweeps of one block's propagation before it gives up (a cycle that a strategy
-#: keeps with probability near 1).
-PROPAGATE_SWEEPS = 2000
 
 
 def _too_wide(V: NDArray[np.float64], cand: NDArray[np.float64]) -> bool:
@@ -466,27 +463,50 @@ def _too_wide(V: NDArray[np.float64], cand: NDArray[np.float64]) -> bool:
         return bool(np.any(~(move <= PROPAGATE_ABOVE * a + 8 * np.spacing(a))))
 
 
-def _settle(fixed: NDArray[np.float64], sweep, terminal) -> NDArray[np.float64] | None:
-    """The least fixed point of ``d = max(0, fixed, sweep(d))`` by Jacobi sweeps from 0 (a
-    monotone map), or None when it is not finite or has not settled in
-    :data:`PROPAGATE_SWEEPS` sweeps."""
-    d = np.zeros(fixed.size)
-    for _ in range(PROPAGATE_SWEEPS):
-        new = np.maximum(np.maximum(fixed, sweep(d)), 0.0)
-        new[terminal] = 0.0
-        if not np.all(np.isfinite(new)):
-            return None
-        if np.all(new <= d):
+def _least_fixed_point(owner: NDArray[np.int64], b: NDArray[np.float64], rows, cols, vals,
+                       num: int) -> NDArray[np.float64] | None:
+    """The least d >= 0 with ``d(s) >= b_c + sum M_c d`` for every choice c of s: the value
+    of a small MDP that maximises (choices ``owner``, rewards ``b``, non-negative
+    transition entries ``(rows, cols, vals)``, substochastic up to a discount), by
+    Howard's policy iteration from "stop" (d = 0) with sparse direct solves; None where a
+    solve is singular or not finite (a cycle kept surely at :math:`\\gamma = 1` with a
+    positive reward). The rewards are first raised by a millionth of their size, so that the
+    solves' round-off does not undo the inequalities; the check that follows decides.
+    """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    nc = owner.size
+    M = sp.csr_matrix((vals, (rows, cols)), shape=(nc, num))
+    b = b + 1e-6 * np.abs(b)
+    order = np.argsort(owner, kind="stable")
+    pol = np.full(num, -1)  # -1: stop (d = 0)
+    d = np.zeros(num)
+    for _ in range(100):
+        q = b + M @ d
+        cur = np.where(pol >= 0, q[np.maximum(pol, 0)], 0.0)
+        best = np.full(num, -np.inf)
+        np.maximum.at(best, owner, q)
+        up = np.maximum(best, 0.0) > cur + 1e-12 * np.abs(cur)
+        if not up.any():
             return d
-        d = np.maximum(new, d)
+        hit = order[q[order] >= best[owner[order]]]  # the first choice reaching the best
+        first, at = np.unique(owner[hit], return_index=True)
+        arg = np.full(num, -1)
+        arg[first] = hit[at]
+        pol = np.where(up, np.where(best > 0, arg, -1), pol)
+        go = pol >= 0
+        A = sp.identity(num, format="csr") - sp.diags(go.astype(float)) @ M[np.maximum(pol, 0)]
+        rhs = np.where(go, b[np.maximum(pol, 0)], 0.0)
+        with np.errstate(all="ignore"):
+            try:
+                d = np.atleast_1d(spla.spsolve(A.tocsc(), rhs))
+            except RuntimeError:  # singular
+                return None
+        if not np.all(np.isfinite(d)):
+            return None
+        d = np.maximum(d, 0.0)
     return None
-
-
-def _self_loop(b: NDArray[np.float64], rho: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The least d with ``d >= b + rho d`` (``rho <= 1``): ``b / (1 - rho)``; where
-    ``rho = 1``, -inf (no constraint) if ``b <= 0`` and inf (none exists) otherwise."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(rho < 1.0, b / (1.0 - rho), np.where(b > 0, np.inf, -np.inf))
 
 
 def _propagated_lower(game: JointStateGraph, L: NDArray[np.float64],
@@ -501,10 +521,10 @@ def _propagated_lower(game: JointStateGraph, L: NDArray[np.float64],
     (negative where the action passes with room to spare), plus four units in the last place
     of the successors' values (the lowered values are rounded; a wait's own rounding
     cancels): the value of the MDP in which
-    blue maximises the shortfalls against red's x, block by block from ammo 0 (blue's
-    waiting in closed form). Unlike a relative lowering, it moves a state only as far as its
+    blue maximises the shortfalls against red's x, block by block from ammo 0
+    (:func:`_least_fixed_point`). Unlike a relative lowering, it moves a state only as far as its
     own shortfall and its successors' need, however small the failing action's cost. None
-    where it has no finite solution or does not settle; the check that follows decides.
+    where it has no finite solution; the check that follows decides.
     """
     gamma = game.model.discount
     P = game.num_positions
@@ -529,13 +549,10 @@ def _propagated_lower(game: JointStateGraph, L: NDArray[np.float64],
                     base += np.where(loop, 0.0, 4.0 * xh[:, i] * ulp)
                 else:  # (layer a - 1 is moved only if it is in ``layers``)
                     base += gamma * xh[:, i] * D[a - 1, r, nxt] + 4.0 * xh[:, i] * ulp
-            looped = _self_loop(base, stay)
-
-            def sweep(d, base=base, stay=stay, looped=looped):
-                val = np.where(loop, looped, base + stay * d[nxt])
-                return segment_max(val, ptr)
-
-            d = _settle(np.zeros(P), sweep, game.terminal)
+            act = np.flatnonzero(pos != game.terminal)
+            inner = stay[act] > 0
+            d = _least_fixed_point(pos[act], base[act], np.flatnonzero(inner),
+                                   nxt[act][inner], stay[act][inner], P)
             if d is None:
                 return None
             D[a, k] = d
@@ -554,10 +571,10 @@ def _propagated_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, b
     in the last place of the successors' values (the raised values are rounded; a wait's own
     rounding cancels): the value of
     red's optimal-stopping problem against blue's y with the excesses as rewards, block by
-    block from ammo 0 (blue's waiting in closed form). It generalises the relative raise
+    block from ammo 0 (:func:`_least_fixed_point`). It generalises the relative raise
     (rewards proportional to the stage costs) and the raise along the steps to the goal
     (rewards of 1), and it moves a state only as far as its own excess and its successors'
-    need. None where it has no finite solution or does not settle.
+    need. None where it has no finite solution.
     """
     gamma = game.model.discount
     P = game.num_positions
@@ -578,7 +595,7 @@ def _propagated_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, b
             t = (R[:, :, 0] + scale * R[:, :, 1]) / tot[:, None]
             moves = list(game.red_rows(k, a))
             own = qn == pe
-            fixed = np.zeros(P)
+            fixed = np.full(P, -np.inf)
             for i, r in enumerate(moves):
                 ulp = 4.0 * yh * np.spacing(U[a - 1 if r != k else a, r, qn])
                 if r != k:
@@ -588,13 +605,14 @@ def _propagated_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, b
                 else:
                     t[:, i] += segment_sum(np.where(own, 0.0, ulp), seg)
             ik = moves.index(k)
-            rho = gamma * segment_sum(np.where(own, yh, 0.0), seg)
-
-            def sweep(d, tk=t[:, ik], own=own, yh=yh, qn=qn, seg=seg, rho=rho):
-                rest = tk + gamma * segment_sum(np.where(own, 0.0, yh * d[qn]), seg)
-                return _self_loop(rest, rho)
-
-            d = _settle(fixed, sweep, game.terminal)
+            live = np.flatnonzero(np.arange(P) != game.terminal)
+            # choices: red stops (switches; the best row) or stays, with blue's entries inside
+            stops = live if len(moves) > 1 else live[:0]
+            owner = np.concatenate([stops, live])
+            b = np.concatenate([fixed[stops], t[live, ik]])
+            keep = pe != game.terminal
+            slot = np.searchsorted(live, pe[keep]) + stops.size
+            d = _least_fixed_point(owner, b, slot, qn[keep], gamma * yh[keep], P)
             if d is None:
                 return None
             D[a, k] = d

@@ -222,13 +222,24 @@ def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tup
     takeU = (Uc < U) if useU else np.zeros(U.shape, dtype=bool)
     if not (takeL.any() or takeU.any()):
         return None
-    newL = np.where(takeL, Lc, L)
-    newU = np.where(takeU, Uc, U)
-    red = np.where(takeL[..., None], cand["red_prob"], cur["red_prob"])
-    blue = _merge_blue(cur, cand, takeU.ravel())
-    strat = {"red_prob": red, **blue}
-    ver = verify_bracket(game, newL, newU, red, blue["blue_ptr"], blue["blue_act"],
-                         blue["blue_prob"])
+    for _ in range(L.size):
+        newL = np.where(takeL, Lc, L)
+        newU = np.where(takeU, Uc, U)
+        red = np.where(takeL[..., None], cand["red_prob"], cur["red_prob"])
+        blue = _merge_blue(cur, cand, takeU.ravel())
+        strat = {"red_prob": red, **blue}
+        ver = verify_bracket(game, newL, newU, red, blue["blue_ptr"], blue["blue_act"],
+                             blue["blue_prob"])
+        if ver.ok or ver.structure:
+            break
+        # a state that keeps the old bound fails where that bound was not proved by the old
+        # strategy alone (value iteration's last strategies need not prove its bracket) or
+        # by round-off: it takes the candidate's, which its own strategy proves everywhere
+        moreL = useL & ~ver.lower_ok & ~takeL
+        moreU = useU & ~ver.upper_ok & ~takeU
+        if not (moreL.any() or moreU.any()):
+            break
+        takeL, takeU = takeL | moreL, takeU | moreU
     if not ver.ok or np.any(newL > newU):
         return None
     whole = bool(takeL.all() and takeU.all())
