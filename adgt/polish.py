@@ -119,6 +119,24 @@ def _best_responses(res: SolveResult, strategies: dict | None, warm: tuple | Non
     return (bbr.values, rbr.values), (bbr.policy, rbr.policy)
 
 
+def _responses(res: SolveResult, policies: tuple) -> tuple | None:
+    """The best-response policies ``(blue's, red's)`` of a round as a candidate strategy pair
+    and their own best responses' values, or None.
+
+    Where value iteration stalled and the stage strategies at the midpoint do not close the
+    bracket, the exact best responses often do: a stage game whose payoffs tie to the last
+    bits (waiting one more step at 1e-9 next to values of 1e9) can mix in a move that red
+    exploits, while blue's best response, evaluated exactly over the whole horizon, does not.
+    The merge keeps each state's better bound, so a red best response that mixes too little
+    costs nothing.
+    """
+    blue, red = policies
+    strategies = {"red_prob": red.prob, "blue_ptr": blue.ptr, "blue_act": blue.act,
+                  "blue_prob": blue.prob}
+    out = _best_responses(res, strategies, policies)
+    return None if out is None else (strategies, out[0])
+
+
 def _merge_blue(old: dict, new: dict, take: NDArray[np.bool_]) -> dict:
     """Blue CSR strategy taking ``new`` at the flat states ``take`` and ``old`` elsewhere."""
     n_old, n_new = np.diff(old["blue_ptr"]), np.diff(new["blue_ptr"])
@@ -298,17 +316,33 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
             own = values
         mid_lo = np.where(np.isfinite(values[0]), values[0], L)
         mid_up = np.where(np.isfinite(values[1]), values[1], U)
+        moved = False
         out = _try_candidate(res, L, U, cur, cand, values)
-        if out is None:
+        if out is not None:
+            L, U, cur, whole, ver = out
+            # copies of what was just checked (before anything else runs; one at a time)
+            proof = None
+            proof = _Proof.of(res.game, ver, L, U, cur)
+            moved = True
+            raw = values if (r == 0 or whole) else None
+        alt = (_responses(res, warm) if r > 0 and
+               float(relative_gap(L, U, floor).max()) > res.tol else None)
+        if alt is not None:  # not closed: the best responses themselves as a strategy pair
+            out = _try_candidate(res, L, U, cur, *alt)
+            if out is not None:
+                L, U, cur, whole, ver = out
+                proof = None
+                proof = _Proof.of(res.game, ver, L, U, cur)
+                moved = True
+                raw = alt[1] if whole else None
+            lo2, up2 = alt[1]
+            mid_lo = np.maximum(mid_lo, np.where(np.isfinite(lo2), lo2, mid_lo))
+            mid_up = np.minimum(mid_up, np.where(np.isfinite(up2), up2, mid_up))
+        if not moved:
             if r > 0:
                 break
             continue
-        L, U, cur, whole, ver = out
-        # copies of what was just checked (before anything else runs; one record at a time)
-        proof = None
-        proof = _Proof.of(res.game, ver, L, U, cur)
         accepted += 1
-        raw = values if (r == 0 or whole) else None
         if r > 0 and float(relative_gap(L, U, floor).sum()) > progress * total:
             break  # no longer closing fast enough (summed over the states)
     if not accepted:  # the bracket is unchanged; round 0's values are still its strategies'
