@@ -24,6 +24,7 @@ import pytest
 from oracle import best_responses, joint_actions, solve_exact
 
 import adgt
+from adgt.generators import random_model
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
@@ -334,7 +335,17 @@ def _normalised(probs: dict) -> dict:
 
 
 def exact_exploitability(sol: adgt.SolveResult) -> Fraction:
-    """Exploitability of adgt's returned strategies at the start state, in exact arithmetic.
+    """Exploitability of adgt's returned strategies at the start state, in exact arithmetic
+    (:func:`exact_best_responses`)."""
+    red_br, blue_br = exact_best_responses(sol)
+    model = sol.model
+    start = (model.ammo, model.start_graph, tuple(int(v) for v in model.start_positions))
+    return red_br[start] - blue_br[start]
+
+
+def exact_best_responses(sol: adgt.SolveResult) -> tuple[dict, dict]:
+    """The exact values of the best responses to adgt's returned strategies at every state:
+    ``(red's to blue's, blue's to red's)``, keyed by the oracle's ``(alpha, k, p)``.
 
     adgt's strategies (read through ``SolveResult.blue_strategy`` / ``red_strategy`` and the
     joint positions ``sol.game.positions``) are mapped onto the oracle's ordered joint
@@ -359,9 +370,7 @@ def exact_exploitability(sol: adgt.SolveResult) -> Fraction:
         probs = sol.red_strategy(alpha, k, game.position_index(list(p)))
         return _normalised({r: Fraction(float(v)) for r, v in enumerate(probs) if v > 0})
 
-    red_br, blue_br = best_responses(model, blue, red)
-    start = (model.ammo, model.start_graph, tuple(int(v) for v in model.start_positions))
-    return red_br[start] - blue_br[start]
+    return best_responses(model, blue, red)
 
 
 def _verdict(lo: Fraction, up: Fraction, lo_or, up_or) -> str:
@@ -473,22 +482,12 @@ def test_random_family_has_the_intended_variety():
 
 
 # --------------------------------------------------------------------------- regressions
-#: Examples whose bracket is valid but does not close (reported with converged: false).
-OPEN_BRACKETS = {
-    "huge-weights": "values of 1e-300 next to stage costs of 1e+300: the stage games' scaling "
-                    "loses the small entries, and one state keeps [3e-300, 4e-300]",
-}
-
-
 @pytest.mark.parametrize("name", list(EXAMPLES))
 def test_example_bracket_contains_exact_value(name):
     factory, exact = EXAMPLES[name]
     sol = _solve(factory())
     lo, up = sol.interval()
     assert Fraction(lo) <= exact <= Fraction(up), (name, lo, up, float(exact))
-    if name in OPEN_BRACKETS:  # containment is required; closing is not achieved (yet)
-        assert not sol.converged or sol.gap <= sol.tol
-        pytest.xfail(OPEN_BRACKETS[name])
     assert sol.converged, (name, lo, up)
     x = adgt.exploitability(sol)
     assert math.isfinite(x) and Fraction(x) <= Fraction(up) - Fraction(lo), (name, x, lo, up)
@@ -513,3 +512,46 @@ def test_solve_json_is_strict(name, tmp_path):
     assert out.returncode in (0, 1), out.stderr
     data = _strict_json(out.stdout)
     assert isinstance(data, dict)
+
+
+# ------------------------------------------------------------- weight ratios of 1e+-9
+#: Weights spanning 18 orders of magnitude at gamma = 1 - 1e-9 (the paper's): a step of 1e-9
+#: next to values of 1e9, and cycles of such steps that cost about as much as waiting.
+EXTREME_WEIGHTS = (1e-9, 1, 1e9, 3e-9, 2e9)
+EXTREME_GAMES = [(n, seed) for n in (4, 5, 6) for seed in range(5)]
+
+
+def extreme_game(n: int, seed: int) -> adgt.Model:
+    return random_model(n, seed=seed, weights=EXTREME_WEIGHTS, num_graphs=3, ammo=2)
+
+
+@pytest.mark.parametrize(("n", "seed"), EXTREME_GAMES)
+def test_extreme_weight_ratio_bracket_contains_exact_value(n, seed):
+    """At every state L <= J^min_x <= V* <= J^max_y <= U, with the exact best-response values
+    of adgt's returned strategies x, y (Fractions): the bracket is proved whether or not it
+    closed."""
+    sol = _solve(extreme_game(n, seed))
+    red_br, blue_br = exact_best_responses(sol)
+    game = sol.game
+    for (a, k, p), lo in blue_br.items():
+        s = (a, k, game.position_index(list(p)))
+        assert Fraction(float(sol.v_lower[s])) <= lo, (s, float(sol.v_lower[s]), float(lo))
+        assert red_br[(a, k, p)] <= Fraction(float(sol.v_upper[s])), \
+            (s, float(red_br[(a, k, p)]), float(sol.v_upper[s]))
+
+
+def test_near_zero_wait_at_gamma_1_closes_around_the_exact_value():
+    """gamma = 1 and waiting at 1e-9 on two-branches: red's equilibrium switches with a
+    probability of about 1.7e-10, which makes blue indifferent between waiting and moving.
+    The bracket closes at the default tol and contains the oracle's at every state."""
+    model = two_branches().with_(wait_cost=1e-9, discount=1)
+    ref = solve_exact(model)
+    sol = _solve(model)
+    assert sol.converged, sol.interval()
+    game = sol.game
+    for (a, k, p), lo_or in ref.lower.items():
+        s = (a, k, game.position_index(list(p)))
+        assert Fraction(float(sol.v_lower[s])) <= lo_or, (s, float(sol.v_lower[s]))
+        assert ref.upper[(a, k, p)] <= Fraction(float(sol.v_upper[s])), (s, sol.v_upper[s])
+    lo, up = sol.interval()
+    assert exact_exploitability(sol) <= Fraction(up) - Fraction(lo)

@@ -187,22 +187,7 @@ def test_whole_game_bracket_contains_reference(name):
     assert np.all(sol.v_lower <= sol.v_upper)
     assert np.all(np.isfinite(sol.v_upper))
     _probability_vectors(sol)
-    if not sol.converged and name in STALLS:
-        pytest.xfail(STALLS[name])
     assert sol.converged, (name, lo, up)
-
-
-#: Known numerical limit: at gamma = 1 with waiting at 1e-9, red's equilibrium makes
-#: blue indifferent between waiting and moving by switching with probability w / dV ~ 1.7e-10;
-#: a double-precision stage strategy misses that by ~1e-7 relative, and then blue's best
-#: response waits, so the proved lower bound stays ~1e-6 below V* = 6.0000775 (exact oracle):
-#: bracket [6.0000765, 6.0000775], relative width 1.7e-7 > tol = 1e-7. The bracket is valid
-#: (checked above) and reported as not converged. The spread models (1e-6..1e6) and the
-#: gamma ~ 1 near-zero wait converge (by strategy iteration where needed).
-STALLS = {
-    "near-zero wait": "gamma = 1, wait 1e-9: red's indifference probability ~1.7e-10 is "
-                      "ill-conditioned in double precision",
-}
 
 
 @pytest.mark.parametrize("c", [1e-6, 1e6])
