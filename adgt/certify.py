@@ -37,6 +37,7 @@ value; it is scaled by :math:`1 \\mp (2n + 2)u` and moved one more unit outwards
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -498,7 +499,8 @@ def _least_fixed_point(owner: NDArray[np.int64], b: NDArray[np.float64], rows, c
         go = pol >= 0
         A = sp.identity(num, format="csr") - sp.diags(go.astype(float)) @ M[np.maximum(pol, 0)]
         rhs = np.where(go, b[np.maximum(pol, 0)], 0.0)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", spla.MatrixRankWarning)  # (singular: NaN)
             try:
                 d = np.atleast_1d(spla.spsolve(A.tocsc(), rhs))
             except RuntimeError:  # singular

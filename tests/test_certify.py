@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from fractions import Fraction
 from pathlib import Path
 
@@ -281,3 +282,48 @@ def test_the_margin_screen_never_passes_a_sum_below_the_margin():
             assert not k._clears(math.inf, e, True, 1.0, up1, absolute1)
         assert k._clears(0.0, 1.0, False, 1.0, up1, absolute1)  # no positive term: margin 0
         assert not k._clears(-tiny, 1.0, False, 1.0, up1, absolute1)
+
+
+EXTREME = (1e-9, 1, 1e9, 3e-9, 2e9)
+
+
+@pytest.mark.parametrize(("n", "seed"), [(4, 3), (5, 1), (5, 2)])
+def test_widening_next_to_cheap_actions_stays_at_round_off(n, seed):
+    # exact best responses next to values of 1e9 miss their checks by a few units in the last
+    # place on actions that cost 3e-9; widening by deficit / cost (relative) took L to 0 or
+    # multiplied U by 3e4, the widening by propagation stays at round-off
+    from adgt.best_response import blue_best_response, red_best_response
+    from adgt.generators import random_model
+    from adgt.policy import equilibrium_policies
+
+    with warnings.catch_warnings():  # (value iteration alone does not close these)
+        warnings.simplefilter("ignore")
+        sol = adgt.solve(random_model(n, seed=seed, weights=EXTREME, num_graphs=3, ammo=2),
+                         polish=False)
+    game = sol.game
+    blue, red = equilibrium_policies(sol)
+    lo = blue_best_response(game, red, tol=1e-15).values
+    up = red_best_response(game, blue, tol=1e-15).values
+    lo[:, :, game.terminal] = up[:, :, game.terminal] = 0.0
+    L, lok = certify.inflate_lower(game, lo, sol.red_prob)
+    U, uok = certify.inflate_upper(game, up, sol.blue_ptr, sol.blue_act, sol.blue_prob)
+    assert lok.all() and uok.all()
+    assert certify.verify_bracket(game, L, U, sol.red_prob, sol.blue_ptr, sol.blue_act,
+                                  sol.blue_prob).ok
+    assert np.all(lo - L >= 0) and np.all(U - up >= 0)
+    assert np.max((lo - L) / np.maximum(lo, 1e-300)) <= 1e-13
+    assert np.max((U - up) / np.maximum(up, 1e-300)) <= 1e-13
+
+
+def test_least_fixed_point_of_the_propagation():
+    # d(s) >= b_c + sum M_c d: a chain 0 -> 1 -> 2 with a wait at 1 (gamma 0.5), a stop at 0
+    owner = np.array([0, 0, 1, 1, 2])
+    b = np.array([1.0, 0.5, -1.0, 0.25, 2.0])
+    rows, cols, vals = np.array([1, 3]), np.array([1, 1]), np.array([0.5, 0.5])
+    d = certify._least_fixed_point(owner, b, rows, cols, vals, 3)
+    # d1 = 0.25 / (1 - 0.5) = 0.5 (raised by a millionth), d0 = max(1, 0.5 + 0.25), d2 = 2
+    assert d == pytest.approx([1.0, 0.5, 2.0], rel=2e-6) and np.all(d >= [1.0, 0.5, 2.0])
+    # a cycle kept surely (gamma = 1) with a positive reward has no finite solution
+    assert certify._least_fixed_point(np.array([0, 1]), np.array([1e-9, 0.0]),
+                                      np.array([0, 1]), np.array([1, 0]),
+                                      np.array([1.0, 1.0]), 2) is None
