@@ -291,8 +291,11 @@ def inflate_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArr
     spends one unit of ammo), and lowering it by a constant c adds :math:`(1 - \\gamma) c`.
     Together they absorb the round-off deficits of a candidate computed in floating point
     (e.g. an exact best-response value), also where blue's deficient action is nearly free
-    (waiting at :math:`10^{-9}` while red may switch). Returns the lowered values and where
-    they are proved; a caller must not use a bracket that is not proved everywhere.
+    (waiting at :math:`10^{-9}` while red may switch). Where these move some value by more
+    than :data:`PROPAGATE_ABOVE` (relative), the least lowering that absorbs each action's
+    own shortfall (:func:`_propagated_lower`) is tried too and kept where it is proved.
+    Returns the lowered values and where they are proved; a caller must not use a bracket
+    that is not proved everywhere.
     """
     layers = range(game.num_ammo) if layers is None else layers
     ok, deficit, need = verify_lower(game, L, red_prob, layers=layers, with_need=True)
@@ -359,8 +362,10 @@ def inflate_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_
     it by :math:`\\delta H`, with H the worst-case expected number of steps to the goal under
     blue's y (:func:`steps_to_goal`), lowers every residual by about :math:`\\delta`. The
     latter separates states whose values tie in floating point but not exactly (a step of
-    :math:`3\\cdot 10^{-9}` next to values of :math:`2\\cdot 10^9`). Returns the raised values
-    and where they are proved.
+    :math:`3\\cdot 10^{-9}` next to values of :math:`2\\cdot 10^9`). Where these move some
+    value by more than :data:`PROPAGATE_ABOVE` (relative), the least raise that absorbs each
+    red move's own excess (:func:`_propagated_upper`) is tried too and kept where it is
+    proved. Returns the raised values and where they are proved.
     """
     layers = range(game.num_ammo) if layers is None else layers
     ok, excess, need = verify_upper(game, U, blue_ptr, blue_act, blue_prob, layers=layers,

@@ -282,7 +282,9 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
     bracket kept. The rounds stop after the first one that does not shrink the relative
     bracket widths, summed over the states, to at most ``progress`` times what they were,
     once every state's relative width is at most ``target``, or after round ``rounds``;
-    ``stage_stats["polish_rounds"]`` counts the rounds whose candidate was accepted.
+    ``stage_stats["polish_rounds"]`` counts the rounds whose candidate was accepted. While
+    the bracket is wider than the result's ``tol``, each round also tries its exact best
+    responses themselves as a strategy pair (:func:`_responses`).
 
     ``from_strategies=False`` skips round 0 and starts at the stage strategies of the
     bracket's midpoint. That is the right start when value iteration has converged: its L
