@@ -57,6 +57,10 @@ POLISH_TARGET = 1e-11
 #: Strategy-iteration rounds of :func:`polish_bracket` when value iteration did not close.
 STRATEGY_ITERATION_ROUNDS = 30
 
+#: Checks of one merge of a candidate with the bracket (:func:`_try_candidate`): each one that
+#: fails hands the failing states to the candidate (usually one or two suffice).
+MERGE_TRIES = 8
+
 
 def _stage_strategies(res: SolveResult, V: NDArray[np.float64], L: NDArray[np.float64],
                       U: NDArray[np.float64], warm: dict) -> dict:
@@ -240,7 +244,7 @@ def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tup
     takeU = (Uc < U) if useU else np.zeros(U.shape, dtype=bool)
     if not (takeL.any() or takeU.any()):
         return None
-    for _ in range(L.size):
+    for _ in range(MERGE_TRIES):
         newL = np.where(takeL, Lc, L)
         newU = np.where(takeU, Uc, U)
         red = np.where(takeL[..., None], cand["red_prob"], cur["red_prob"])
