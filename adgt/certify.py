@@ -331,6 +331,18 @@ def inflate_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArr
     return cur, ok
 
 
+def _lowered(L: NDArray[np.float64], D: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``L - D'`` exactly, with D' the least multiple of each value's unit in the last place
+    that is at least D (0 where that reaches below 0): a double L is an integer multiple of
+    its spacing, so the difference needs no rounding and each state moves by D plus less
+    than one unit (:func:`_propagated_lower` allows one unit per successor)."""
+    ulp = np.spacing(L)
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = np.ceil(D / ulp) * ulp
+        out = np.where(D > 0, np.where(step < L, L - step, 0.0), L)
+    return np.where(np.isfinite(out), out, 0.0)
+
+
 def _better_lower(game: JointStateGraph, L, red_prob, short: dict, scale: float,
                   layers: range, cand, cand_ok) -> tuple | None:
     """The lowering by propagation (:func:`_propagated_lower`) where it is proved, combined
@@ -339,7 +351,7 @@ def _better_lower(game: JointStateGraph, L, red_prob, short: dict, scale: float,
     D = _propagated_lower(game, L, red_prob, short, scale, layers)
     if D is None:
         return None
-    prop = np.where(D > 0, np.maximum(np.nextafter(L - D, -np.inf), 0.0), L)
+    prop = _lowered(L, D)
     prop[:, :, game.terminal] = 0.0
     ok = verify_lower(game, prop, red_prob, layers=layers)[0]
     if not ok.all():
@@ -398,6 +410,18 @@ def inflate_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_
     return cur, ok
 
 
+def _raised(U: NDArray[np.float64], D: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``U + D'`` with D' the least multiple of each value's unit in the last place that is
+    at least D, exact where the sum stays in U's binade, else rounded up: each state moves by
+    D plus less than two of its units (:func:`_propagated_upper` allows two per successor)."""
+    ulp = np.spacing(U)
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = np.ceil(D / ulp) * ulp
+        up = U + step
+        exact = (up - U) == step
+    return np.where(D > 0, np.where(exact, up, np.nextafter(up, np.inf)), U)
+
+
 def _better_upper(game: JointStateGraph, U, blue: tuple, rows: dict, scale: float,
                   layers: range, cand, cand_ok) -> tuple | None:
     """The raise by propagation (:func:`_propagated_upper`) where it is proved, combined with
@@ -406,7 +430,7 @@ def _better_upper(game: JointStateGraph, U, blue: tuple, rows: dict, scale: floa
     D = _propagated_upper(game, U, *blue, rows, scale, layers)
     if D is None:
         return None
-    prop = np.where(D > 0, np.nextafter(U + D, np.inf), U)
+    prop = _raised(U, D)
     prop[:, :, game.terminal] = 0.0
     ok = verify_upper(game, prop, *blue, layers=layers)[0]
     if not ok.all():
@@ -525,9 +549,9 @@ def _propagated_lower(game: JointStateGraph, L: NDArray[np.float64],
     :math:`D(s) - \\gamma \\sum_r \\hat x_r D(n_{rj})`, so D must satisfy
     :math:`D(s) \\ge t_j(s) + \\gamma \\sum_r \\hat x_r D(n_{rj})` for every j, with
     :math:`t_j = ({\\rm margin}_j - S_j + {\\rm scale} \\cdot {\\rm margin}_j) / \\sum_r x_r`
-    (negative where the action passes with room to spare), plus four units in the last place
-    of the successors' values (the lowered values are rounded; a wait's own rounding
-    cancels): the value of the MDP in which
+    (negative where the action passes with room to spare), plus one unit in the last place
+    of the successors' values (the lowered values are L minus a multiple of that unit,
+    :func:`_lowered`; a wait's own unit cancels): the value of the MDP in which
     blue maximises the shortfalls against red's x, block by block from ammo 0
     (:func:`_least_fixed_point`). Unlike a relative lowering, it moves a state only as far as its
     own shortfall and its successors' need, however small the failing action's cost. None
@@ -553,9 +577,9 @@ def _propagated_lower(game: JointStateGraph, L: NDArray[np.float64],
                 ulp = np.spacing(L[a - 1 if r != k else a, r, nxt])
                 if r == k:
                     stay = gamma * xh[:, i]
-                    base += np.where(loop, 0.0, 4.0 * xh[:, i] * ulp)
+                    base += np.where(loop, 0.0, xh[:, i] * ulp)
                 else:  # (layer a - 1 is moved only if it is in ``layers``)
-                    base += gamma * xh[:, i] * D[a - 1, r, nxt] + 4.0 * xh[:, i] * ulp
+                    base += gamma * xh[:, i] * D[a - 1, r, nxt] + xh[:, i] * ulp
             act = np.flatnonzero(pos != game.terminal)
             inner = stay[act] > 0
             d = _least_fixed_point(pos[act], base[act], np.flatnonzero(inner),
@@ -574,9 +598,9 @@ def _propagated_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, b
     Raising U by D changes the residual sum of red's move r at s by
     :math:`\\gamma \\sum_j \\hat y_j D(n_{rj}) - D(s)`, so D must satisfy
     :math:`D(s) \\ge t_r(s) + \\gamma \\sum_j \\hat y_j D(n_{rj})` for every r, with
-    :math:`t_r = (S_r + {\\rm margin}_r (1 + {\\rm scale})) / \\sum_j y_j` plus four units
-    in the last place of the successors' values (the raised values are rounded; a wait's own
-    rounding cancels): the value of
+    :math:`t_r = (S_r + {\\rm margin}_r (1 + {\\rm scale})) / \\sum_j y_j` plus two units
+    in the last place of the successors' values (:func:`_raised`; a wait's own units
+    cancel): the value of
     red's optimal-stopping problem against blue's y with the excesses as rewards, block by
     block from ammo 0 (:func:`_least_fixed_point`). It generalises the relative raise
     (rewards proportional to the stage costs) and the raise along the steps to the goal
@@ -604,7 +628,7 @@ def _propagated_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, b
             own = qn == pe
             fixed = np.full(P, -np.inf)
             for i, r in enumerate(moves):
-                ulp = 4.0 * yh * np.spacing(U[a - 1 if r != k else a, r, qn])
+                ulp = 2.0 * yh * np.spacing(U[a - 1 if r != k else a, r, qn])
                 if r != k:
                     below = D[a - 1, r, qn]  # (moved only if layer a - 1 is in ``layers``)
                     fixed = np.maximum(fixed, t[:, i] + segment_sum(gamma * yh * below + ulp,
