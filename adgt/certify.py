@@ -37,6 +37,7 @@ value; it is scaled by :math:`1 \\mp (2n + 2)u` and moved one more unit outwards
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,6 +63,7 @@ __all__ = [
 #: Unit roundoff u of IEEE-754 double precision (round to nearest).
 UNIT_ROUNDOFF = 2.0**-53
 _TINY = 2.0**-1074  # smallest subnormal
+_NO_ROWS = np.zeros((1, 1, 2))  # the upper kernel's row output when it is not kept
 
 
 def round_down(v: NDArray[np.float64] | float, n: int) -> NDArray[np.float64]:
@@ -166,14 +168,37 @@ def verify_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArra
     return (ok, deficit, need) if with_need else (ok, deficit)
 
 
+def _lower_shortfalls(game: JointStateGraph, L: NDArray[np.float64],
+                      red_prob: NDArray[np.float64], layers: range) -> dict:
+    """Per block ``(alpha, k)`` of ``layers``: each blue action's ``(margin - S, margin)`` in
+    :func:`verify_lower`'s check of L (positive first entry: that action's deficit)."""
+    omg, r_omg = _one_minus_gamma(game.model.discount)
+    cost = np.ascontiguousarray(game.act_cost.T)
+    out = {}
+    for a in layers:
+        for k in range(game.num_graphs):
+            rows = game.red_rows(k, a)
+            n = cost_roundings(game) + r_omg + 4 + len(rows)
+            X = np.ascontiguousarray(red_prob[a, k][:, list(rows)])
+            res = np.zeros((game.num_actions, 2))
+            _kernels().lower_slack(game.act_ptr, game.act_next, cost[k], L[a, k],
+                                   L[game.red_row_index(k, a)], X, omg, n, UNIT_ROUNDOFF,
+                                   _TINY, res)
+            out[(a, k)] = res
+    return out
+
+
 def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArray[np.int64],
                  blue_act: NDArray[np.int64], blue_prob: NDArray[np.float64], *,
-                 layers: range | None = None, with_need: bool = False) -> tuple:
+                 layers: range | None = None, with_need: bool = False,
+                 rows: dict | None = None) -> tuple:
     """Prove :math:`T_y U \\le U` state by state, against every red move.
 
     Blue's strategy is in CSR form over flat states ``(alpha * K + k) * P + p`` (as in
     :class:`~adgt.result.SolveResult`). Returns ``(ok, excess)`` of shape (ammo + 1, K, P),
     with ``with_need`` also the relative raise :math:`{\\rm excess}_r / \\sum_j y_j C_j`.
+    ``rows``, a dict, receives per block ``(alpha, k)`` the array (P, m, 2) of each red move's
+    ``(S + margin, margin)`` (positive first entry: that move's excess).
     """
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
     gamma = game.model.discount
@@ -191,9 +216,14 @@ def verify_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr: NDArra
             miss = np.zeros(P)
             per = np.zeros(P)
             Vrows = U[game.red_row_index(k, a)]
+            keep = rows is not None
+            out = np.zeros((P, Vrows.shape[0], 2)) if keep else _NO_ROWS
             _kernels().upper(seg, blue_act, blue_prob, pos_of, game.act_next, cost_all[k],
                              U[a, k], Vrows, omg,
-                             cost_roundings(game) + r_omg + 4, UNIT_ROUNDOFF, _TINY, miss, per)
+                             cost_roundings(game) + r_omg + 4, UNIT_ROUNDOFF, _TINY, miss, per,
+                             keep, out)
+            if keep:
+                rows[(a, k)] = out
             ok[a, k] = miss <= 0
             excess[a, k] = miss
             need[a, k] = per
@@ -261,8 +291,11 @@ def inflate_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArr
     spends one unit of ammo), and lowering it by a constant c adds :math:`(1 - \\gamma) c`.
     Together they absorb the round-off deficits of a candidate computed in floating point
     (e.g. an exact best-response value), also where blue's deficient action is nearly free
-    (waiting at :math:`10^{-9}` while red may switch). Returns the lowered values and where
-    they are proved; a caller must not use a bracket that is not proved everywhere.
+    (waiting at :math:`10^{-9}` while red may switch). Where these move some value by more
+    than :data:`PROPAGATE_ABOVE` (relative), the least lowering that absorbs each action's
+    own shortfall (:func:`_propagated_lower`) is tried too and kept where it is proved.
+    Returns the lowered values and where they are proved; a caller must not use a bracket
+    that is not proved everywhere.
     """
     layers = range(game.num_ammo) if layers is None else layers
     ok, deficit, need = verify_lower(game, L, red_prob, layers=layers, with_need=True)
@@ -270,7 +303,7 @@ def inflate_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArr
     stay = red_prob[:, np.arange(K), :, np.arange(K)].transpose(1, 0, 2)  # (A1, K, P)
     switch = np.maximum(red_prob.sum(axis=-1) - stay, 0.0)
     level = (np.arange(game.num_ammo, dtype=np.float64) + 1.0)[:, None, None]
-    cur = L
+    cur, short = L, None
     for t in range(tries):
         if ok.all():
             break
@@ -290,7 +323,45 @@ def inflate_lower(game: JointStateGraph, L: NDArray[np.float64], red_prob: NDArr
         ok, d2, n2 = verify_lower(game, cand, red_prob, layers=layers, with_need=True)
         cur = cand
         deficit, need = np.maximum(deficit, d2), np.maximum(need, n2)
+        if _too_wide(L, cand):
+            short = _lower_shortfalls(game, L, red_prob, layers) if short is None else short
+            better = _better_lower(game, L, red_prob, short, scale, layers, cand, ok)
+            if better is not None:
+                return better
     return cur, ok
+
+
+def _lowered(L: NDArray[np.float64], D: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``L - D'`` exactly, with D' the least multiple of each value's unit in the last place
+    that is at least D (0 where that reaches below 0): a double L is an integer multiple of
+    its spacing, so the difference needs no rounding and each state moves by D plus less
+    than one unit (:func:`_propagated_lower` allows one unit per successor)."""
+    ulp = np.spacing(L)
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = np.ceil(D / ulp) * ulp
+        out = np.where(D > 0, np.where(step < L, L - step, 0.0), L)
+    return np.where(np.isfinite(out), out, 0.0)
+
+
+def _better_lower(game: JointStateGraph, L, red_prob, short: dict, scale: float,
+                  layers: range, cand, cand_ok) -> tuple | None:
+    """The lowering by propagation (:func:`_propagated_lower`) where it is proved, combined
+    with the proved candidate ``cand`` (the larger of two sub-solutions of the same x is
+    one), or None."""
+    D = _propagated_lower(game, L, red_prob, short, scale, layers)
+    if D is None:
+        return None
+    prop = _lowered(L, D)
+    prop[:, :, game.terminal] = 0.0
+    ok = verify_lower(game, prop, red_prob, layers=layers)[0]
+    if not ok.all():
+        return None
+    if cand_ok.all():
+        both = np.maximum(prop, cand)
+        both_ok = verify_lower(game, both, red_prob, layers=layers)[0]
+        if both_ok.all():
+            return both, both_ok
+    return prop, ok
 
 
 def inflate_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_act, blue_prob,
@@ -303,14 +374,15 @@ def inflate_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_
     it by :math:`\\delta H`, with H the worst-case expected number of steps to the goal under
     blue's y (:func:`steps_to_goal`), lowers every residual by about :math:`\\delta`. The
     latter separates states whose values tie in floating point but not exactly (a step of
-    :math:`3\\cdot 10^{-9}` next to values of :math:`2\\cdot 10^9`). Returns the raised values
-    and where they are proved.
+    :math:`3\\cdot 10^{-9}` next to values of :math:`2\\cdot 10^9`). Where these move some
+    value by more than :data:`PROPAGATE_ABOVE` (relative), the least raise that absorbs each
+    red move's own excess (:func:`_propagated_upper`) is tried too and kept where it is
+    proved. Returns the raised values and where they are proved.
     """
     layers = range(game.num_ammo) if layers is None else layers
     ok, excess, need = verify_upper(game, U, blue_ptr, blue_act, blue_prob, layers=layers,
                                     with_need=True)
-    cur = U
-    H = None
+    cur, H, rows = U, None, None
     for t in range(tries):
         if ok.all():
             break
@@ -327,7 +399,48 @@ def inflate_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_
                                   with_need=True)
         cur = cand
         excess, need = np.maximum(excess, e2), np.maximum(need, n2)
+        if _too_wide(U, cand):
+            if rows is None:
+                rows = {}
+                verify_upper(game, U, blue_ptr, blue_act, blue_prob, layers=layers, rows=rows)
+            better = _better_upper(game, U, (blue_ptr, blue_act, blue_prob), rows, scale,
+                                   layers, cand, ok)
+            if better is not None:
+                return better
     return cur, ok
+
+
+def _raised(U: NDArray[np.float64], D: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``U + D'`` with D' the least multiple of each value's unit in the last place that is
+    at least D, exact where the sum stays in U's binade, else rounded up: each state moves by
+    D plus less than two of its units (:func:`_propagated_upper` allows two per successor)."""
+    ulp = np.spacing(U)
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = np.ceil(D / ulp) * ulp
+        up = U + step
+        exact = (up - U) == step
+    return np.where(D > 0, np.where(exact, up, np.nextafter(up, np.inf)), U)
+
+
+def _better_upper(game: JointStateGraph, U, blue: tuple, rows: dict, scale: float,
+                  layers: range, cand, cand_ok) -> tuple | None:
+    """The raise by propagation (:func:`_propagated_upper`) where it is proved, combined with
+    the proved candidate ``cand`` (the smaller of two super-solutions of the same y is one),
+    or None."""
+    D = _propagated_upper(game, U, *blue, rows, scale, layers)
+    if D is None:
+        return None
+    prop = _raised(U, D)
+    prop[:, :, game.terminal] = 0.0
+    ok = verify_upper(game, prop, *blue, layers=layers)[0]
+    if not ok.all():
+        return None
+    if cand_ok.all():
+        both = np.minimum(prop, cand)
+        both_ok = verify_upper(game, both, *blue, layers=layers)[0]
+        if both_ok.all():
+            return both, both_ok
+    return prop, ok
 
 
 def steps_to_goal(game: JointStateGraph, blue_ptr, blue_act, blue_prob, *,
@@ -361,6 +474,180 @@ def steps_to_goal(game: JointStateGraph, blue_ptr, blue_act, blue_prob, *,
             return new
         H = new
     return np.full((A1, K, P), np.inf)
+
+
+#: A relative, ammo or constant widening (:func:`inflate_lower`, :func:`inflate_upper`) that
+#: moves some value by more than this (relative) is compared with the widening by propagation
+#: (:func:`_propagated_lower`, :func:`_propagated_upper`). On ordinary games those widenings
+#: stay below 1e-13, so they are kept as they are; above, a cheap action (a step of 1e-9
+#: next to values of 1e9) makes them lose far more than round-off.
+PROPAGATE_ABOVE = 1e-12
+
+
+def _too_wide(V: NDArray[np.float64], cand: NDArray[np.float64]) -> bool:
+    """Whether a widened ``cand`` moved some value of V by more than :data:`PROPAGATE_ABOVE`
+    (relative, beyond a few units in the last place)."""
+    a = np.abs(V)
+    with np.errstate(invalid="ignore"):
+        move = np.abs(cand - V)
+        return bool(np.any(~(move <= PROPAGATE_ABOVE * a + 8 * np.spacing(a))))
+
+
+def _least_fixed_point(owner: NDArray[np.int64], b: NDArray[np.float64], rows, cols, vals,
+                       num: int) -> NDArray[np.float64] | None:
+    """The least d >= 0 with ``d(s) >= b_c + sum M_c d`` for every choice c of s: the value
+    of a small MDP that maximises (choices ``owner``, rewards ``b``, non-negative
+    transition entries ``(rows, cols, vals)``, substochastic up to a discount), by
+    Howard's policy iteration from "stop" (d = 0) with sparse direct solves; None where a
+    solve is singular or not finite (a cycle kept surely at :math:`\\gamma = 1` with a
+    positive reward). The rewards are first raised by a millionth of their size, so that the
+    solves' round-off does not undo the inequalities; the check that follows decides.
+    """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    nc = owner.size
+    M = sp.csr_matrix((vals, (rows, cols)), shape=(nc, num))
+    b = b + 1e-6 * np.abs(b)
+    order = np.argsort(owner, kind="stable")
+    pol = np.full(num, -1)  # -1: stop (d = 0)
+    d = np.zeros(num)
+    for _ in range(100):
+        q = b + M @ d
+        cur = np.where(pol >= 0, q[np.maximum(pol, 0)], 0.0)
+        best = np.full(num, -np.inf)
+        np.maximum.at(best, owner, q)
+        up = np.maximum(best, 0.0) > cur + 1e-12 * np.abs(cur)
+        if not up.any():
+            return d
+        hit = order[q[order] >= best[owner[order]]]  # the first choice reaching the best
+        first, at = np.unique(owner[hit], return_index=True)
+        arg = np.full(num, -1)
+        arg[first] = hit[at]
+        pol = np.where(up, np.where(best > 0, arg, -1), pol)
+        go = pol >= 0
+        A = sp.identity(num, format="csr") - sp.diags(go.astype(float)) @ M[np.maximum(pol, 0)]
+        rhs = np.where(go, b[np.maximum(pol, 0)], 0.0)
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", spla.MatrixRankWarning)  # (singular: NaN)
+            try:
+                d = np.atleast_1d(spla.spsolve(A.tocsc(), rhs))
+            except RuntimeError:  # singular
+                return None
+        if not np.all(np.isfinite(d)):
+            return None
+        d = np.maximum(d, 0.0)
+    return None
+
+
+def _propagated_lower(game: JointStateGraph, L: NDArray[np.float64],
+                      red_prob: NDArray[np.float64], short: dict, scale: float,
+                      layers: range) -> NDArray[np.float64] | None:
+    """The least lowering D >= 0 that absorbs each action's own shortfall.
+
+    Lowering L by D changes the residual sum of blue's action j at s by
+    :math:`D(s) - \\gamma \\sum_r \\hat x_r D(n_{rj})`, so D must satisfy
+    :math:`D(s) \\ge t_j(s) + \\gamma \\sum_r \\hat x_r D(n_{rj})` for every j, with
+    :math:`t_j = ({\\rm margin}_j - S_j + {\\rm scale} \\cdot {\\rm margin}_j) / \\sum_r x_r`
+    (negative where the action passes with room to spare), plus one unit in the last place
+    of the successors' values (the lowered values are L minus a multiple of that unit,
+    :func:`_lowered`; a wait's own unit cancels): the value of the MDP in which
+    blue maximises the shortfalls against red's x, block by block from ammo 0
+    (:func:`_least_fixed_point`). Unlike a relative lowering, it moves a state only as far as its
+    own shortfall and its successors' need, however small the failing action's cost. None
+    where it has no finite solution; the check that follows decides.
+    """
+    gamma = game.model.discount
+    P = game.num_positions
+    ptr, nxt = game.act_ptr, game.act_next
+    pos = np.repeat(np.arange(P), np.diff(ptr))
+    loop = nxt == pos
+    D = np.zeros(red_prob.shape[:3])
+    for a in layers:
+        for k in range(game.num_graphs):
+            rows = list(game.red_rows(k, a))
+            X = red_prob[a, k][:, rows]
+            tot = X.sum(axis=1)
+            if not np.all(tot > 0):
+                return None
+            xh = (X / tot[:, None])[pos]
+            base = (short[(a, k)][:, 0] + scale * short[(a, k)][:, 1]) / tot[pos]
+            stay = np.zeros(base.size)
+            for i, r in enumerate(rows):
+                ulp = np.spacing(L[a - 1 if r != k else a, r, nxt])
+                if r == k:
+                    stay = gamma * xh[:, i]
+                    base += np.where(loop, 0.0, xh[:, i] * ulp)
+                else:  # (layer a - 1 is moved only if it is in ``layers``)
+                    base += gamma * xh[:, i] * D[a - 1, r, nxt] + xh[:, i] * ulp
+            act = np.flatnonzero(pos != game.terminal)
+            inner = stay[act] > 0
+            d = _least_fixed_point(pos[act], base[act], np.flatnonzero(inner),
+                                   nxt[act][inner], stay[act][inner], P)
+            if d is None:
+                return None
+            D[a, k] = d
+    return D
+
+
+def _propagated_upper(game: JointStateGraph, U: NDArray[np.float64], blue_ptr, blue_act,
+                      blue_prob, rows: dict, scale: float,
+                      layers: range) -> NDArray[np.float64] | None:
+    """The least raise D >= 0 that absorbs each red move's own excess.
+
+    Raising U by D changes the residual sum of red's move r at s by
+    :math:`\\gamma \\sum_j \\hat y_j D(n_{rj}) - D(s)`, so D must satisfy
+    :math:`D(s) \\ge t_r(s) + \\gamma \\sum_j \\hat y_j D(n_{rj})` for every r, with
+    :math:`t_r = (S_r + {\\rm margin}_r (1 + {\\rm scale})) / \\sum_j y_j` plus two units
+    in the last place of the successors' values (:func:`_raised`; a wait's own units
+    cancel): the value of
+    red's optimal-stopping problem against blue's y with the excesses as rewards, block by
+    block from ammo 0 (:func:`_least_fixed_point`). It generalises the relative raise
+    (rewards proportional to the stage costs) and the raise along the steps to the goal
+    (rewards of 1), and it moves a state only as far as its own excess and its successors'
+    need. None where it has no finite solution.
+    """
+    gamma = game.model.discount
+    P = game.num_positions
+    D = np.zeros((game.num_ammo, game.num_graphs, P))
+    for a in layers:
+        for k in range(game.num_graphs):
+            s0 = game.flat_index(a, k, 0)
+            lo, hi = int(blue_ptr[s0]), int(blue_ptr[s0 + P])
+            seg = blue_ptr[s0:s0 + P + 1] - lo
+            act, q = blue_act[lo:hi], blue_prob[lo:hi]
+            pe = np.repeat(np.arange(P), np.diff(seg))
+            qn = game.act_next[act]
+            tot = segment_sum(q, seg)
+            if not np.all(tot > 0):
+                return None
+            yh = q / tot[pe]
+            R = rows[(a, k)]
+            t = (R[:, :, 0] + scale * R[:, :, 1]) / tot[:, None]
+            moves = list(game.red_rows(k, a))
+            own = qn == pe
+            fixed = np.full(P, -np.inf)
+            for i, r in enumerate(moves):
+                ulp = 2.0 * yh * np.spacing(U[a - 1 if r != k else a, r, qn])
+                if r != k:
+                    below = D[a - 1, r, qn]  # (moved only if layer a - 1 is in ``layers``)
+                    fixed = np.maximum(fixed, t[:, i] + segment_sum(gamma * yh * below + ulp,
+                                                                    seg))
+                else:
+                    t[:, i] += segment_sum(np.where(own, 0.0, ulp), seg)
+            ik = moves.index(k)
+            live = np.flatnonzero(np.arange(P) != game.terminal)
+            # choices: red stops (switches; the best row) or stays, with blue's entries inside
+            stops = live if len(moves) > 1 else live[:0]
+            owner = np.concatenate([stops, live])
+            b = np.concatenate([fixed[stops], t[live, ik]])
+            keep = pe != game.terminal
+            slot = np.searchsorted(live, pe[keep]) + stops.size
+            d = _least_fixed_point(owner, b, slot, qn[keep], gamma * yh[keep], P)
+            if d is None:
+                return None
+            D[a, k] = d
+    return D
 
 
 def _amounts(game: JointStateGraph, miss: NDArray, need: NDArray, scale: float

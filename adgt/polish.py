@@ -56,6 +56,10 @@ POLISH_TARGET = 1e-11
 #: Strategy-iteration rounds of :func:`polish_bracket` when value iteration did not close.
 STRATEGY_ITERATION_ROUNDS = 30
 
+#: Checks of one merge of a candidate with the bracket (:func:`_try_candidate`): each one that
+#: fails hands the failing states to the candidate (usually one or two suffice).
+MERGE_TRIES = 8
+
 
 def _stage_strategies(res: SolveResult, V: NDArray[np.float64], L: NDArray[np.float64],
                       U: NDArray[np.float64], warm: dict) -> dict:
@@ -117,6 +121,24 @@ def _best_responses(res: SolveResult, strategies: dict | None, warm: tuple | Non
         except SolverError:
             return None
     return (bbr.values, rbr.values), (bbr.policy, rbr.policy)
+
+
+def _responses(res: SolveResult, policies: tuple) -> tuple | None:
+    """The best-response policies ``(blue's, red's)`` of a round as a candidate strategy pair
+    and their own best responses' values, or None.
+
+    Where value iteration stalled and the stage strategies at the midpoint do not close the
+    bracket, the exact best responses often do: a stage game whose payoffs tie to the last
+    bits (waiting one more step at 1e-9 next to values of 1e9) can mix in a move that red
+    exploits, while blue's best response, evaluated exactly over the whole horizon, does not.
+    The merge keeps each state's better bound, so a red best response that mixes too little
+    costs nothing.
+    """
+    blue, red = policies
+    strategies = {"red_prob": red.prob, "blue_ptr": blue.ptr, "blue_act": blue.act,
+                  "blue_prob": blue.prob}
+    out = _best_responses(res, strategies, policies)
+    return None if out is None else (strategies, out[0])
 
 
 def _merge_blue(old: dict, new: dict, take: NDArray[np.bool_]) -> dict:
@@ -222,13 +244,24 @@ def _try_candidate(res: SolveResult, L, U, cur: dict, cand: dict, values) -> tup
     takeU = (Uc < U) if useU else np.zeros(U.shape, dtype=bool)
     if not (takeL.any() or takeU.any()):
         return None
-    newL = np.where(takeL, Lc, L)
-    newU = np.where(takeU, Uc, U)
-    red = np.where(takeL[..., None], cand["red_prob"], cur["red_prob"])
-    blue = _merge_blue(cur, cand, takeU.ravel())
-    strat = {"red_prob": red, **blue}
-    ver = verify_bracket(game, newL, newU, red, blue["blue_ptr"], blue["blue_act"],
-                         blue["blue_prob"])
+    for _ in range(MERGE_TRIES):
+        newL = np.where(takeL, Lc, L)
+        newU = np.where(takeU, Uc, U)
+        red = np.where(takeL[..., None], cand["red_prob"], cur["red_prob"])
+        blue = _merge_blue(cur, cand, takeU.ravel())
+        strat = {"red_prob": red, **blue}
+        ver = verify_bracket(game, newL, newU, red, blue["blue_ptr"], blue["blue_act"],
+                             blue["blue_prob"])
+        if ver.ok or ver.structure:
+            break
+        # a state that keeps the old bound fails where that bound was not proved by the old
+        # strategy alone (value iteration's last strategies need not prove its bracket) or
+        # by round-off: it takes the candidate's, which its own strategy proves everywhere
+        moreL = useL & ~ver.lower_ok & ~takeL
+        moreU = useU & ~ver.upper_ok & ~takeU
+        if not (moreL.any() or moreU.any()):
+            break
+        takeL, takeU = takeL | moreL, takeU | moreU
     if not ver.ok or np.any(newL > newU):
         return None
     whole = bool(takeL.all() and takeU.all())
@@ -253,7 +286,9 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
     bracket kept. The rounds stop after the first one that does not shrink the relative
     bracket widths, summed over the states, to at most ``progress`` times what they were,
     once every state's relative width is at most ``target``, or after round ``rounds``;
-    ``stage_stats["polish_rounds"]`` counts the rounds whose candidate was accepted.
+    ``stage_stats["polish_rounds"]`` counts the rounds whose candidate was accepted. While
+    the bracket is wider than the result's ``tol``, each round also tries its exact best
+    responses themselves as a strategy pair (:func:`_responses`).
 
     ``from_strategies=False`` skips round 0 and starts at the stage strategies of the
     bracket's midpoint. That is the right start when value iteration has converged: its L
@@ -287,17 +322,33 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
             own = values
         mid_lo = np.where(np.isfinite(values[0]), values[0], L)
         mid_up = np.where(np.isfinite(values[1]), values[1], U)
+        moved = False
         out = _try_candidate(res, L, U, cur, cand, values)
-        if out is None:
+        if out is not None:
+            L, U, cur, whole, ver = out
+            # copies of what was just checked (before anything else runs; one at a time)
+            proof = None
+            proof = _Proof.of(res.game, ver, L, U, cur)
+            moved = True
+            raw = values if (r == 0 or whole) else None
+        alt = (_responses(res, warm) if r > 0 and
+               float(relative_gap(L, U, floor).max()) > res.tol else None)
+        if alt is not None:  # not closed: the best responses themselves as a strategy pair
+            out = _try_candidate(res, L, U, cur, *alt)
+            if out is not None:
+                L, U, cur, whole, ver = out
+                proof = None
+                proof = _Proof.of(res.game, ver, L, U, cur)
+                moved = True
+                raw = alt[1] if whole else None
+            lo2, up2 = alt[1]
+            mid_lo = np.maximum(mid_lo, np.where(np.isfinite(lo2), lo2, mid_lo))
+            mid_up = np.minimum(mid_up, np.where(np.isfinite(up2), up2, mid_up))
+        if not moved:
             if r > 0:
                 break
             continue
-        L, U, cur, whole, ver = out
-        # copies of what was just checked (before anything else runs; one record at a time)
-        proof = None
-        proof = _Proof.of(res.game, ver, L, U, cur)
         accepted += 1
-        raw = values if (r == 0 or whole) else None
         if r > 0 and float(relative_gap(L, U, floor).sum()) > progress * total:
             break  # no longer closing fast enough (summed over the states)
     if not accepted:  # the bracket is unchanged; round 0's values are still its strategies'
