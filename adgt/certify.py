@@ -37,13 +37,14 @@ value; it is scaled by :math:`1 \\mp (2n + 2)u` and moved one more unit outwards
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ._segments import segment_sum
+from .best_response import _MDP, _policy_iteration
+from .errors import SolverError
 from .state_space import JointStateGraph
 
 __all__ = [
@@ -497,47 +498,37 @@ def _least_fixed_point(owner: NDArray[np.int64], b: NDArray[np.float64], rows, c
                        num: int) -> NDArray[np.float64] | None:
     """The least d >= 0 with ``d(s) >= b_c + sum M_c d`` for every choice c of s: the value
     of a small MDP that maximises (choices ``owner``, rewards ``b``, non-negative
-    transition entries ``(rows, cols, vals)``, substochastic up to a discount), by
-    Howard's policy iteration from "stop" (d = 0) with sparse direct solves; None where a
+    transition entries ``(rows, cols, vals)``, substochastic up to a discount) with a "stop"
+    choice (d = 0) at every state, by the best responses' policy iteration from "stop"
+    (:func:`adgt.best_response._policy_iteration`); None where it does not converge or a
     solve is singular or not finite (a cycle kept surely at :math:`\\gamma = 1` with a
     positive reward). The rewards are first raised by a millionth of their size, so that the
     solves' round-off does not undo the inequalities; the check that follows decides.
     """
     import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
 
     nc = owner.size
-    M = sp.csr_matrix((vals, (rows, cols)), shape=(nc, num))
-    b = b + 1e-6 * np.abs(b)
-    order = np.argsort(owner, kind="stable")
-    pol = np.full(num, -1)  # -1: stop (d = 0)
+    order = np.argsort(owner, kind="stable")  # choice order: by state, "stop" first
+    place = np.empty(nc, dtype=np.int64)
+    place[order] = np.arange(nc) + owner[order] + 1
+    cptr = np.zeros(num + 1, dtype=np.int64)
+    np.cumsum(np.bincount(owner, minlength=num) + 1, out=cptr[1:])
+    r = np.zeros(nc + num)
+    r[place] = b + 1e-6 * np.abs(b)
+    T = sp.csr_matrix((vals, (place[rows], cols)), shape=(nc + num, num))
+    T.sum_duplicates()
+    mdp = _MDP(T.indptr.astype(np.int64), T.indices.astype(np.int64), T.data, num, r, cptr,
+               np.arange(nc + num), single=bool(np.all(np.diff(T.indptr) <= 1)))
     d = np.zeros(num)
-    for _ in range(100):
-        q = b + M @ d
-        cur = np.where(pol >= 0, q[np.maximum(pol, 0)], 0.0)
-        best = np.full(num, -np.inf)
-        np.maximum.at(best, owner, q)
-        up = np.maximum(best, 0.0) > cur + 1e-12 * np.abs(cur)
-        if not up.any():
-            return d
-        hit = order[q[order] >= best[owner[order]]]  # the first choice reaching the best
-        first, at = np.unique(owner[hit], return_index=True)
-        arg = np.full(num, -1)
-        arg[first] = hit[at]
-        pol = np.where(up, np.where(best > 0, arg, -1), pol)
-        go = pol >= 0
-        A = sp.identity(num, format="csr") - sp.diags(go.astype(float)) @ M[np.maximum(pol, 0)]
-        rhs = np.where(go, b[np.maximum(pol, 0)], 0.0)
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", spla.MatrixRankWarning)  # (singular: NaN)
-            try:
-                d = np.atleast_1d(spla.spsolve(A.tocsc(), rhs))
-            except RuntimeError:  # singular
-                return None
-        if not np.all(np.isfinite(d)):
-            return None
-        d = np.maximum(d, 0.0)
-    return None
+    policy = cptr[:-1].copy()
+    try:
+        _, ok, _ = _policy_iteration(mdp, np.ones(num, dtype=bool), d, policy, 1.0,
+                                     maximise=True, tol=1e-12, max_iter=100)
+    except SolverError:
+        return None
+    if not ok or not np.all(np.isfinite(d)):
+        return None
+    return np.maximum(d, 0.0)
 
 
 def _propagated_lower(game: JointStateGraph, L: NDArray[np.float64],

@@ -37,11 +37,12 @@ LAYERS: list[list[str]] = [
      "matrix_games.solution"],
     ["model"],                                            # the validated scenario
     ["scenario", "convert", "generators", "state_space"],  # models in and out; the joint graph
-    ["bounds", "resources", "certify",                   # bounds, sizes, certificates
+    ["bounds", "resources",                              # bounds, sizes
      "matrix_games.exact", "matrix_games.lp", "matrix_games.support"],  # stage-game backends
     ["matrix_games.block", "policy", "stage_games"],      # block driver; strategies; Q
     ["matrix_games", "result", "_markov", "_brackets"],   # backends' API; result; chains; gaps
     ["best_response", "simulation"],                      # best responses; strategies played
+    ["certify"],                                          # certificates (widening: MDPs)
     ["polish"],                                           # strategy iteration on the bracket
     ["shapley"],                                          # the solver
     ["evaluation", "bayes.misspecification"],             # strategies evaluated; assumed ammo
