@@ -7,8 +7,8 @@ position (the cheapest cost per graph kept; through a table over the keys as the
 enumerated, or by sorting all of them) and numbers the new positions. Costs are summed
 group after group in a fixed order, so every stage cost is the same to the bit whatever the
 batch or the thread. One function of plain loops, no allocations or slice assignments, the
-output and scratch arrays passed in (the radix sort an inlined helper): numba's compile time
-grows quickly with all of these.
+output and scratch arrays passed in (the radix sort and the candidate entry are inlined
+helpers): numba's compile time grows quickly with all of these.
 :func:`number` is the dense numbering of :func:`expand` on its own, for the threaded build
 (positions expanded in parallel without a table, then numbered in order).
 """
@@ -55,6 +55,33 @@ def _radix_sort(ckey, order, s, skey, tkey, torder, bucket):  # pragma: no cover
         for j in range(s):
             skey[j] = tkey[j]
             order[j] = torder[j]
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True, inline="always")
+def _enter(merge, key, t, nd, slot, ckey, order, ccost, cand, K):  # pragma: no cover
+    """Enter candidate ``t`` (key ``key``, costs ``cand``, ``K`` of them) for the sort;
+    returns the number of distinct keys so far. With ``merge``: the key's first candidate
+    takes the next distinct row ``nd`` (``slot[key]``); a later one is merged into that row
+    as the sorted loop of :func:`expand` merges a later equal key. One call site, inlined."""
+    if merge:
+        e = np.int64(slot[key])
+        if e < 0:
+            slot[key] = nd
+            ckey[nd] = key
+            order[nd] = nd
+            for k in range(K):
+                ccost[nd, k] = cand[k]
+            return nd + 1
+        for k in range(K):
+            a = ccost[e, k]
+            if not (a < cand[k] or a != a):
+                ccost[e, k] = cand[k]
+        return nd
+    ckey[t] = key
+    order[t] = t
+    for k in range(K):
+        ccost[t, k] = cand[k]
+    return nd
 
 
 @njit(cache=True, nogil=True)
@@ -129,28 +156,8 @@ def expand(rows, start, size, count, tgt, cost, reduce, positional, base, with_c
                 crow[u, h + 1] = v
             for j in range(M):
                 key += crow[u, j] * base[j] if positional else base[crow[u, j]]
-            e = u
-            if merge:
-                e = np.int64(slot[key])
-                if e < 0:  # the key's first candidate: the next distinct row
-                    e = nd
-                    slot[key] = nd
-                    ckey[nd] = key
-                    order[nd] = nd
-                    nd += 1
-                    for k in range(K if with_cost else 0):
-                        ccost[e, k] = pcost[M - 1, k]
-                else:  # merged as the sorted loop below merges a later equal key
-                    for k in range(K if with_cost else 0):
-                        a = ccost[e, k]
-                        if not (a < pcost[M - 1, k] or a != a):
-                            ccost[e, k] = pcost[M - 1, k]
-            else:
-                ckey[t] = key
-                order[t] = t
-                if with_cost:
-                    for k in range(K):
-                        ccost[t, k] = pcost[M - 1, k]
+            nd = _enter(merge, key, t, nd, slot, ckey, order, ccost, pcost[M - 1],
+                        K if with_cost else 0)
             level = M - 1  # the next candidate: carry from the last slot
             while level > 0 and digit[level] + 1 == size[i, level]:
                 digit[level] = 0
