@@ -291,18 +291,29 @@ def _self_loop_step(bs: BlockSolver, V: NDArray[np.float64], nxt, cost, gamma: f
     return sol, sub_ptr, cols
 
 
-def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> None:
+def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None, *,
+          goal_order: bool = False, skip_below: float = 0.0, floor: float = 1.0) -> None:
     r"""One certified update of a block from L and U, written to Lout/Uout (default in place).
 
     The block is processed in chunks of positions (:data:`CHUNK_ACTIONS`). With in-place
     output the sweep is Gauss-Seidel: a chunk reads the values the previous chunks just wrote,
     and inside a chunk the exact backend solves the games last to first (positions far from
-    the start, which are mostly those near the goal, first), each reading the certified
-    bounds of the games before it (``gauss_seidel`` of
+    the start, which are mostly those near the goal, first) or, with ``goal_order``, in
+    goal-distance order (increasing lower bound: blue's support columns lead, on red's stay
+    row, to states of lower value, so these are mostly solved before the states that read
+    them), each reading the certified bounds of the games before it (``gauss_seidel`` of
     :meth:`~adgt.matrix_games.BlockSolver.solve_factored`, which computes them with the
     rounding below, bit for bit). That keeps the bracket valid because each update is a
     certified bound of a monotone operator; with the self-loop steps below it took the
-    sweeps of a 10 x 10 road grid from 240 to 77 and of the paper-size game from 201 to 80.
+    sweeps of a 10 x 10 road grid from 240 to 77 and of the paper-size game from 201 to 80
+    (last to first in position order; goal-distance order: 98 to 88 on the paper-size game).
+
+    Closed states. In place with the exact backend, a state whose relative bracket
+    (:func:`~adgt._brackets.relative_gap` with ``floor``) is at most ``skip_below`` is not
+    solved again: its values and strategies stay, and the inequalities that prove them
+    (:math:`T_x L \ge L`, :math:`T_y U \le U` at the state) still hold, as the other
+    states' bounds only move towards the value and T is monotone. The games solved after it
+    read its stored bounds, so the bracket stays exactly what the final verification checks.
 
     Self loops. Where red stays and blue waits with probability :math:`\rho`, the plain
     update closes the state's own error only by the factor :math:`\rho` per sweep (red making
@@ -346,15 +357,22 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
         else:
             cols, qptr, gathered = block.kept_columns(c, c0, c1, cptr, game)
         nxt, cost = gathered  # the stage games' payoffs gamma V[:, nxt] + cost (stage_payoffs)
+        games = None
+        if in_place and bs.solver == "exact" and (goal_order or skip_below > 0):
+            games = _open_games(L[a, k, p0:p1], U[a, k, p0:p1], skip_below, floor, goal_order)
+            if not games.size:
+                continue
         VL, VU = value_rows(game, L, k, a), value_rows(game, U, k, a)
         nq = cost_roundings(game)
         solL = bs.solve_factored(VL, nxt, cost, gamma, qptr, block.sup_lo[c], where,
-                                 gauss_seidel=(rs, p0, False, nq) if in_place else None)
+                                 gauss_seidel=(rs, p0, False, nq) if in_place else None,
+                                 games=games)
         block.sup_lo[c] = solL.warm
         lowL, xL = solL.lower, solL.x
         solU = bs.solve_factored(VU, nxt, cost, gamma, qptr, block.sup_up[c], where,
                                  extra_supports=solL.warm.supports,
-                                 gauss_seidel=(rs, p0, True, nq) if in_place else None)
+                                 gauss_seidel=(rs, p0, True, nq) if in_place else None,
+                                 games=games)
         block.sup_up[c] = solU.warm
         upU, yU = solU.upper, solU.y
         # outward rounding: lowL / upU are floating-point sums of non-negative terms; make
@@ -371,20 +389,43 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
                 written = ~np.isnan(sol.bound)
                 bound[written] = sol.bound[written]
         oldL, oldU = L[a, k, p0:p1], U[a, k, p0:p1]
+        closed = np.zeros(p1 - p0, dtype=bool)
+        if games is not None:  # the closed states keep their bounds (no self-loop step)
+            closed[:] = True
+            closed[games] = False
+            lowL[closed], upU[closed] = oldL[closed], oldU[closed]
         if self_loops:
             _self_loop_updates(bs, block, c, nxt, cost, gamma, qptr, (p0, p1), rs, where,
                                (solL, lowL, xL, oldL, VL), (solU, upU, yU, oldU, VU), nq, m)
         if p0 <= game.terminal < p1:
             lowL[game.terminal - p0] = 0.0
             upU[game.terminal - p0] = 0.0
-        acc_lo = lowL >= oldL
-        acc_up = upU <= oldU
+        acc_lo = (lowL >= oldL) & ~closed
+        acc_up = (upU <= oldU) & ~closed
         Lout[a, k, p0:p1] = np.where(acc_lo, lowL, oldL)
         Uout[a, k, p0:p1] = np.where(acc_up, upU, oldU)
         block.x[p0:p1][acc_lo] = xL[acc_lo]
         block.replace_blue(p0, p1, acc_up, yU, qptr,
                            None if block.keep is None else cols, c0)
     block.iterations += 1
+
+
+#: A sub-game's states whose relative bracket is at most this fraction of its target are not
+#: solved again (:func:`_step`): the other states' last digits cost the sweeps, these cost
+#: stage games without moving the largest gap (on the paper-size game 55 % of the stage-game
+#: time at the same 88 sweeps).
+SKIP_CLOSED = 0.1
+
+
+def _open_games(L: NDArray[np.float64], U: NDArray[np.float64], skip_below: float,
+                floor: float, goal_order: bool) -> NDArray[np.int64]:
+    """The states of one chunk to solve, those whose relative bracket is above ``skip_below``
+    (all for 0), in goal-distance order (increasing ``L``, ties by position) or last to
+    first."""
+    order = np.argsort(L, kind="stable") if goal_order else np.arange(L.size)[::-1]
+    if skip_below <= 0:
+        return order
+    return order[relative_gap(L, U, floor)[order] > skip_below]
 
 
 def _self_loop_updates(bs: BlockSolver, block: _Block, c: int, nxt, cost, gamma: float, qptr,
@@ -451,12 +492,18 @@ STALL_WINDOW = 200
 
 def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
                      target: float, max_iter: int, prune: bool, solver: str, floor: float,
-                     stall_exit: bool = False) -> tuple[int, list[float], bool, int]:
+                     stall_exit: bool = False, tight: bool = False
+                     ) -> tuple[int, list[float], bool, int]:
     """Iterate sub-game (blk.k, blk.alpha) until its relative bracket is below ``target``.
 
     Updates ``L[a, k]``, ``U[a, k]`` and ``blk`` in place; returns
     ``(sweeps, history, converged, kept_columns)``. With ``stall_exit`` it stops early when
     the bracket closes too slowly to reach the target within ``max_iter`` (:func:`_stalls`).
+    The sweeps run in goal-distance order and leave out the states closed to
+    :data:`SKIP_CLOSED` times the target (:func:`_step`), except with ``tight`` (the
+    iteration before ``polish="full"``), which sweeps every state last to first: the
+    strategy iteration after it then starts from the iterates it has always had, so no
+    tight bracket gets wider.
     """
     a, k = blk.alpha, blk.k
     sweeps, history, converged, kept = 0, [], True, 0
@@ -481,7 +528,11 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
             converged = False
             break
         before = (L[a, k].copy(), U[a, k].copy())
-        _step(game, blk, bs, L, U)
+        if tight:
+            _step(game, blk, bs, L, U)
+        else:
+            _step(game, blk, bs, L, U, goal_order=True, skip_below=SKIP_CLOSED * target,
+                  floor=floor)
         sweeps += 1
         history.append(float(relative_gap(L[a, k], U[a, k], floor).max()))
         if np.array_equal(before[0], L[a, k]) and np.array_equal(before[1], U[a, k]):
@@ -496,11 +547,12 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
 
 
 def _subgame_task(game: JointStateGraph, blk: _Block, L, U, target: float, max_iter: int,
-                  prune: bool, solver: str, floor: float, stall_exit: bool = False):
+                  prune: bool, solver: str, floor: float, stall_exit: bool = False,
+                  tight: bool = False):
     """One sub-game on a worker: a process (picklable arguments and results) or a thread."""
     bs = BlockSolver(solver)
     out = _iterate_subgame(game, blk, bs, L, U, target, max_iter, prune, solver, floor,
-                           stall_exit)
+                           stall_exit, tight)
     return L[blk.alpha, blk.k], U[blk.alpha, blk.k], blk, out, bs.stats
 
 
@@ -631,7 +683,8 @@ def _solve(model: Model, method: str, solver: str, tol: float, max_iter: int, re
             if executor is None and workers > 1 and solver == "exact":
                 executor = stack.enter_context(
                     ThreadPoolExecutor(workers, thread_name_prefix="adgt-subgames"))
-            run = _layered(game, start, tol, max_iter, prune, solver, polish, executor)
+            run = _layered(game, start, tol, max_iter, prune, solver, polish, executor,
+                           tight=polish and mode == "full")
     else:
         run = _full(game, start, tol, max_iter, polish)
     res = _assemble(game, start, run, method, solver, tol, max_iter, t_build)
@@ -831,8 +884,9 @@ def _zero_cost_states(game: JointStateGraph) -> tuple[NDArray[np.bool_], NDArray
 
 
 def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, prune: bool,
-             solver: str, polish: bool, executor: Executor | None) -> _Run:
-    """The sub-game decomposition: exact ammo level 0, then K sub-games per level."""
+             solver: str, polish: bool, executor: Executor | None, tight: bool = False) -> _Run:
+    """The sub-game decomposition: exact ammo level 0, then K sub-games per level (``tight``:
+    the sweeps of :func:`_iterate_subgame` before ``polish="full"``)."""
     A1, K = game.num_ammo, game.num_graphs
     floor = value_floor(game.model)
     blocks, bs = start.blocks, start.bs
@@ -854,12 +908,13 @@ def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, pr
         target = tol * (a + 1) / A1
         if executor is None or K == 1:
             outcomes = [_iterate_subgame(game, blocks[(a, k)], bs, L, U, target, max_iter,
-                                         prune and a > 0, solver, floor, polish)
+                                         prune and a > 0, solver, floor, polish, tight)
                         for k in range(K)]
         else:
             # the K sub-games of a layer only read layer a - 1 and themselves
             futures = [executor.submit(_subgame_task, game, blocks[(a, k)], L, U, target,
-                                       max_iter, prune and a > 0, solver, floor, polish)
+                                       max_iter, prune and a > 0, solver, floor, polish,
+                                       tight)
                        for k in range(K)]
             outcomes = []
             for k, fut in enumerate(futures):

@@ -386,9 +386,9 @@ def _one_row_game(Q, n, g, a, x, y, out_basis):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok,
-                scale, lower, upper, gs_row, gs_pos, gs_upper, gs_n, bound
+                scale, lower, upper, gs_row, gs_pos, gs_upper, gs_n, bound, games
                 ):  # pragma: no cover - compiled
-    r"""Solve every game of a CSR block; writes x, y, out_basis, ok, scale, lower, upper.
+    r"""Solve the listed games of a CSR block; writes x, y, out_basis, ok, scale, lower, upper.
 
     Parameters
     ----------
@@ -414,13 +414,15 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
         Outputs: each game's certificate sums of x and y (:func:`bounds`, the same doubles).
     gs_row, gs_pos, gs_upper, gs_n, bound
         Gauss-Seidel in place (``gs_row >= 0``): game g is the state whose own value is
-        ``V[gs_row, gs_pos + g]``; the games are solved last to first, and each game whose
-        certificate closes (``ok`` and a gap of at most 1e-10 relative) has its certified
-        bound written to ``bound[g]`` (:func:`gs_bound`: red's for the lower iterate, blue's
-        for the upper one when ``gs_upper``, with ``gs_n`` roundings of the payoffs) and,
-        where it improves on it, to ``V[gs_row, gs_pos + g]``, which the games solved after
-        it read. ``bound`` is NaN for the other games. ``gs_row = -1``: Jacobi, first to
-        last, ``bound`` untouched.
+        ``V[gs_row, gs_pos + g]``, and each game whose certificate closes (``ok`` and a gap
+        of at most 1e-10 relative) has its certified bound written to ``bound[g]``
+        (:func:`gs_bound`: red's for the lower iterate, blue's for the upper one when
+        ``gs_upper``, with ``gs_n`` roundings of the payoffs) and, where it improves on it,
+        to ``V[gs_row, gs_pos + g]``, which the games solved after it read. ``bound`` is NaN
+        for the other games. ``gs_row = -1``: Jacobi, ``bound`` untouched.
+    games : int64 (k,)
+        The games to solve, in this order (distinct); the outputs of the others are left
+        as they are.
 
     Returns
     -------
@@ -457,8 +459,8 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
     bv = np.empty(m, dtype=np.int64)
     total = 0
     warm_hits = 0
-    for gi in range(G):
-        g = G - 1 - gi if gs_row >= 0 else gi
+    for gi in range(games.size):
+        g = games[gi]
         a = ptr[g]
         n = ptr[g + 1] - a
         lo, hi = _game_payoffs(V, nxt, cost, gamma, a, n, m, Q)

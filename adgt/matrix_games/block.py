@@ -192,7 +192,8 @@ class BlockSolver:
                        warm: WarmStart | None = None, where: Callable[[int], str] | None = None,
                        extra_supports: list[Support] | None = None,
                        gauss_seidel: tuple[int, int, bool, int] | None = None,
-                       repair: bool = True) -> BlockSolution:
+                       repair: bool = True, games: NDArray[np.int64] | None = None
+                       ) -> BlockSolution:
         r""":meth:`solve` of the payoffs :math:`Q_{ij} = \gamma V_{i, n_j} + c_j`.
 
         ``V`` (m, P) value rows, ``nxt`` (A,) their columns per blue action, ``cost`` (A,)
@@ -210,6 +211,10 @@ class BlockSolver:
         simplex's strategies (probability vectors, their certificates loose but valid) instead
         of going to the refinement and the LPs; for optional solves such as value
         iteration's self-loop steps, which keep a result only where its certificate proves it.
+
+        ``games`` (exact backend): solve only these games, in this order
+        (:meth:`~adgt.matrix_games.exact.ExactBlockSolver.solve_factored`); the others get
+        NaN ``lower`` and ``upper`` and keep their warm start. The cvxpy backends solve all.
         """
         if self._exact is None:
             Q = gamma * np.take(V, nxt, axis=1)
@@ -218,8 +223,9 @@ class BlockSolver:
             if gauss_seidel is not None:
                 sol = replace(sol, bound=np.full(ptr.size - 1, np.nan))
             return sol
-        self.stats.games += ptr.size - 1
-        return self._solve_exact((V, nxt, cost, gamma), ptr, warm, where, gauss_seidel, repair)
+        self.stats.games += ptr.size - 1 if games is None else len(games)
+        return self._solve_exact((V, nxt, cost, gamma), ptr, warm, where, gauss_seidel, repair,
+                                 games)
 
     def _lp_solve(self, Qg: NDArray[np.float64], g: int,
                   where: Callable[[int], str] | None) -> MatrixGameSolution:
@@ -235,7 +241,8 @@ class BlockSolver:
 
     def _solve_exact(self, fac: tuple, ptr, warm: WarmStart | None, where,
                      gauss_seidel: tuple[int, int, bool, int] | None = None,
-                     repair: bool = True) -> BlockSolution:
+                     repair: bool = True, games: NDArray[np.int64] | None = None
+                     ) -> BlockSolution:
         r"""The exact backend, with an LP for every game whose certificate does not close.
 
         ``fac = (V, nxt, cost, gamma)``: the payoffs :math:`\gamma V_{:, n_j} + c_j`, which
@@ -249,11 +256,16 @@ class BlockSolver:
         """
         V, nxt, cost, gamma = fac
         res = self._exact.solve_factored(V, nxt, cost, gamma, ptr,
-                                         None if warm is None else warm.bases, gauss_seidel)
+                                         None if warm is None else warm.bases, gauss_seidel,
+                                         games)
         x, y, lower, upper = res.x, res.y, res.lower, res.upper
         self.stats.support_hits += res.warm_hits
         colscale = np.maximum(1.0, res.scale)
         rel = (upper - lower) / colscale
+        if games is not None:  # the games left out: nothing to repair
+            left_out = np.ones(rel.size, dtype=bool)
+            left_out[games] = False
+            rel[left_out] = 0.0
         worst = float(rel.max(initial=0.0))
         if worst <= 1e-10 and res.ok.all():  # every certificate closes (no NaN either)
             self.stats.pivots += res.pivots

@@ -158,13 +158,13 @@ class ExactBlockSolver:
         ptr = np.ascontiguousarray(ptr, dtype=np.int64)
         A = Q.shape[1]  # Q as the factored payoffs 1 * Q[:, j] + 0 (exact)
         return _solve_numba(Q, np.arange(A, dtype=np.int64), np.zeros(A), 1.0, ptr, basis,
-                            self.max_pivots, None)
+                            self.max_pivots, None, None)
 
     def solve_factored(self, V: NDArray[np.float64], nxt: NDArray[np.int64],
                        cost: NDArray[np.float64], gamma: float, ptr: NDArray[np.int64],
                        basis: NDArray[np.int64] | None = None,
-                       gauss_seidel: tuple[int, int, bool, int] | None = None
-                       ) -> ExactBlockResult:
+                       gauss_seidel: tuple[int, int, bool, int] | None = None,
+                       games: NDArray[np.int64] | None = None) -> ExactBlockResult:
         r""":meth:`solve` of the payoffs :math:`Q_{ij} = \gamma V_{i, n_j} + c_j`, which the
         compiled kernel computes game by game instead of reading a stored (m, A) array.
 
@@ -180,6 +180,12 @@ class ExactBlockSolver:
         ``upper``, for payoffs rounded ``nq`` times: ``adgt.shapley._step``'s rounding) is
         written to ``result.bound`` and, where it improves on it, into ``V`` (which must
         then be C-ordered float64: it is modified), so the games after it read it.
+
+        ``games``: solve only these games, in this order (distinct indices; default: all,
+        last to first with ``gauss_seidel``, else first to last). A game not listed keeps
+        its warm basis (``basis[g]``, or the slack basis), gets pure strategies (red's row
+        0, blue's first column: probability vectors that prove nothing) and NaN certificate
+        sums and ``bound``; with ``gauss_seidel`` it writes nothing into V.
         """
         V = np.ascontiguousarray(V, dtype=np.float64)
         nxt = np.ascontiguousarray(nxt, dtype=np.int64)
@@ -190,7 +196,7 @@ class ExactBlockSolver:
         if nxt.size and (nxt.min() < 0 or nxt.max() >= V.shape[1]):
             raise ValueError(f"nxt: indices must lie in [0, {V.shape[1]})")
         return _solve_numba(V, nxt, cost, float(gamma), ptr, basis, self.max_pivots,
-                            gauss_seidel)
+                            gauss_seidel, games)
 
 
 def _compiled():
@@ -203,8 +209,8 @@ def _compiled():
 
 def _solve_numba(V: NDArray[np.float64], nxt: NDArray[np.int64], cost: NDArray[np.float64],
                  gamma: float, ptr: NDArray[np.int64], basis: NDArray[np.int64] | None,
-                 max_pivots: int, gauss_seidel: tuple[int, int, bool, int] | None
-                 ) -> ExactBlockResult:
+                 max_pivots: int, gauss_seidel: tuple[int, int, bool, int] | None,
+                 games: NDArray[np.int64] | None) -> ExactBlockResult:
     """:meth:`ExactBlockSolver.solve_factored` by the compiled kernel (C-ordered float64 V,
     int64 nxt and ptr; nxt within V's columns)."""
     _kernels = _compiled()
@@ -231,11 +237,37 @@ def _solve_numba(V: NDArray[np.float64], nxt: NDArray[np.int64], cost: NDArray[n
             raise ValueError(f"gauss_seidel: row {gs_row} and positions [{gs_pos}, "
                              f"{gs_pos + G}) must lie in V's shape {V.shape}")
         bound = np.full(G, np.nan)
+    if games is None:
+        games = np.arange(G, dtype=np.int64)[::-1 if gauss_seidel is not None else 1].copy()
+    else:
+        games = _games_subset(games, G, m, wb if has_basis else None, x, y, ptr, out_basis, ok,
+                              scale, lower, upper)
     pivots, warm = _kernels.solve_block(V, nxt, cost, gamma, ptr, wb, has_basis, max_pivots, x,
                                         y, out_basis, ok, scale, lower, upper, gs_row, gs_pos,
-                                        bool(gs_up), gs_n, bound)
+                                        bool(gs_up), gs_n, bound, games)
     return ExactBlockResult(x, y, out_basis, ok, int(pivots), int(warm), scale, lower, upper,
                             None if gauss_seidel is None else bound)
+
+
+def _games_subset(games, G: int, m: int, basis, x, y, ptr, out_basis, ok, scale, lower,
+                  upper) -> NDArray[np.int64]:
+    """The checked game list of :func:`_solve_numba`, with the outputs of the games it leaves
+    out filled in (see :meth:`ExactBlockSolver.solve_factored`)."""
+    games = np.ascontiguousarray(games, dtype=np.int64)
+    skip = np.ones(G, dtype=bool)
+    if games.ndim != 1 or (games.size and (games.min() < 0 or games.max() >= G)):
+        raise ValueError(f"games: expected indices in [0, {G}), got shape {games.shape}")
+    skip[games] = False
+    if int(G - skip.sum()) != games.size:
+        raise ValueError("games: the indices must be distinct")
+    x[skip] = 0.0
+    x[skip, 0] = 1.0
+    y[ptr[:-1][skip]] = 1.0
+    out_basis[skip] = basis[skip] if basis is not None else -np.arange(1, m + 1)
+    ok[skip] = True
+    scale[skip] = 1.0
+    lower[skip] = upper[skip] = np.nan
+    return games
 
 
 def refine_strategies(Q: NDArray[np.float64], ptr: NDArray[np.int64], res: ExactBlockResult,
