@@ -415,6 +415,53 @@ def test_gauss_seidel_is_the_sequential_sweep(upper):
         es.solve_factored(V, nxt, cost, gamma, ptr, gauss_seidel=(m, 0, upper, 2))
 
 
+
+def test_listed_games_are_solved_in_their_order_and_the_others_left_alone():
+    """``games``: only the listed games, in the listed order (each reading what the games
+    before it wrote into V), bit for bit the full Gauss-Seidel sweep of those games alone;
+    a game left out writes nothing into V, keeps its warm basis, and has NaN sums and bound
+    and pure strategies (probability vectors)."""
+    rng = np.random.default_rng(5)
+    es = ExactBlockSolver()
+    for _ in range(20):
+        m = int(rng.integers(2, 5))
+        G = int(rng.integers(3, 12))
+        sizes = rng.integers(1, 9, size=G)
+        ptr = np.r_[0, np.cumsum(sizes)]
+        A = int(ptr[-1])
+        nxt = rng.integers(0, G, size=A)
+        cost = rng.choice([1.0, 2.5, 4.0], size=A)
+        V = np.round(rng.random((m, G)) * 30.0, 1)
+        gamma, row, nq, upper = 0.999, int(rng.integers(0, m)), 3, bool(rng.integers(0, 2))
+        basis = es.solve_factored(V, nxt, cost, gamma, ptr).basis
+        games = rng.permutation(G)[:int(rng.integers(1, G))]
+        Vgs = V.copy()
+        got = es.solve_factored(Vgs, nxt, cost, gamma, ptr, basis,
+                                gauss_seidel=(row, 0, upper, nq), games=games)
+        Vref = V.copy()
+        for g in games.tolist():  # one game at a time, in the listed order
+            a, b = ptr[g], ptr[g + 1]
+            Vrow = Vref.copy()
+            one = es.solve_factored(Vrow, nxt[a:b], cost[a:b], gamma, np.array([0, b - a]),
+                                    basis[g:g + 1], gauss_seidel=(row, g, upper, nq))
+            Vref[row, g] = Vrow[row, g]  # what the sweep of this game alone wrote
+            np.testing.assert_array_equal(got.x[g], one.x[0])
+            np.testing.assert_array_equal(got.y[a:b], one.y)
+            np.testing.assert_array_equal(got.basis[g], one.basis[0])
+            assert (got.lower[g], got.upper[g]) == (one.lower[0], one.upper[0])
+            np.testing.assert_array_equal(got.bound[g], one.bound[0])
+        np.testing.assert_array_equal(Vgs, Vref)
+        out = np.setdiff1d(np.arange(G), games)
+        assert np.isnan(got.lower[out]).all() and np.isnan(got.upper[out]).all()
+        assert np.isnan(got.bound[out]).all()
+        np.testing.assert_array_equal(got.basis[out], basis[out])
+        np.testing.assert_array_equal(got.x[out].sum(axis=1), 1.0)
+        np.testing.assert_array_equal(np.add.reduceat(got.y, ptr[:-1])[out], 1.0)
+    with pytest.raises(ValueError, match="games"):
+        es.solve_factored(V, nxt, cost, gamma, ptr, games=np.array([0, 0]))
+    with pytest.raises(ValueError, match="games"):
+        es.solve_factored(V, nxt, cost, gamma, ptr, games=np.array([G]))
+
 def _segment_argmin_numpy(values, ptr, tiebreak=None):
     """The compiled ``segment_argmin`` as a numpy formula (reference)."""
     G = ptr.size - 1

@@ -286,3 +286,25 @@ def test_bellman_operator_is_the_value_of_every_stage_game(seed):
                 assert lo[a, k, p] - 1e-9 * max(1.0, abs(want)) <= want
                 assert want <= up[a, k, p] + 1e-9 * max(1.0, abs(want))
                 assert TV[a, k, p] == pytest.approx(want, rel=1e-9, abs=1e-9)
+
+
+def test_closed_states_are_left_out_of_the_sweeps(monkeypatch):
+    """The default sweeps (goal-distance order, states closed to a tenth of the target left
+    out) solve fewer stage games than sweeps of every state, and their bracket is still
+    proved, meets tol and contains the value; ``polish="full"`` sweeps every state, so its
+    bracket does not depend on the threshold."""
+    from adgt import shapley as shapley_mod
+    from adgt.generators import random_model
+
+    model = random_model(7, seed=1, robots=2, ammo=3, num_graphs=3, weights=(2, 4, 8))
+    tight = adgt.solve(model, polish="full")
+    default, runs = shapley_mod.SKIP_CLOSED, {}
+    for skip in (0.0, default):
+        monkeypatch.setattr(shapley_mod, "SKIP_CLOSED", skip)
+        res = runs[skip] = adgt.solve(model)
+        assert res.converged and res.stage_stats["verified"] and res.gap <= res.tol
+        assert np.all(res.v_lower <= tight.v_upper) and np.all(res.v_upper >= tight.v_lower)
+        again = adgt.solve(model, polish="full")
+        np.testing.assert_array_equal(again.v_lower, tight.v_lower)
+        np.testing.assert_array_equal(again.v_upper, tight.v_upper)
+    assert runs[default].stage_stats["games"] < runs[0.0].stage_stats["games"]
