@@ -150,6 +150,9 @@ class _Block:
         self.sup_lo: list[WarmStart | None] | None = None
         self.sup_up: list[WarmStart | None] | None = None
         self.iterations = 0
+        #: The last bases of the finished sub-game (:meth:`final_bases`), until the next
+        #: ammo level has started from them.
+        self.bases: list[tuple] | None = None
         #: Undominated columns (bool over all actions), or None for all of them.
         self.keep: NDArray[np.bool_] | None = None
         self._kept: dict[int, tuple] = {}
@@ -201,6 +204,38 @@ class _Block:
                 idx_old, qptr_old, _ = old[c]
                 idx_new, qptr_new, _ = self.kept_columns(c, c0, c1, cptr, game)
                 sups[c] = sups[c].moved(idx_old, qptr_old, idx_new, qptr_new)
+
+    def _layout(self, c: int, p0: int, p1: int, game: JointStateGraph
+                ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The global actions of chunk c's columns (kept or all) and their CSR pointer."""
+        ptr = game.act_ptr
+        c0, c1 = int(ptr[p0]), int(ptr[p1])
+        cptr = ptr[p0:p1 + 1] - c0
+        if self.keep is None:
+            return np.arange(c0, c1, dtype=np.int64), cptr
+        idx, qptr, _ = self.kept_columns(c, c0, c1, cptr, game)
+        return idx, qptr
+
+    def final_bases(self, game: JointStateGraph) -> list[tuple]:
+        """The exact backend's last bases of each chunk, lower and upper iterate, with blue's
+        basic columns as global actions (:meth:`WarmStart.globalised`; None where there are
+        none), for the sub-game of the next ammo level (:meth:`adopt_bases`)."""
+        out = []
+        for c, (p0, p1) in enumerate(_position_chunks(game)):
+            cols, qptr = self._layout(c, p0, p1, game)
+            out.append(tuple(None if sups is None or sups[c] is None or sups[c].bases is None
+                             else sups[c].globalised(cols, qptr)
+                             for sups in (self.sup_lo, self.sup_up)))
+        return out
+
+    def adopt_bases(self, bases: list[tuple], game: JointStateGraph) -> None:
+        """Warm-start both iterates from another block's :meth:`final_bases` (same positions
+        and red rows), carried to this block's kept columns (:meth:`WarmStart.localised`)."""
+        self.sup_lo, self.sup_up = [], []
+        for c, (p0, p1) in enumerate(_position_chunks(game)):
+            cols, qptr = self._layout(c, p0, p1, game)
+            for sups, glob in zip((self.sup_lo, self.sup_up), bases[c], strict=True):
+                sups.append(None if glob is None else WarmStart.localised(glob, cols, qptr))
 
     def wait_columns(self, c: int, nxt: NDArray[np.int64], qptr: NDArray[np.int64], p0: int
                      ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -492,8 +527,8 @@ STALL_WINDOW = 200
 
 def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
                      target: float, max_iter: int, prune: bool, solver: str, floor: float,
-                     stall_exit: bool = False, tight: bool = False
-                     ) -> tuple[int, list[float], bool, int]:
+                     stall_exit: bool = False, tight: bool = False,
+                     bases: list[tuple] | None = None) -> tuple[int, list[float], bool, int]:
     """Iterate sub-game (blk.k, blk.alpha) until its relative bracket is below ``target``.
 
     Updates ``L[a, k]``, ``U[a, k]`` and ``blk`` in place; returns
@@ -503,7 +538,9 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
     :data:`SKIP_CLOSED` times the target (:func:`_step`), except with ``tight`` (the
     iteration before ``polish="full"``), which sweeps every state last to first: the
     strategy iteration after it then starts from the iterates it has always had, so no
-    tight bracket gets wider.
+    tight bracket gets wider. ``bases``: the previous ammo level's :meth:`_Block.final_bases`
+    of the same graph, the first sweep's warm start (its stage games have the same rows and
+    mostly the same equilibrium supports); ``blk.bases`` is then set to this sub-game's.
     """
     a, k = blk.alpha, blk.k
     sweeps, history, converged, kept = 0, [], True, 0
@@ -511,6 +548,8 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
         blk.keep = undominated_columns(game, L, U, k, a)
         kept += int(blk.keep.sum())
         pruned_at = float(np.max(U[a, k] - L[a, k]))
+    if bases is not None:
+        blk.adopt_bases(bases, game)
     while True:
         # (after a sweep: the gap it appended, of the same L and U)
         g = history[-1] if history else float(relative_gap(L[a, k], U[a, k], floor).max())
@@ -541,6 +580,7 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
         if stall_exit and _stalls(history, target, max_iter - blk.iterations):
             converged = False
             break
+    blk.bases = None if tight or solver != "exact" else blk.final_bases(game)
     blk.keep, blk._kept = None, {}  # only needed while the sub-game iterates
     blk.sup_lo = blk.sup_up = None
     return sweeps, history, converged, kept
@@ -548,11 +588,11 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
 
 def _subgame_task(game: JointStateGraph, blk: _Block, L, U, target: float, max_iter: int,
                   prune: bool, solver: str, floor: float, stall_exit: bool = False,
-                  tight: bool = False):
+                  tight: bool = False, bases: list[tuple] | None = None):
     """One sub-game on a worker: a process (picklable arguments and results) or a thread."""
     bs = BlockSolver(solver)
     out = _iterate_subgame(game, blk, bs, L, U, target, max_iter, prune, solver, floor,
-                           stall_exit, tight)
+                           stall_exit, tight, bases)
     return L[blk.alpha, blk.k], U[blk.alpha, blk.k], blk, out, bs.stats
 
 
@@ -906,15 +946,18 @@ def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, pr
                 for k in range(K):
                     blocks[(a, k)].x[:] = blocks[(a - 1, k)].x
         target = tol * (a + 1) / A1
+        # the first sweep starts from level a - 1's last bases (level 0 has one red row)
+        bases = [blocks[(a - 1, k)].bases if a > 1 else None for k in range(K)]
         if executor is None or K == 1:
             outcomes = [_iterate_subgame(game, blocks[(a, k)], bs, L, U, target, max_iter,
-                                         prune and a > 0, solver, floor, polish, tight)
+                                         prune and a > 0, solver, floor, polish, tight,
+                                         bases[k])
                         for k in range(K)]
         else:
             # the K sub-games of a layer only read layer a - 1 and themselves
             futures = [executor.submit(_subgame_task, game, blocks[(a, k)], L, U, target,
                                        max_iter, prune and a > 0, solver, floor, polish,
-                                       tight)
+                                       tight, bases[k])
                        for k in range(K)]
             outcomes = []
             for k, fut in enumerate(futures):
@@ -922,6 +965,8 @@ def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, pr
                 L[a, k], U[a, k], blocks[(a, k)] = Lk, Uk, blk
                 bs.stats.merge(stats)
                 outcomes.append(out)
+        for k in range(K if a > 0 else 0):
+            blocks[(a - 1, k)].bases = None
         for n_sweeps, hist, ok_, n_kept in outcomes:  # in k order: same as serial
             run.sweeps += n_sweeps
             run.history.extend(hist)

@@ -177,3 +177,45 @@ def test_near_ties_from_the_discount(kernel):
     res = kernel().solve(Q, ptr)
     assert res.ok.all()
     check_block(Q, ptr, res)
+
+
+def test_bases_carried_to_other_columns_name_the_same_actions():
+    """``WarmStart.moved`` (= ``localised`` of ``globalised``): each basic blue column of a
+    game keeps its global action where the new column set still has it, a game that lost
+    one restarts from the slack basis, slack entries stay, and the round trip to the same
+    columns is the identity."""
+    from adgt.matrix_games import WarmStart
+
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        G, m = int(rng.integers(1, 8)), int(rng.integers(1, 4))
+        sizes = rng.integers(1, 10, size=G)
+        ptr = np.r_[0, np.cumsum(sizes)]
+        keep_old = rng.random(int(ptr[-1])) < 0.8
+        keep_new = rng.random(int(ptr[-1])) < 0.6
+        game_of = np.repeat(np.arange(G), sizes)
+        for g in range(G):  # every game keeps a column
+            keep_old[ptr[g]] = keep_new[ptr[g]] = True
+        old_cols, new_cols = np.flatnonzero(keep_old), np.flatnonzero(keep_new)
+        old_ptr = np.searchsorted(old_cols, ptr)
+        new_ptr = np.searchsorted(new_cols, ptr)
+        basis = np.empty((G, m), dtype=np.int64)
+        for g in range(G):
+            n = old_ptr[g + 1] - old_ptr[g]
+            cand = np.r_[np.arange(n), -np.arange(1, m + 1)]
+            basis[g] = rng.choice(cand, size=m, replace=False)
+        warm = WarmStart(bases=basis)
+        glob = warm.globalised(old_cols, old_ptr)
+        back = WarmStart.localised(glob, old_cols, old_ptr).bases
+        np.testing.assert_array_equal(back, basis)
+        moved = warm.moved(old_cols, old_ptr, new_cols, new_ptr).bases
+        for g in range(G):
+            blue = basis[g] >= 0
+            acts = old_cols[old_ptr[g] + basis[g][blue]]
+            assert np.all(game_of[acts] == g)
+            if np.isin(acts, new_cols).all():
+                np.testing.assert_array_equal(moved[g][~blue], basis[g][~blue])
+                np.testing.assert_array_equal(new_cols[new_ptr[g] + moved[g][blue]], acts)
+            else:
+                np.testing.assert_array_equal(moved[g], -np.arange(1, m + 1))
+    assert WarmStart(supports=[None]).moved(old_cols, old_ptr, new_cols, new_ptr) is None

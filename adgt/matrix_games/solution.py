@@ -83,14 +83,26 @@ class WarmStart:
         """
         if self.bases is None:
             return None
+        return WarmStart.localised(self.globalised(old_cols, old_ptr), new_cols, new_ptr)
+
+    def globalised(self, cols: NDArray[np.int64], ptr: NDArray[np.int64]) -> NDArray[np.int64]:
+        """The bases (which must be set) with each basic blue column named by its entry of
+        ``cols`` (the sorted column numbers of the games, game g owning ``ptr[g]:ptr[g + 1]``,
+        e.g. global actions); slack entries stay ``-(i + 1)``."""
         basis = self.bases
         blue = basis >= 0
-        glob = old_cols[np.where(blue, old_ptr[:-1, None] + basis, 0)]
-        at = np.minimum(np.searchsorted(new_cols, glob), new_cols.size - 1)
-        found = new_cols[at] == glob
-        lost = np.any(blue & ~found, axis=1)
-        new = np.where(blue, at - new_ptr[:-1, None], basis)
-        new[lost] = -np.arange(1, basis.shape[1] + 1)
+        return np.where(blue, cols[np.where(blue, ptr[:-1, None] + basis, 0)], basis)
+
+    @staticmethod
+    def localised(glob: NDArray[np.int64], cols: NDArray[np.int64], ptr: NDArray[np.int64]
+                  ) -> WarmStart:
+        """The inverse of :meth:`globalised` for the columns ``cols`` (``ptr``) of the same
+        games: a game with a basic column not among its columns gets the slack basis."""
+        blue = glob >= 0
+        at = np.minimum(np.searchsorted(cols, np.where(blue, glob, 0)), cols.size - 1)
+        lost = np.any(blue & (cols[at] != glob), axis=1)
+        new = np.where(blue, at - ptr[:-1, None], glob)
+        new[lost] = -np.arange(1, glob.shape[1] + 1)
         return WarmStart(bases=new)
 
 
