@@ -384,6 +384,35 @@ def _one_row_game(Q, n, g, a, x, y, out_basis):  # pragma: no cover - compiled
     return Q[0, jb]
 
 
+@_inline
+def _left_out(games, ptr, basis, has_basis, x, y, out_basis, ok, scale, lower, upper
+              ):  # pragma: no cover - compiled
+    """The outputs of :func:`solve_block` for the games not in ``games``: the warm basis
+    (``basis[g]``, or the slack basis), pure strategies (red's row 0, blue's first column),
+    ``ok``, scale 1 and NaN certificate sums. False, writing nothing, when ``games`` repeats
+    a game."""
+    G = ptr.size - 1
+    m = x.shape[1]
+    listed = np.zeros(G, dtype=np.bool_)
+    for gi in range(games.size):
+        if listed[games[gi]]:
+            return False
+        listed[games[gi]] = True
+    for g in range(G):
+        if listed[g]:
+            continue
+        for i in range(m):
+            x[g, i] = 0.0
+            out_basis[g, i] = basis[g, i] if has_basis else -(i + 1)
+        x[g, 0] = 1.0
+        y[ptr[g]] = 1.0
+        ok[g] = True
+        scale[g] = 1.0
+        lower[g] = np.nan
+        upper[g] = np.nan
+    return True
+
+
 @njit(cache=True, nogil=True)
 def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, out_basis, ok,
                 scale, lower, upper, gs_row, gs_pos, gs_upper, gs_n, bound, games
@@ -421,12 +450,13 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
         to ``V[gs_row, gs_pos + g]``, which the games solved after it read. ``bound`` is NaN
         for the other games. ``gs_row = -1``: Jacobi, ``bound`` untouched.
     games : int64 (k,)
-        The games to solve, in this order (distinct); the outputs of the others are left
-        as they are.
+        The games to solve, in this order (distinct, in ``[0, G)``); the others are filled
+        in by :func:`_left_out`.
 
     Returns
     -------
     (pivots, warm_hits) : (int, int)
+        ``(-1, 0)``, solving nothing, when ``games`` repeats a game.
 
     Notes
     -----
@@ -437,6 +467,8 @@ def solve_block(V, nxt, cost, gamma, ptr, basis, has_basis, max_pivots, x, y, ou
     """
     m = V.shape[0]
     G = ptr.size - 1
+    if not _left_out(games, ptr, basis, has_basis, x, y, out_basis, ok, scale, lower, upper):
+        return -1, 0
     nmax = 1
     for g in range(G):
         nmax = max(nmax, ptr[g + 1] - ptr[g])

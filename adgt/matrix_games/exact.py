@@ -240,34 +240,16 @@ def _solve_numba(V: NDArray[np.float64], nxt: NDArray[np.int64], cost: NDArray[n
     if games is None:
         games = np.arange(G, dtype=np.int64)[::-1 if gauss_seidel is not None else 1].copy()
     else:
-        games = _games_subset(games, G, m, wb if has_basis else None, x, y, ptr, out_basis, ok,
-                              scale, lower, upper)
+        games = np.ascontiguousarray(games, dtype=np.int64)
+        if games.ndim != 1 or (games.size and (games.min() < 0 or games.max() >= G)):
+            raise ValueError(f"games: expected indices in [0, {G}), got shape {games.shape}")
     pivots, warm = _kernels.solve_block(V, nxt, cost, gamma, ptr, wb, has_basis, max_pivots, x,
                                         y, out_basis, ok, scale, lower, upper, gs_row, gs_pos,
                                         bool(gs_up), gs_n, bound, games)
+    if pivots < 0:
+        raise ValueError("games: the indices must be distinct")
     return ExactBlockResult(x, y, out_basis, ok, int(pivots), int(warm), scale, lower, upper,
                             None if gauss_seidel is None else bound)
-
-
-def _games_subset(games, G: int, m: int, basis, x, y, ptr, out_basis, ok, scale, lower,
-                  upper) -> NDArray[np.int64]:
-    """The checked game list of :func:`_solve_numba`, with the outputs of the games it leaves
-    out filled in (see :meth:`ExactBlockSolver.solve_factored`)."""
-    games = np.ascontiguousarray(games, dtype=np.int64)
-    skip = np.ones(G, dtype=bool)
-    if games.ndim != 1 or (games.size and (games.min() < 0 or games.max() >= G)):
-        raise ValueError(f"games: expected indices in [0, {G}), got shape {games.shape}")
-    skip[games] = False
-    if int(G - skip.sum()) != games.size:
-        raise ValueError("games: the indices must be distinct")
-    x[skip] = 0.0
-    x[skip, 0] = 1.0
-    y[ptr[:-1][skip]] = 1.0
-    out_basis[skip] = basis[skip] if basis is not None else -np.arange(1, m + 1)
-    ok[skip] = True
-    scale[skip] = 1.0
-    lower[skip] = upper[skip] = np.nan
-    return games
 
 
 def refine_strategies(Q: NDArray[np.float64], ptr: NDArray[np.int64], res: ExactBlockResult,
