@@ -946,8 +946,10 @@ def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, pr
                 for k in range(K):
                     blocks[(a, k)].x[:] = blocks[(a - 1, k)].x
         target = tol * (a + 1) / A1
-        # the first sweep starts from level a - 1's last bases (level 0 has one red row)
-        bases = [blocks[(a - 1, k)].bases if a > 1 else None for k in range(K)]
+        # the first sweep starts from level a - 1's last bases
+        bases = [blocks[(a - 1, k)].bases if a > 1 else
+                 _stay_bases(game, blocks[(0, k)]) if a == 1 and not tight and solver == "exact"
+                 else None for k in range(K)]
         if executor is None or K == 1:
             outcomes = [_iterate_subgame(game, blocks[(a, k)], bs, L, U, target, max_iter,
                                          prune and a > 0, solver, floor, polish, tight,
@@ -973,6 +975,23 @@ def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, pr
             run.converged &= ok_
             run.kept += n_kept
     return run
+
+
+def _stay_bases(game: JointStateGraph, blk0: _Block) -> list[tuple] | None:
+    """Level 1's start bases from level 0's pure blue strategy (:meth:`_Block.final_bases`
+    form): blue's action and the slacks of red's switch rows. Where red's stay row is the
+    largest against that action the basis is primal feasible (:func:`_start_basis` of the
+    kernel checks it), and optimal where red's stay is. None when blue's level-0 strategy is
+    not pure at every position."""
+    P = game.num_positions
+    if blk0.y_pos.size != P or not np.array_equal(blk0.y_pos, np.arange(P)):
+        return None
+    rows = game.red_rows(blk0.k, 1)
+    rs = rows.index(blk0.k)
+    glob = np.empty((P, len(rows)), dtype=np.int64)
+    glob[:, 0] = blk0.y_col
+    glob[:, 1:] = [-(i + 1) for i in range(len(rows)) if i != rs]
+    return [(glob[p0:p1], glob[p0:p1]) for p0, p1 in _position_chunks(game)]
 
 
 def _full(game: JointStateGraph, start: _Start, tol: float, max_iter: int,
