@@ -72,10 +72,12 @@ class NumpyBlockSolver:
     def solve_factored(self, V: NDArray[np.float64], nxt: NDArray[np.int64],
                        cost: NDArray[np.float64], gamma: float, ptr: NDArray[np.int64],
                        basis: NDArray[np.int64] | None = None,
-                       gauss_seidel: tuple[int, int, bool, int] | None = None
-                       ) -> ExactBlockResult:
+                       gauss_seidel: tuple[int, int, bool, int] | None = None,
+                       games: NDArray[np.int64] | None = None) -> ExactBlockResult:
         """``ExactBlockSolver.solve_factored`` on the materialised payoffs, with the
-        certificate sums; Gauss-Seidel is ignored (Jacobi; ``bound`` all NaN)."""
+        certificate sums; Gauss-Seidel is ignored (Jacobi; ``bound`` all NaN), and the games
+        left out of ``games`` are solved too but reported as left out (NaN sums, their warm
+        basis)."""
         V = np.ascontiguousarray(V, dtype=np.float64)
         nxt = np.ascontiguousarray(nxt, dtype=np.int64)
         cost = np.ascontiguousarray(cost, dtype=np.float64)
@@ -88,6 +90,11 @@ class NumpyBlockSolver:
         res.lower, res.upper = block_bounds(Q, ptr, res.x, res.y)
         if gauss_seidel is not None:
             res.bound = np.full(ptr.size - 1, np.nan)
+        if games is not None:
+            left = np.ones(ptr.size - 1, dtype=bool)
+            left[games] = False
+            res.lower[left] = res.upper[left] = np.nan
+            res.basis[left] = basis[left] if basis is not None else -np.arange(1, V.shape[0] + 1)
         return res
 
     def _solve_numpy(self, Q: NDArray[np.float64], ptr: NDArray[np.int64],
