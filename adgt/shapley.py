@@ -447,8 +447,9 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None, *,
 
 #: A sub-game's states whose relative bracket is at most this fraction of its target are not
 #: solved again (:func:`_step`): the other states' last digits cost the sweeps, these cost
-#: stage games without moving the largest gap (on the paper-size game 55 % of the stage-game
-#: time at the same 88 sweeps).
+#: stage games without moving the largest gap (on the paper-size game half the stage games
+#: at the same 88 sweeps; 0.3 and 0.5 save another 9 % and 11 % of them, at final states
+#: left nearer the target).
 SKIP_CLOSED = 0.1
 
 
