@@ -156,6 +156,9 @@ class _Block:
         self.sup_lo: list[WarmStart | None] | None = None
         self.sup_up: list[WarmStart | None] | None = None
         self.iterations = 0
+        #: The last bases of the finished sub-game (:meth:`final_bases`), until the next
+        #: ammo level has started from them.
+        self.bases: list[tuple] | None = None
         #: Undominated columns (bool over all actions), or None for all of them.
         self.keep: NDArray[np.bool_] | None = None
         self._kept: dict[int, tuple] = {}
@@ -207,6 +210,38 @@ class _Block:
                 idx_old, qptr_old, _ = old[c]
                 idx_new, qptr_new, _ = self.kept_columns(c, c0, c1, cptr, game)
                 sups[c] = sups[c].moved(idx_old, qptr_old, idx_new, qptr_new)
+
+    def _layout(self, c: int, p0: int, p1: int, game: JointStateGraph
+                ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The global actions of chunk c's columns (kept or all) and their CSR pointer."""
+        ptr = game.act_ptr
+        c0, c1 = int(ptr[p0]), int(ptr[p1])
+        cptr = ptr[p0:p1 + 1] - c0
+        if self.keep is None:
+            return np.arange(c0, c1, dtype=np.int64), cptr
+        idx, qptr, _ = self.kept_columns(c, c0, c1, cptr, game)
+        return idx, qptr
+
+    def final_bases(self, game: JointStateGraph) -> list[tuple]:
+        """The exact backend's last bases of each chunk, lower and upper iterate, with blue's
+        basic columns as global actions (:meth:`WarmStart.globalised`; None where there are
+        none), for the sub-game of the next ammo level (:meth:`adopt_bases`)."""
+        out = []
+        for c, (p0, p1) in enumerate(_position_chunks(game)):
+            cols, qptr = self._layout(c, p0, p1, game)
+            out.append(tuple(None if sups is None or sups[c] is None or sups[c].bases is None
+                             else sups[c].globalised(cols, qptr)
+                             for sups in (self.sup_lo, self.sup_up)))
+        return out
+
+    def adopt_bases(self, bases: list[tuple], game: JointStateGraph) -> None:
+        """Warm-start both iterates from another block's :meth:`final_bases` (same positions
+        and red rows), carried to this block's kept columns (:meth:`WarmStart.localised`)."""
+        self.sup_lo, self.sup_up = [], []
+        for c, (p0, p1) in enumerate(_position_chunks(game)):
+            cols, qptr = self._layout(c, p0, p1, game)
+            for sups, glob in zip((self.sup_lo, self.sup_up), bases[c], strict=True):
+                sups.append(None if glob is None else WarmStart.localised(glob, cols, qptr))
 
     def wait_columns(self, c: int, nxt: NDArray[np.int64], qptr: NDArray[np.int64], p0: int
                      ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -297,18 +332,29 @@ def _self_loop_step(bs: BlockSolver, V: NDArray[np.float64], nxt, cost, gamma: f
     return sol, sub_ptr, cols
 
 
-def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> None:
+def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None, *,
+          goal_order: bool = False, skip_below: float = 0.0, floor: float = 1.0) -> None:
     r"""One certified update of a block from L and U, written to Lout/Uout (default in place).
 
     The block is processed in chunks of positions (:data:`CHUNK_ACTIONS`). With in-place
     output the sweep is Gauss-Seidel: a chunk reads the values the previous chunks just wrote,
     and inside a chunk the exact backend solves the games last to first (positions far from
-    the start, which are mostly those near the goal, first), each reading the certified
-    bounds of the games before it (``gauss_seidel`` of
+    the start, which are mostly those near the goal, first) or, with ``goal_order``, in
+    goal-distance order (increasing lower bound: blue's support columns lead, on red's stay
+    row, to states of lower value, so these are mostly solved before the states that read
+    them), each reading the certified bounds of the games before it (``gauss_seidel`` of
     :meth:`~adgt.matrix_games.BlockSolver.solve_factored`, which computes them with the
     rounding below, bit for bit). That keeps the bracket valid because each update is a
     certified bound of a monotone operator; with the self-loop steps below it took the
-    sweeps of a 10 x 10 road grid from 240 to 77 and of the paper-size game from 201 to 80.
+    sweeps of a 10 x 10 road grid from 240 to 77 and of the paper-size game from 201 to 80
+    (last to first in position order; goal-distance order: 98 to 88 on the paper-size game).
+
+    Closed states. In place with the exact backend, a state whose relative bracket
+    (:func:`~adgt._brackets.relative_gap` with ``floor``) is at most ``skip_below`` is not
+    solved again: its values and strategies stay, and the inequalities that prove them
+    (:math:`T_x L \ge L`, :math:`T_y U \le U` at the state) still hold, as the other
+    states' bounds only move towards the value and T is monotone. The games solved after it
+    read its stored bounds, so the bracket stays exactly what the final verification checks.
 
     Self loops. Where red stays and blue waits with probability :math:`\rho`, the plain
     update closes the state's own error only by the factor :math:`\rho` per sweep (red making
@@ -352,15 +398,22 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
         else:
             cols, qptr, gathered = block.kept_columns(c, c0, c1, cptr, game)
         nxt, cost = gathered  # the stage games' payoffs gamma V[:, nxt] + cost (stage_payoffs)
+        games = None
+        if in_place and bs.solver == "exact" and (goal_order or skip_below > 0):
+            games = _open_games(L[a, k, p0:p1], U[a, k, p0:p1], skip_below, floor, goal_order)
+            if not games.size:
+                continue
         VL, VU = value_rows(game, L, k, a), value_rows(game, U, k, a)
         nq = cost_roundings(game)
         solL = bs.solve_factored(VL, nxt, cost, gamma, qptr, block.sup_lo[c], where,
-                                 gauss_seidel=(rs, p0, False, nq) if in_place else None)
+                                 gauss_seidel=(rs, p0, False, nq) if in_place else None,
+                                 games=games)
         block.sup_lo[c] = solL.warm
         lowL, xL = solL.lower, solL.x
         solU = bs.solve_factored(VU, nxt, cost, gamma, qptr, block.sup_up[c], where,
                                  extra_supports=solL.warm.supports,
-                                 gauss_seidel=(rs, p0, True, nq) if in_place else None)
+                                 gauss_seidel=(rs, p0, True, nq) if in_place else None,
+                                 games=games)
         block.sup_up[c] = solU.warm
         upU, yU = solU.upper, solU.y
         # outward rounding: lowL / upU are floating-point sums of non-negative terms; make
@@ -377,20 +430,44 @@ def _step(game, block: _Block, bs: BlockSolver, L, U, Lout=None, Uout=None) -> N
                 written = ~np.isnan(sol.bound)
                 bound[written] = sol.bound[written]
         oldL, oldU = L[a, k, p0:p1], U[a, k, p0:p1]
+        closed = np.zeros(p1 - p0, dtype=bool)
+        if games is not None:  # the closed states keep their bounds (no self-loop step)
+            closed[:] = True
+            closed[games] = False
+            lowL[closed], upU[closed] = oldL[closed], oldU[closed]
         if self_loops:
             _self_loop_updates(bs, block, c, nxt, cost, gamma, qptr, (p0, p1), rs, where,
                                (solL, lowL, xL, oldL, VL), (solU, upU, yU, oldU, VU), nq, m)
         if p0 <= game.terminal < p1:
             lowL[game.terminal - p0] = 0.0
             upU[game.terminal - p0] = 0.0
-        acc_lo = lowL >= oldL
-        acc_up = upU <= oldU
+        acc_lo = (lowL >= oldL) & ~closed
+        acc_up = (upU <= oldU) & ~closed
         Lout[a, k, p0:p1] = np.where(acc_lo, lowL, oldL)
         Uout[a, k, p0:p1] = np.where(acc_up, upU, oldU)
         block.x[p0:p1][acc_lo] = xL[acc_lo]
         block.replace_blue(p0, p1, acc_up, yU, qptr,
                            None if block.keep is None else cols, c0)
     block.iterations += 1
+
+
+#: A sub-game's states whose relative bracket is at most this fraction of its target are not
+#: solved again (:func:`_step`): the other states' last digits cost the sweeps, these cost
+#: stage games without moving the largest gap (on the paper-size game half the stage games
+#: at the same 88 sweeps; 0.3 and 0.5 save another 9 % and 11 % of them, at final states
+#: left nearer the target).
+SKIP_CLOSED = 0.1
+
+
+def _open_games(L: NDArray[np.float64], U: NDArray[np.float64], skip_below: float,
+                floor: float, goal_order: bool) -> NDArray[np.int64]:
+    """The states of one chunk to solve, those whose relative bracket is above ``skip_below``
+    (all for 0), in goal-distance order (increasing ``L``, ties by position) or last to
+    first."""
+    order = np.argsort(L, kind="stable") if goal_order else np.arange(L.size)[::-1]
+    if skip_below <= 0:
+        return order
+    return order[relative_gap(L, U, floor)[order] > skip_below]
 
 
 def _self_loop_updates(bs: BlockSolver, block: _Block, c: int, nxt, cost, gamma: float, qptr,
@@ -457,12 +534,20 @@ STALL_WINDOW = 200
 
 def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
                      target: float, max_iter: int, prune: bool, solver: str, floor: float,
-                     stall_exit: bool = False) -> tuple[int, list[float], bool, int]:
+                     stall_exit: bool = False, tight: bool = False,
+                     bases: list[tuple] | None = None) -> tuple[int, list[float], bool, int]:
     """Iterate sub-game (blk.k, blk.alpha) until its relative bracket is below ``target``.
 
     Updates ``L[a, k]``, ``U[a, k]`` and ``blk`` in place; returns
     ``(sweeps, history, converged, kept_columns)``. With ``stall_exit`` it stops early when
     the bracket closes too slowly to reach the target within ``max_iter`` (:func:`_stalls`).
+    The sweeps run in goal-distance order and leave out the states closed to
+    :data:`SKIP_CLOSED` times the target (:func:`_step`), except with ``tight`` (the
+    iteration before ``polish="full"``), which sweeps every state last to first: the
+    strategy iteration after it then starts from the iterates it has always had, so no
+    tight bracket gets wider. ``bases``: the previous ammo level's :meth:`_Block.final_bases`
+    of the same graph, the first sweep's warm start (its stage games have the same rows and
+    mostly the same equilibrium supports); ``blk.bases`` is then set to this sub-game's.
     """
     a, k = blk.alpha, blk.k
     sweeps, history, converged, kept = 0, [], True, 0
@@ -470,6 +555,8 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
         blk.keep = undominated_columns(game, L, U, k, a)
         kept += int(blk.keep.sum())
         pruned_at = float(np.max(U[a, k] - L[a, k]))
+    if bases is not None:
+        blk.adopt_bases(bases, game)
     while True:
         # (after a sweep: the gap it appended, of the same L and U)
         g = history[-1] if history else float(relative_gap(L[a, k], U[a, k], floor).max())
@@ -487,7 +574,11 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
             converged = False
             break
         before = (L[a, k].copy(), U[a, k].copy())
-        _step(game, blk, bs, L, U)
+        if tight:
+            _step(game, blk, bs, L, U)
+        else:
+            _step(game, blk, bs, L, U, goal_order=True, skip_below=SKIP_CLOSED * target,
+                  floor=floor)
         sweeps += 1
         history.append(float(relative_gap(L[a, k], U[a, k], floor).max()))
         if np.array_equal(before[0], L[a, k]) and np.array_equal(before[1], U[a, k]):
@@ -496,17 +587,19 @@ def _iterate_subgame(game: JointStateGraph, blk: _Block, bs: BlockSolver, L, U,
         if stall_exit and _stalls(history, target, max_iter - blk.iterations):
             converged = False
             break
+    blk.bases = None if tight or solver != "exact" else blk.final_bases(game)
     blk.keep, blk._kept = None, {}  # only needed while the sub-game iterates
     blk.sup_lo = blk.sup_up = None
     return sweeps, history, converged, kept
 
 
 def _subgame_task(game: JointStateGraph, blk: _Block, L, U, target: float, max_iter: int,
-                  prune: bool, solver: str, floor: float, stall_exit: bool = False):
+                  prune: bool, solver: str, floor: float, stall_exit: bool = False,
+                  tight: bool = False, bases: list[tuple] | None = None):
     """One sub-game on a worker: a process (picklable arguments and results) or a thread."""
     bs = BlockSolver(solver)
     out = _iterate_subgame(game, blk, bs, L, U, target, max_iter, prune, solver, floor,
-                           stall_exit)
+                           stall_exit, tight, bases)
     return L[blk.alpha, blk.k], U[blk.alpha, blk.k], blk, out, bs.stats
 
 
@@ -643,7 +736,8 @@ def _solve(model: Model, method: str, solver: str, tol: float, max_iter: int, re
             if executor is None and workers > 1 and solver == "exact":
                 executor = stack.enter_context(
                     ThreadPoolExecutor(workers, thread_name_prefix="adgt-subgames"))
-            run = _layered(game, start, tol, max_iter, prune, solver, polish, executor)
+            run = _layered(game, start, tol, max_iter, prune, solver, polish, executor,
+                           tight=polish and mode == "full")
     else:
         run = _full(game, start, tol, max_iter, polish)
     res = _assemble(game, start, run, method, solver, tol, max_iter, t_build)
@@ -843,8 +937,9 @@ def _zero_cost_states(game: JointStateGraph) -> tuple[NDArray[np.bool_], NDArray
 
 
 def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, prune: bool,
-             solver: str, polish: bool, executor: Executor | None) -> _Run:
-    """The sub-game decomposition: exact ammo level 0, then K sub-games per level."""
+             solver: str, polish: bool, executor: Executor | None, tight: bool = False) -> _Run:
+    """The sub-game decomposition: exact ammo level 0, then K sub-games per level (``tight``:
+    the sweeps of :func:`_iterate_subgame` before ``polish="full"``)."""
     A1, K = game.num_ammo, game.num_graphs
     floor = value_floor(game.model)
     blocks, bs = start.blocks, start.bs
@@ -864,14 +959,20 @@ def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, pr
                 for k in range(K):
                     blocks[(a, k)].x[:] = blocks[(a - 1, k)].x
         target = tol * (a + 1) / A1
+        # the first sweep starts from level a - 1's last bases
+        bases = [blocks[(a - 1, k)].bases if a > 1 else
+                 _stay_bases(game, blocks[(0, k)]) if a == 1 and not tight and solver == "exact"
+                 else None for k in range(K)]
         if executor is None or K == 1:
             outcomes = [_iterate_subgame(game, blocks[(a, k)], bs, L, U, target, max_iter,
-                                         prune and a > 0, solver, floor, polish)
+                                         prune and a > 0, solver, floor, polish, tight,
+                                         bases[k])
                         for k in range(K)]
         else:
             # the K sub-games of a layer only read layer a - 1 and themselves
             futures = [executor.submit(_subgame_task, game, blocks[(a, k)], L, U, target,
-                                       max_iter, prune and a > 0, solver, floor, polish)
+                                       max_iter, prune and a > 0, solver, floor, polish,
+                                       tight, bases[k])
                        for k in range(K)]
             outcomes = []
             for k, fut in enumerate(futures):
@@ -879,12 +980,31 @@ def _layered(game: JointStateGraph, start: _Start, tol: float, max_iter: int, pr
                 L[a, k], U[a, k], blocks[(a, k)] = Lk, Uk, blk
                 bs.stats.merge(stats)
                 outcomes.append(out)
+        for k in range(K if a > 0 else 0):
+            blocks[(a - 1, k)].bases = None
         for n_sweeps, hist, ok_, n_kept in outcomes:  # in k order: same as serial
             run.sweeps += n_sweeps
             run.history.extend(hist)
             run.converged &= ok_
             run.kept += n_kept
     return run
+
+
+def _stay_bases(game: JointStateGraph, blk0: _Block) -> list[tuple] | None:
+    """Level 1's start bases from level 0's pure blue strategy (:meth:`_Block.final_bases`
+    form): blue's action and the slacks of red's switch rows. Where red's stay row is the
+    largest against that action the basis is primal feasible (:func:`_start_basis` of the
+    kernel checks it), and optimal where red's stay is. None when blue's level-0 strategy is
+    not pure at every position."""
+    P = game.num_positions
+    if blk0.y_pos.size != P or not np.array_equal(blk0.y_pos, np.arange(P)):
+        return None
+    rows = game.red_rows(blk0.k, 1)
+    rs = rows.index(blk0.k)
+    glob = np.empty((P, len(rows)), dtype=np.int64)
+    glob[:, 0] = blk0.y_col
+    glob[:, 1:] = [-(i + 1) for i in range(len(rows)) if i != rs]
+    return [(glob[p0:p1], glob[p0:p1]) for p0, p1 in _position_chunks(game)]
 
 
 def _full(game: JointStateGraph, start: _Start, tol: float, max_iter: int,
