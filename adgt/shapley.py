@@ -795,7 +795,18 @@ def ill_conditioning(res: SolveResult) -> str | None:
             f"{w_min!r} next to values up to {v_max:.6g} (ratio {ratio:.1e} > tol / u = "
             f"{res.tol / UNIT_ROUNDOFF:.1e}); rescale or merge the smallest weights (e.g. into one "
             f"larger common value), or accept this proved bracket with a tol of at "
-            f"least {res.gap:.1e}")
+            f"least {_round_up(res.gap)}")
+
+
+def _round_up(x: float) -> str:
+    """``x`` with two significant digits, rounded up (a tol that the gap meets)."""
+    if not (math.isfinite(x) and x > 0):
+        return f"{x:.1e}"
+    e = math.floor(math.log10(x)) - 1
+    m = math.ceil(x / 10.0**e)
+    if m >= 100:
+        m, e = m // 10 + (m % 10 > 0), e + 1
+    return f"{m / 10:.1f}e{e + 1:+03d}"
 
 
 def _polish_mode(polish: bool | str | None) -> str:
@@ -912,7 +923,7 @@ def _zero_cost_states(game: JointStateGraph) -> tuple[NDArray[np.bool_], NDArray
         return Z, act
     cand = [np.flatnonzero(zero[:, k]) for k in range(K)]
     for k in range(K):
-        Z[:, k, np.unique(pos[cand[k]])] = True
+        Z[:, k, pos[cand[k]]] = True
     Z[:, :, game.terminal] = True
     while True:  # remove the states whose free actions may leave Z (finitely many steps)
         new = np.zeros_like(Z)
@@ -920,7 +931,7 @@ def _zero_cost_states(game: JointStateGraph) -> tuple[NDArray[np.bool_], NDArray
             for k in range(K):
                 j = cand[k]
                 ok = Z[game.red_row_index(k, a)][:, nxt[j]].all(axis=0)
-                new[a, k, np.unique(pos[j[ok]])] = True
+                new[a, k, pos[j[ok]]] = True
         new[:, :, game.terminal] = True
         if np.array_equal(new, Z):
             break
