@@ -251,12 +251,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
                                       known=sol.best_response_values is not None)
         if skip is not None:  # it would run out of memory: say so and skip it
             print(f"adgt: warning: {skip}", file=sys.stderr)
-        else:
-            from ._jit import interpreted
-            from .shapley import kernel_work
-
-            with interpreted(kernel_work(sol.game)):  # as the solve: Python for a small game
-                check = check_equilibrium(sol)
+        else:  # (a small game's check runs its kernels as Python, as its solve does)
+            check = check_equilibrium(sol)
     if args.json:
         d = sol.to_dict()
         if check is not None:
