@@ -98,7 +98,8 @@ print(json.loads(buf.getvalue())['solver']['seconds'])
 def _in_process(model, n: int, **kw) -> float:
     import adgt
 
-    adgt.solve(model, **kw)  # warm
+    for _ in range(2):  # warm: the kernels' first calls, the caches
+        adgt.solve(model, **kw)
     return _median(lambda: _timed(lambda: adgt.solve(model, **kw)), n)
 
 
@@ -166,7 +167,7 @@ def main() -> None:
     width = max(len(r[0]) for r in rows)
     for name, got, target in rows:
         if target is None:
-            print(f"{name:<{width}} | {got:8.3f}   |")
+            print(f"{name:<{width}} | {got:8.3g}   |")
         else:
             print(f"{name:<{width}} | {got:8.3f} s | <= {target} s | "
                   f"{'met' if got <= target else 'NOT met'}")
