@@ -466,27 +466,43 @@ def red_block(seg, nxt_e, y_e, c_e, moves, k, Jprev, gamma, P):  # pragma: no co
 
 
 @njit(cache=True, nogil=True)
-def _blue_solve(act_next, r, stay, policy, free, J, gamma):  # pragma: no cover
+def _blue_solve(act_next, rw, stay, policy, free, J, gamma):  # pragma: no cover
     """:func:`functional_solve` on blue's block MDP without its CSR arrays: the choice
     ``policy[s]`` of state s has the one successor ``act_next[policy[s]]`` with probability
-    ``stay[s]`` when ``stay[s] > 0`` (red stays), none otherwise (the same operations)."""
+    ``stay[s]`` when ``stay[s] > 0`` (red stays), none otherwise (the same operations);
+    ``rw``: the rewards' data (:func:`_reward`)."""
     n = policy.size
     succ = np.empty(n, dtype=np.int64)
     rew = np.empty(n)
     for s in range(n):
         c = policy[s]
-        rew[s] = r[c]
+        rew[s] = _reward(c, s, act_next, rw)
         succ[s] = act_next[c] if stay[s] > 0 else -1
     return _functional_walk(succ, stay, rew, free, J, gamma)
 
 
+@njit(cache=True, nogil=True, no_cpython_wrapper=True, inline="always")
+def _reward(c, p, act_next, rw):  # pragma: no cover
+    """Blue's reward of action c at position p: its stage cost plus red's switches' known
+    values, ``act_cost[c, k] + gw[p, 0] * Jprev[ks[p, 0], j] + ...`` (``j`` its next
+    position), summed left to right as :func:`blue_block` sums them;
+    ``rw = (act_cost, k, Jprev, ks, gw, nks)``. Computed where it is used, so that no array
+    of one reward per joint action is held."""
+    act_cost, k, Jprev, ks, gw, nks = rw
+    rc = act_cost[c, k]
+    j = act_next[c]
+    for i in range(nks[p]):
+        rc += gw[p, i] * Jprev[ks[p, i], j]
+    return rc
+
+
 @njit(cache=True, nogil=True)
-def _blue_improve(act_ptr, act_next, r, stay, J, gamma, free, policy,
+def _blue_improve(act_ptr, act_next, rw, stay, J, gamma, free, policy,
                   tol):  # pragma: no cover
     """:func:`improve` (minimising) on blue's block MDP without its CSR arrays: the same Q
     values ``r[c] + gamma * (0.0 + stay * J[next])`` (``r[c] + gamma * 0.0`` without a
-    successor), the first minimum, NaN propagated as there; every ``policy[s]`` of ``free``
-    must be a choice of s."""
+    successor; ``r[c]`` from ``rw``, :func:`_reward`), the first minimum, NaN propagated as
+    there; every ``policy[s]`` of ``free`` must be a choice of s."""
     changed = 0
     res = 0.0
     for s in range(act_ptr.size - 1):
@@ -496,30 +512,30 @@ def _blue_improve(act_ptr, act_next, r, stay, J, gamma, free, policy,
         pc = policy[s]
         st = stay[s]
         if st > 0:
-            best = r[lo] + gamma * (0.0 + st * J[act_next[lo]])
+            best = _reward(lo, s, act_next, rw) + gamma * (0.0 + st * J[act_next[lo]])
             arg = lo
             nan = best != best
             for c in range(lo + 1, hi):
-                q = r[c] + gamma * (0.0 + st * J[act_next[c]])
+                q = _reward(c, s, act_next, rw) + gamma * (0.0 + st * J[act_next[c]])
                 if q < best:
                     best = q
                     arg = c
                 elif q != q:
                     nan = True
-            cur = r[pc] + gamma * (0.0 + st * J[act_next[pc]])
+            cur = _reward(pc, s, act_next, rw) + gamma * (0.0 + st * J[act_next[pc]])
         else:
             z = gamma * 0.0
-            best = r[lo] + z
+            best = _reward(lo, s, act_next, rw) + z
             arg = lo
             nan = best != best
             for c in range(lo + 1, hi):
-                q = r[c] + z
+                q = _reward(c, s, act_next, rw) + z
                 if q < best:
                     best = q
                     arg = c
                 elif q != q:
                     nan = True
-            cur = r[pc] + z
+            cur = _reward(pc, s, act_next, rw) + z
         if nan:
             best = np.nan
         d = abs(best - J[s])
@@ -545,11 +561,10 @@ def blue_iteration(act_ptr, act_next, act_cost, x, Jprev, k, gamma, below, free,
     for s in range(P):
         if free[s] and not (act_ptr[s] <= policy[s] < act_ptr[s + 1]):
             return 0, 4, 0.0
-    n = act_next.size
-    r = np.empty(n)
     stay = np.empty(P)
-    ks = np.empty(K, dtype=np.int64)
-    gw = np.empty(K)
+    ks = np.zeros((P, max(K - 1, 1)), dtype=np.int64)
+    gw = np.zeros((P, max(K - 1, 1)))
+    nks = np.zeros(P, dtype=np.int64)
     for p in range(P):
         stay[p] = x[p, k]
         nk = 0
@@ -557,44 +572,21 @@ def blue_iteration(act_ptr, act_next, act_cost, x, Jprev, k, gamma, below, free,
             for kp in range(K):
                 w = x[p, kp]
                 if kp != k and w > 0:
-                    ks[nk] = kp
-                    gw[nk] = gamma * w
+                    ks[p, nk] = kp
+                    gw[p, nk] = gamma * w
                     nk += 1
-        lo, hi = act_ptr[p], act_ptr[p + 1]
-        if nk == 0:
-            for c in range(lo, hi):
-                r[c] = act_cost[c, k]
-        elif nk == 1:  # (written out: the same sums, in the same order)
-            J0 = Jprev[ks[0]]
-            g0 = gw[0]
-            for c in range(lo, hi):
-                r[c] = act_cost[c, k] + g0 * J0[act_next[c]]
-        elif nk == 2:
-            J0 = Jprev[ks[0]]
-            J1 = Jprev[ks[1]]
-            g0 = gw[0]
-            g1 = gw[1]
-            for c in range(lo, hi):
-                j = act_next[c]
-                rc = act_cost[c, k] + g0 * J0[j]
-                r[c] = rc + g1 * J1[j]
-        else:
-            for c in range(lo, hi):
-                j = act_next[c]
-                rc = act_cost[c, k]
-                for i in range(nk):
-                    rc += gw[i] * Jprev[ks[i], j]
-                r[c] = rc
+        nks[p] = nk
+    rw = (act_cost, k, Jprev, ks, gw, nks)
     it = 0
     res = 0.0
     while it < max_iter:
         it += 1
-        if not _blue_solve(act_next, r, stay, policy, free, J, gamma):
+        if not _blue_solve(act_next, rw, stay, policy, free, J, gamma):
             return it, 2, res
         for s in range(free.size):
             if free[s] and not np.isfinite(J[s]):
                 return it, 3, res
-        changed, res = _blue_improve(act_ptr, act_next, r, stay, J, gamma, free, policy, tol)
+        changed, res = _blue_improve(act_ptr, act_next, rw, stay, J, gamma, free, policy, tol)
         if changed == 0:
             return it, 0, res
     return it, 1, res

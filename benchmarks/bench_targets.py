@@ -4,8 +4,8 @@ Run ``python benchmarks/bench_targets.py`` (a few minutes on 2 cores): one line 
 ``row | measured | target | met``, each timing the median of ``--repeat`` runs (fresh
 processes for the start-up rows), then the machine (platform, CPU count, load average).
 ``--large`` adds the 64.6 M-action game (``random_model(20, seed=0, robots=4, ammo=6,
-edge_probability=0.9)``, minutes and several GB), run by ``adgt solve`` in a fresh process,
-with its wall time and peak memory.
+edge_probability=0.9)``, minutes and several GB), run by ``adgt solve --tol 1e-6`` in a fresh
+process (the equilibrium check included), with its wall time and peak memory.
 """
 
 from __future__ import annotations
@@ -56,8 +56,9 @@ def _large_row() -> tuple[float, float]:
         spec = random_spec(20, seed=0, robots=4, ammo=6, edge_probability=0.9)
         path.write_text(yaml.safe_dump(spec, sort_keys=False))
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "adgt.cli", "solve", str(path), "--quiet"],
-                       check=False, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        subprocess.run([sys.executable, "-m", "adgt.cli", "solve", str(path), "--tol", "1e-6"],
+                       check=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                       stdout=subprocess.DEVNULL)
         wall = time.perf_counter() - t0
     return wall, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
 
