@@ -916,10 +916,14 @@ def _zero_cost_states(game: JointStateGraph) -> tuple[NDArray[np.bool_], NDArray
     A1, K, P = game.num_ammo, game.num_graphs, game.num_positions
     Z = np.zeros((A1, K, P), dtype=bool)
     act = np.full((A1, K, P), -1, dtype=np.int64)
+    model = game.model
+    off_goal = model.edges[:, 0] != model.goal
+    if model.discount >= 1.0 or not np.any(model.weights[off_goal] == 0.0):
+        return Z, act  # (every robot off the goal pays a positive weight: no free action)
     ptr, nxt = game.act_ptr, game.act_next
     pos = np.repeat(np.arange(P), np.diff(ptr))
     zero = (game.act_cost == 0.0) & (pos != game.terminal)[:, None]  # (A, K)
-    if game.model.discount >= 1.0 or not zero.any():
+    if not zero.any():
         return Z, act
     cand = [np.flatnonzero(zero[:, k]) for k in range(K)]
     for k in range(K):
