@@ -237,11 +237,23 @@ def red_security_scores(game: JointStateGraph) -> NDArray[np.float64]:
     D = np.stack([shortest_distances(model, model.weights[:, k])[game.positions].sum(axis=1)
                   for k in range(K)])  # (K, P)
     scores = np.empty((K, K, P))
-    for kp in range(K):
-        cont = factor * D[kp][game.act_next]
-        for k in range(K):  # one (A,) temporary at a time
-            scores[k, kp, :] = segment_min(game.act_cost[:, k] + cont, game.act_ptr)
+    ptr = game.act_ptr
+    p0 = 0
+    while p0 < P:  # positions in chunks of about _CHUNK actions: small temporaries
+        p1 = min(max(int(np.searchsorted(ptr, ptr[p0] + _CHUNK, side="right")) - 1, p0 + 1), P)
+        a0, a1 = int(ptr[p0]), int(ptr[p1])
+        seg = ptr[p0:p1 + 1] - a0
+        nxt = game.act_next[a0:a1]
+        for kp in range(K):
+            cont = factor * D[kp][nxt]
+            for k in range(K):
+                scores[k, kp, p0:p1] = segment_min(game.act_cost[a0:a1, k] + cont, seg)
+        p0 = p1
     return scores
+
+
+#: Joint actions per chunk of :func:`red_security_scores` (its temporaries: 8 bytes each).
+_CHUNK = 1 << 20
 
 
 def lower_bound(game: JointStateGraph) -> NDArray[np.float64]:
