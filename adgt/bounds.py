@@ -195,12 +195,29 @@ def upper_bound(game: JointStateGraph) -> NDArray[np.float64]:
     """
     model = game.model
     Dbar = worst_case_distances(model)[game.positions].sum(axis=1)  # (P,)
-    cont = Dbar[game.act_next]  # (A,)
-    # graph by graph: one (A,) temporary instead of (K, A)
-    out = np.stack([segment_min(game.act_cost[:, k] + cont, game.act_ptr)
-                    for k in range(model.num_graphs)])
+    out = np.empty((model.num_graphs, game.num_positions))
+    for p0, p1, a0, a1, seg in _action_chunks(game):
+        cont = Dbar[game.act_next[a0:a1]]
+        for k in range(model.num_graphs):
+            out[k, p0:p1] = segment_min(game.act_cost[a0:a1, k] + cont, seg)
     out[:, game.terminal] = 0.0
     return out
+
+
+#: Joint actions per chunk of the bounds' minima over actions (temporaries of 8 bytes each).
+_CHUNK = 1 << 20
+
+
+def _action_chunks(game: JointStateGraph):
+    """Consecutive position ranges ``(p0, p1)`` of about :data:`_CHUNK` joint actions, with
+    their actions ``a0:a1`` and the segment pointer ``seg`` of the positions' actions there."""
+    ptr, P = game.act_ptr, game.num_positions
+    p0 = 0
+    while p0 < P:
+        p1 = min(max(int(np.searchsorted(ptr, ptr[p0] + _CHUNK, side="right")) - 1, p0 + 1), P)
+        a0, a1 = int(ptr[p0]), int(ptr[p1])
+        yield p0, p1, a0, a1, ptr[p0:p1 + 1] - a0
+        p0 = p1
 
 
 def red_security_exponent(game: JointStateGraph) -> int:
@@ -237,23 +254,13 @@ def red_security_scores(game: JointStateGraph) -> NDArray[np.float64]:
     D = np.stack([shortest_distances(model, model.weights[:, k])[game.positions].sum(axis=1)
                   for k in range(K)])  # (K, P)
     scores = np.empty((K, K, P))
-    ptr = game.act_ptr
-    p0 = 0
-    while p0 < P:  # positions in chunks of about _CHUNK actions: small temporaries
-        p1 = min(max(int(np.searchsorted(ptr, ptr[p0] + _CHUNK, side="right")) - 1, p0 + 1), P)
-        a0, a1 = int(ptr[p0]), int(ptr[p1])
-        seg = ptr[p0:p1 + 1] - a0
+    for p0, p1, a0, a1, seg in _action_chunks(game):
         nxt = game.act_next[a0:a1]
         for kp in range(K):
             cont = factor * D[kp][nxt]
             for k in range(K):
                 scores[k, kp, p0:p1] = segment_min(game.act_cost[a0:a1, k] + cont, seg)
-        p0 = p1
     return scores
-
-
-#: Joint actions per chunk of :func:`red_security_scores` (its temporaries: 8 bytes each).
-_CHUNK = 1 << 20
 
 
 def lower_bound(game: JointStateGraph) -> NDArray[np.float64]:

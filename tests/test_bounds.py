@@ -198,3 +198,22 @@ def test_discounted_distances_are_superlus_on_the_models(monkeypatch):
     for m, ds in zip(models, got, strict=True):
         for k, d in enumerate(ds):
             assert np.array_equal(d, bounds.discounted_distances(m, k)), (m.name, k)
+
+
+def test_bounds_in_chunks_of_actions_are_the_whole_arrays_bits(monkeypatch):
+    """The security bounds' minima over actions, chunk by chunk, give the same bits as one
+    pass over all the actions (elementwise sums and per-position minima)."""
+    import numpy as np
+
+    from adgt import bounds
+    from adgt.generators import random_model
+    from adgt.state_space import JointStateGraph
+
+    game = JointStateGraph.from_model(random_model(6, seed=2, robots=2, ammo=2))
+    whole = {}
+    for chunk in (1 << 40, 7, 1):
+        monkeypatch.setattr(bounds, "_CHUNK", chunk)
+        got = (bounds.upper_bound(game), bounds.red_security_scores(game))
+        whole.setdefault("ref", got)
+        for a, b in zip(got, whole["ref"], strict=True):
+            assert np.array_equal(a, b)
