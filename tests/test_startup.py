@@ -117,29 +117,32 @@ def test_small_solve_region_is_python_only_before_numba(monkeypatch):
         assert not python
 
 
-def test_fresh_cli_solve_of_a_small_model_never_loads_numba_or_scipy():
-    code = ("import sys, adgt.cli\n"
-            f"rc = adgt.cli.main(['solve', {TWO!r}])\n"
-            "assert rc == 0, rc\n"
-            "assert 'numba' not in sys.modules, 'numba loaded'\n"
-            "assert 'scipy' not in sys.modules, 'scipy loaded'\n")
+def _fresh_without_numba_or_scipy(code: str) -> str:
+    """Run ``code`` in a fresh interpreter, then check that it loaded neither numba nor
+    scipy; returns its standard output."""
+    code += ("\nimport sys\n"
+             "assert 'numba' not in sys.modules, 'numba loaded'\n"
+             "assert 'scipy' not in sys.modules, 'scipy loaded'\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=ROOT, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert "exploitability:" in proc.stdout
+    return proc.stdout
+
+
+def test_fresh_cli_solve_of_a_small_model_never_loads_numba_or_scipy():
+    out = _fresh_without_numba_or_scipy("import adgt.cli\n"
+                                        f"rc = adgt.cli.main(['solve', {TWO!r}])\n"
+                                        "assert rc == 0, rc")
+    assert "exploitability:" in out
 
 
 def test_fresh_library_solve_and_check_of_a_small_model_never_load_numba_or_scipy():
-    code = ("import sys, adgt\n"
-            f"sol = adgt.solve(adgt.load_model({TWO!r}))\n"
-            "check = adgt.check_equilibrium(sol)\n"
-            "assert abs(adgt.exploitability(sol) - check.exploitability) < 1e-9\n"
-            "assert adgt.evaluate(sol.game, *adgt.equilibrium_policies(sol)).value() > 0\n"
-            "assert 'numba' not in sys.modules, 'numba loaded'\n"
-            "assert 'scipy' not in sys.modules, 'scipy loaded'\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=ROOT, timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    _fresh_without_numba_or_scipy(
+        "import adgt\n"
+        f"sol = adgt.solve(adgt.load_model({TWO!r}))\n"
+        "check = adgt.check_equilibrium(sol)\n"
+        "assert abs(adgt.exploitability(sol) - check.exploitability) < 1e-9\n"
+        "assert adgt.evaluate(sol.game, *adgt.equilibrium_policies(sol)).value() > 0")
 
 
 def test_ctrl_c_while_the_parser_loads_is_an_interruption(monkeypatch, capsys):
