@@ -354,12 +354,20 @@ def _better_lower(game: JointStateGraph, L, red_prob, short: dict, scale: float,
         return None
     prop = _lowered(L, D)
     prop[:, :, game.terminal] = 0.0
-    ok = verify_lower(game, prop, red_prob, layers=layers)[0]
+    return _proved_best(prop, cand, cand_ok, np.maximum,
+                        lambda V: verify_lower(game, V, red_prob, layers=layers)[0])
+
+
+def _proved_best(prop, cand, cand_ok, pick, check) -> tuple | None:
+    """``(bound, ok)``: ``pick(prop, cand)`` where both and it are proved by ``check``, else
+    ``prop`` where it is proved, else None (``pick``: the better of two proved bounds of one
+    strategy, which is proved too)."""
+    ok = check(prop)
     if not ok.all():
         return None
     if cand_ok.all():
-        both = np.maximum(prop, cand)
-        both_ok = verify_lower(game, both, red_prob, layers=layers)[0]
+        both = pick(prop, cand)
+        both_ok = check(both)
         if both_ok.all():
             return both, both_ok
     return prop, ok
@@ -433,15 +441,8 @@ def _better_upper(game: JointStateGraph, U, blue: tuple, rows: dict, scale: floa
         return None
     prop = _raised(U, D)
     prop[:, :, game.terminal] = 0.0
-    ok = verify_upper(game, prop, *blue, layers=layers)[0]
-    if not ok.all():
-        return None
-    if cand_ok.all():
-        both = np.minimum(prop, cand)
-        both_ok = verify_upper(game, both, *blue, layers=layers)[0]
-        if both_ok.all():
-            return both, both_ok
-    return prop, ok
+    return _proved_best(prop, cand, cand_ok, np.minimum,
+                        lambda V: verify_upper(game, V, *blue, layers=layers)[0])
 
 
 def steps_to_goal(game: JointStateGraph, blue_ptr, blue_act, blue_prob, *,

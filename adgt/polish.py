@@ -141,6 +141,13 @@ def _responses(res: SolveResult, policies: tuple) -> tuple | None:
     return None if out is None else (strategies, out[0])
 
 
+def _accepted(res: SolveResult, out: tuple) -> tuple:
+    """``(L, U, strategies, whole, proof)`` of a candidate :func:`_try_candidate` accepted,
+    the proof copying what was just checked before anything else runs."""
+    L, U, cur, whole, ver = out
+    return L, U, cur, whole, _Proof.of(res.game, ver, L, U, cur)
+
+
 def _merge_blue(old: dict, new: dict, take: NDArray[np.bool_]) -> dict:
     """Blue CSR strategy taking ``new`` at the flat states ``take`` and ``old`` elsewhere."""
     n_old, n_new = np.diff(old["blue_ptr"]), np.diff(new["blue_ptr"])
@@ -325,10 +332,8 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
         moved = False
         out = _try_candidate(res, L, U, cur, cand, values)
         if out is not None:
-            L, U, cur, whole, ver = out
-            # copies of what was just checked (before anything else runs; one at a time)
-            proof = None
-            proof = _Proof.of(res.game, ver, L, U, cur)
+            proof = None  # (one record of what was checked at a time)
+            L, U, cur, whole, proof = _accepted(res, out)
             moved = True
             raw = values if (r == 0 or whole) else None
         alt = (_responses(res, warm) if r > 0 and
@@ -336,9 +341,8 @@ def polish_bracket(res: SolveResult, *, rounds: int = 3, progress: float = 0.5,
         if alt is not None:  # not closed: the best responses themselves as a strategy pair
             out = _try_candidate(res, L, U, cur, *alt)
             if out is not None:
-                L, U, cur, whole, ver = out
                 proof = None
-                proof = _Proof.of(res.game, ver, L, U, cur)
+                L, U, cur, whole, proof = _accepted(res, out)
                 moved = True
                 raw = alt[1] if whole else None
             lo2, up2 = alt[1]
